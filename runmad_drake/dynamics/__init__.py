@@ -1,0 +1,1 @@
+"""Force elements, implicit dynamics residual and Drake system wrappers of the runMaD model."""

@@ -1,0 +1,1 @@
+"""Problems of the paper, composed from transcription pieces."""

@@ -1,0 +1,55 @@
+"""Pieces shared by all problems: the :class:`Problem` record and effort weights."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from runmad_drake.transcription import bounds as bounds_mod
+from runmad_drake.transcription.collocation import Trajectory
+
+
+@dataclass
+class Problem:
+    """A transcribed problem: the program, its trajectory variables and cost bindings.
+
+    Attributes:
+        name: problem name.
+        traj: the :class:`~runmad_drake.transcription.collocation.Trajectory`.
+        dynamics: the implicit model.
+        bounds: node bounds used.
+        costs: ``{term name: [bindings]}`` (for the objective split).
+        settings: the settings object.
+        solver_defaults: solver options this problem is meant to be solved with.
+    """
+
+    name: str
+    traj: Trajectory
+    dynamics: object
+    bounds: bounds_mod.NodeBounds
+    costs: dict
+    settings: object
+    solver_defaults: dict
+
+    @property
+    def prog(self):
+        """The Drake ``MathematicalProgram``."""
+        return self.traj.prog
+
+    def objective_terms(self, z: np.ndarray) -> dict[str, float]:
+        """Value of each cost term at decision vector ``z``."""
+        out = {}
+        for name, bindings in self.costs.items():
+            total = 0.0
+            for b in bindings:
+                idx = self.prog.FindDecisionVariableIndices(b.variables())
+                total += float(b.evaluator().Eval(z[idx])[0])
+            out[name] = total
+        return out
+
+
+def muscle_effort_coefficients(model) -> np.ndarray:
+    """Volume weights ``F_ISO · l_CE,opt`` normalised to sum 1, shape ``(92,)``."""
+    w = np.asarray(model.muscles["volume_weight_Fmax_x_lopt_Nm"], dtype=float)
+    return w / w.sum()

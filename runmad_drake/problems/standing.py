@@ -1,0 +1,82 @@
+"""Standing: the paper's first problem.
+
+One node, static (``xdot = 0``): the implicit dynamics ``f(x, 0, u) = 0`` with states in
+paper Table S2's standing bounds (``pelvis_rotation``, ``pelvis_tx``, ``pelvis_tz`` fixed at
+0, ``pelvis_ty`` ∈ [0.5, 1.5] m), minimising muscle effort (volume-weighted excitations
+cubed, weights summing to 1) plus arm-torque effort (mean squared control), from a
+random initial guess. IPOPT settings as the toolbox's standing script: ``tol = 1e-7``,
+``constr_viol_tol = 1e-6``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from runmad_drake.dynamics import layout
+from runmad_drake.problems.base import Problem, muscle_effort_coefficients
+from runmad_drake.transcription import bounds as bounds_mod
+from runmad_drake.transcription.collocation import build_trajectory
+from runmad_drake.transcription.costs import add_power_sum_cost
+
+
+@dataclass
+class StandingSettings:
+    """Settings of the standing problem.
+
+    Attributes:
+        muscle_effort_weight: weight of the muscle effort term [-].
+        torque_effort_weight: weight of the arm-torque effort term [-].
+        muscle_effort_exponent: exponent of the excitations (paper: 3).
+        arm_bounds: ``"paper"`` (±40° arm flexion/adduction/rotation, Table S2) or
+            ``"toolbox"`` (±88°, the toolbox's standing3D.m).
+    """
+
+    muscle_effort_weight: float = 1.0
+    torque_effort_weight: float = 1.0
+    muscle_effort_exponent: float = 3.0
+    arm_bounds: str = "paper"
+    solver_defaults: dict = field(
+        default_factory=lambda: {"tol": 1e-7, "constr_viol_tol": 1e-6, "max_iter": 3000}
+    )
+
+
+def build_standing(model, dynamics, settings: StandingSettings | None = None) -> Problem:
+    """Transcribe the standing problem.
+
+    Args:
+        model: the loaded model.
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` of ``model``.
+        settings: problem settings (defaults: the paper's).
+    """
+    settings = settings or StandingSettings()
+    if settings.arm_bounds not in ("paper", "toolbox"):
+        raise ValueError(f"arm_bounds must be 'paper' or 'toolbox', got {settings.arm_bounds!r}")
+    traj = build_trajectory(dynamics, 0)
+    nb = bounds_mod.node_bounds(model.dofs.records, "standing")
+    if settings.arm_bounds == "toolbox":
+        for name in model.dof_names:
+            if name.startswith(("arm_flex", "arm_add", "arm_rot")):
+                i = model.dof_names.index(name)
+                nb.x_lower[i], nb.x_upper[i] = -np.deg2rad(88.0), np.deg2rad(88.0)
+    bounds_mod.add_node_bounds(traj.prog, traj.x, traj.u, nb)
+    costs = {
+        "muscle_effort": add_power_sum_cost(
+            traj.prog,
+            traj.u[:, layout.E],
+            muscle_effort_coefficients(model),
+            settings.muscle_effort_exponent,
+            settings.muscle_effort_weight,
+            description="muscle_effort",
+        ),
+        "torque_effort": add_power_sum_cost(
+            traj.prog,
+            traj.u[:, layout.M],
+            np.full(layout.N_ARM_TORQUES, 1.0 / layout.N_ARM_TORQUES),
+            2.0,
+            settings.torque_effort_weight,
+            description="torque_effort",
+        ),
+    }
+    return Problem("standing", traj, dynamics, nb, costs, settings, dict(settings.solver_defaults))

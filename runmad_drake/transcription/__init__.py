@@ -1,0 +1,1 @@
+"""Collocation of implicit dynamics into a Drake MathematicalProgram."""

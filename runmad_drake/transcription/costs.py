@@ -1,0 +1,207 @@
+"""Reusable objective terms, each a sparse evaluator with its exact gradient.
+
+Every term is added as one binding per node (or per interval), so Drake's solvers see
+small AutoDiff problems and the IPOPT+MUMPS backend gets dense per-binding gradients.
+All terms are dimensionless; each has a ``weight`` and is normalised by the number of
+nodes (a *mean* over nodes), so weights keep their meaning when ``N`` changes.
+
+Definitions (``n`` = number of nodes the mean runs over):
+
+* :class:`PowerSumCost` (muscle effort, torque effort):
+  ``weight / n · Σ_i c_i |v_i|^p`` per node, with ``c_i`` fixed coefficients
+  (volume weights ``F_ISO · l_CE,opt`` normalised to sum 1 for muscles, ``1/10`` for the
+  ten arm torques) and an optional division by ``‖speed‖^p`` for running.
+* :class:`RegularizationCost`: ``weight / N · mean_j ((z_{i+1,j} − z_{i,j}) / h)²`` per
+  interval over all states and controls ``j`` (``h = T/N``, ``T`` free or fixed).
+* :class:`TrackingCost` (tracking, added by the running problems): per node
+  ``weight / n · mean_j (y_j(z) − ȳ_j)² / σ_j²`` for a measured signal ``y``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from runmad_drake.solvers import add_sparse_cost
+
+
+class PowerSumCost:
+    """``scale · Σ_i c_i |v_i|^p`` of one node's variables ``v`` (a sparse evaluator).
+
+    Args:
+        coefficients: ``c`` ``(m,)``, nonnegative.
+        exponent: ``p`` ≥ 1.
+        scale: overall factor (weight / number of nodes / speed^p).
+    """
+
+    num_outputs = 1
+
+    def __init__(self, coefficients: np.ndarray, exponent: float, scale: float) -> None:
+        c = np.asarray(coefficients, dtype=float)
+        if np.any(c < 0):
+            raise ValueError("coefficients must be >= 0")
+        if exponent < 1:
+            raise ValueError(f"exponent must be >= 1, got {exponent}")
+        self.coefficients = c
+        self.exponent = float(exponent)
+        self.scale = float(scale)
+        self.num_inputs = c.size
+        self.sparsity = (np.zeros(c.size, dtype=np.int64), np.arange(c.size, dtype=np.int64))
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        """Cost value as a ``(1,)`` array."""
+        return np.array([self.scale * np.sum(self.coefficients * np.abs(z) ** self.exponent)])
+
+    def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value ``(1,)`` and gradient ``(m,)``."""
+        p = self.exponent
+        a = np.abs(z)
+        val = self.scale * np.sum(self.coefficients * a**p)
+        grad = self.scale * self.coefficients * p * a ** (p - 1) * np.sign(z)
+        return np.array([val]), grad
+
+
+class RegularizationCost:
+    """``scale · mean_j ((z_next,j − z_prev,j)/h)²`` of one interval.
+
+    Input ``z = [w_prev (m), w_next (m), T]`` (free duration) or ``[w_prev, w_next]``
+    with a fixed ``T``; ``h = T / n_intervals``; ``scale = weight / n_intervals``.
+    """
+
+    num_outputs = 1
+
+    def __init__(self, m: int, n_intervals: int, scale: float, duration: float | None) -> None:
+        self.m = int(m)
+        self.n_intervals = int(n_intervals)
+        self.scale = float(scale)
+        self.duration = duration
+        self.num_inputs = 2 * self.m + (1 if duration is None else 0)
+        self.sparsity = (
+            np.zeros(self.num_inputs, dtype=np.int64),
+            np.arange(self.num_inputs, dtype=np.int64),
+        )
+
+    def _parts(self, z):
+        m = self.m
+        T = z[2 * m] if self.duration is None else self.duration
+        h = T / self.n_intervals
+        d = (z[m : 2 * m] - z[:m]) / h
+        return d, h, T
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        """Cost value as a ``(1,)`` array."""
+        d, _, _ = self._parts(z)
+        return np.array([self.scale * np.mean(d * d)])
+
+    def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value ``(1,)`` and gradient ``(num_inputs,)``."""
+        d, h, T = self._parts(z)
+        m = self.m
+        val = self.scale * np.mean(d * d)
+        g_next = self.scale * 2.0 * d / (m * h)
+        grad = np.concatenate([-g_next, g_next])
+        if self.duration is None:
+            grad = np.concatenate([grad, [-2.0 * val / T]])
+        return np.array([val]), grad
+
+
+class TrackingCost:
+    """``scale · mean_j (y_j(z) − target_j)² / variance_j`` of one node.
+
+    Args:
+        signal: ``z ↦ (y (k,), dy/dz (k, num_inputs) dense)``.
+        num_inputs: length of ``z``.
+        target: ``(k,)`` measured means.
+        variance: ``(k,)`` measured variances (> 0).
+        scale: ``weight / n_nodes``.
+    """
+
+    num_outputs = 1
+
+    def __init__(
+        self,
+        signal: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+        num_inputs: int,
+        target: np.ndarray,
+        variance: np.ndarray,
+        scale: float,
+    ) -> None:
+        self.signal = signal
+        self.num_inputs = int(num_inputs)
+        self.target = np.asarray(target, dtype=float)
+        self.variance = np.asarray(variance, dtype=float)
+        if self.target.shape != self.variance.shape:
+            raise ValueError("target and variance must have the same shape")
+        if np.any(~np.isfinite(self.variance)) or np.any(self.variance <= 0):
+            raise ValueError("tracking variance must be finite and > 0")
+        self.scale = float(scale)
+        self.sparsity = (
+            np.zeros(self.num_inputs, dtype=np.int64),
+            np.arange(self.num_inputs, dtype=np.int64),
+        )
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        """Cost value as a ``(1,)`` array."""
+        y, _ = self.signal(z)
+        r = (y - self.target) ** 2 / self.variance
+        return np.array([self.scale * np.mean(r)])
+
+    def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value ``(1,)`` and gradient ``(num_inputs,)``."""
+        y, dy = self.signal(z)
+        e = y - self.target
+        k = e.size
+        val = self.scale * np.mean(e * e / self.variance)
+        grad = (self.scale * 2.0 / k) * ((e / self.variance) @ dy)
+        return np.array([val]), grad
+
+
+def add_power_sum_cost(
+    prog,
+    variables: np.ndarray,
+    coefficients: np.ndarray,
+    exponent: float,
+    weight: float,
+    normaliser: float = 1.0,
+    description: str = "effort",
+) -> list:
+    """Add ``weight / (n · normaliser) · Σ_nodes Σ_i c_i |v_i|^p`` as one binding per node.
+
+    Args:
+        prog: the program.
+        variables: ``(n, m)`` decision variables (one row per node in the mean).
+        coefficients: ``(m,)`` coefficients ``c_i``.
+        exponent: ``p``.
+        weight: term weight.
+        normaliser: divides the term (e.g. ``‖speed‖^3`` for running).
+        description: binding name prefix.
+
+    Returns:
+        The list of cost bindings.
+    """
+    variables = np.atleast_2d(variables)
+    n = variables.shape[0]
+    ev = PowerSumCost(coefficients, exponent, weight / (n * normaliser))
+    return [add_sparse_cost(prog, ev, variables[i], f"{description}[{i}]") for i in range(n)]
+
+
+def add_regularization_cost(traj, weight: float, description: str = "regularization") -> list:
+    """Add the mean squared rate of all states and controls over the intervals of ``traj``.
+
+    Args:
+        traj: a :class:`~runmad_drake.transcription.collocation.Trajectory` with ``N ≥ 1``.
+        weight: term weight.
+    """
+    N = traj.n_intervals
+    if N < 1:
+        raise ValueError("regularization needs a trajectory with at least one interval")
+    m = traj.x.shape[1] + traj.u.shape[1]
+    ev = RegularizationCost(m, N, weight / N, traj.fixed_duration)
+    out = []
+    for i in range(N):
+        parts = [traj.x[i], traj.u[i], traj.x[i + 1], traj.u[i + 1]]
+        if traj.duration is not None:
+            parts.append(np.array([traj.duration]))
+        out.append(add_sparse_cost(traj.prog, ev, np.concatenate(parts), f"{description}[{i}]"))
+    return out

@@ -1,0 +1,94 @@
+"""Initial guesses for a collocation problem.
+
+* :func:`random_guess` — uniform within each variable's bounds, from a seeded
+  generator (the paper's "random initial guess"; reproducible for a given seed).
+* :func:`guess_from_trajectory` — a known trajectory (e.g. a saved result) resampled
+  periodically or linearly onto this problem's nodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def variable_bounds(prog) -> tuple[np.ndarray, np.ndarray]:
+    """Intersection of all bounding-box constraints: ``(lower, upper)`` per decision variable.
+
+    Variables without a bound get ``(-inf, inf)``.
+    """
+    n = prog.num_vars()
+    lo = np.full(n, -np.inf)
+    hi = np.full(n, np.inf)
+    for b in prog.bounding_box_constraints():
+        idx = np.asarray(prog.FindDecisionVariableIndices(b.variables()), dtype=np.int64)
+        c = b.evaluator()
+        np.maximum.at(lo, idx, c.lower_bound())
+        np.minimum.at(hi, idx, c.upper_bound())
+    return lo, hi
+
+
+def random_guess(prog, seed: int = 0, unbounded_range: float = 1.0) -> np.ndarray:
+    """Uniform random decision vector within the bounds of ``prog``.
+
+    Args:
+        prog: the program (its bounding-box constraints define the ranges).
+        seed: generator seed (``numpy.random.default_rng``).
+        unbounded_range: variables with an infinite bound are drawn from
+            ``[-unbounded_range, unbounded_range]`` clipped to the finite side.
+
+    Returns:
+        ``(prog.num_vars(),)`` initial guess.
+    """
+    lo, hi = variable_bounds(prog)
+    rng = np.random.default_rng(seed)
+    a = np.where(np.isfinite(lo), lo, np.minimum(-unbounded_range, hi))
+    b = np.where(np.isfinite(hi), hi, np.maximum(unbounded_range, a))
+    return a + (b - a) * rng.random(lo.size)
+
+
+def resample_nodes(values: np.ndarray, n_out: int) -> np.ndarray:
+    """Resample node values ``(n_in, m)`` to ``(n_out, m)`` on the normalised time [0, 1].
+
+    Both node sets span the same normalised time from 0 to 1 inclusive (so a periodic
+    ``N + 1``-node trajectory keeps its end node, including shifted translations).
+    Linear interpolation; a single input node is repeated.
+    """
+    values = np.asarray(values, dtype=float)
+    n_in = values.shape[0]
+    if n_out < 1:
+        raise ValueError(f"n_out must be >= 1, got {n_out}")
+    if n_in == 1:
+        return np.repeat(values, n_out, axis=0)
+    t_in = np.linspace(0.0, 1.0, n_in)
+    t_out = np.linspace(0.0, 1.0, n_out) if n_out > 1 else np.zeros(1)
+    out = np.empty((n_out, values.shape[1]))
+    for j in range(values.shape[1]):
+        out[:, j] = np.interp(t_out, t_in, values[:, j])
+    return out
+
+
+def guess_from_trajectory(
+    traj,
+    x_nodes: np.ndarray,
+    u_nodes: np.ndarray,
+    duration: float | None = None,
+    base: np.ndarray | None = None,
+) -> np.ndarray:
+    """Decision vector of ``traj`` filled from node values of another trajectory.
+
+    Args:
+        traj: the target :class:`~runmad_drake.transcription.collocation.Trajectory`.
+        x_nodes: ``(n_in, 250)`` states; resampled to ``traj.n_nodes``.
+        u_nodes: ``(n_in, 102)`` controls.
+        duration: value for a free duration [s].
+        base: vector to start from (other variables keep these values); zeros otherwise.
+    """
+    prog = traj.prog
+    z = np.zeros(prog.num_vars()) if base is None else np.array(base, dtype=float)
+    xs = resample_nodes(x_nodes, traj.n_nodes)
+    us = resample_nodes(u_nodes, traj.n_nodes)
+    z[traj.var_index(traj.x)] = xs
+    z[traj.var_index(traj.u)] = us
+    if traj.duration is not None and duration is not None:
+        z[prog.FindDecisionVariableIndex(traj.duration)] = duration
+    return z
