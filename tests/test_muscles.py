@@ -138,9 +138,7 @@ def _ad_gradient(y: np.ndarray, n_deriv: int) -> np.ndarray:
 
 
 def _ad_value(y: np.ndarray) -> np.ndarray:
-    return np.vectorize(lambda v: v.value() if isinstance(v, AutoDiffXd) else v, otypes=[float])(
-        y
-    )
+    return np.vectorize(lambda v: v.value() if isinstance(v, AutoDiffXd) else v, otypes=[float])(y)
 
 
 # ------------------------------------------------------------------------------------------
@@ -166,13 +164,15 @@ def test_worked_examples(model):
             assert ma[mnames.index(m), names.index(dof)] == pytest.approx(val, abs=1e-9)
 
 
-@pytest.mark.skipif(
-    not (SHARED / "muscle_polynomials.json").exists(), reason="../shared not available"
-)
 def test_all_worked_examples_in_export(model):
     names, _, muscles, paths, _ = model
     mnames = [m["name"] for m in muscles]
-    we = json.loads((SHARED / "muscle_polynomials.json").read_text())["worked_examples"]
+    if SIDECAR.exists():
+        we = json.loads(SIDECAR.read_text())["worked_examples"]
+    elif (SHARED / "muscle_polynomials.json").exists():
+        we = json.loads((SHARED / "muscle_polynomials.json").read_text())["worked_examples"]
+    else:
+        pytest.skip("no worked examples available")
 
     def pose(d):
         q = np.zeros(33)
@@ -488,6 +488,26 @@ def test_contraction_velocity_inverse(model):
     assert np.all(sd > 0)
     f = mus.contraction_residual(l_mtu, 1.0, sd, 0.0, params)
     assert np.max(np.abs(f)) < 1e-10
+
+
+def test_contraction_velocity_full_state_range(model, monkeypatch):
+    """Toolbox bounds s in [-1, 3] (incl. s = 0 and cos(phi) < 0), a in [0, 5]."""
+    _, _, _, _, params = model
+    rng = np.random.default_rng(11)
+    s = rng.uniform(-1, 3, (8, 92))
+    s[0] = 0.0
+    a = rng.uniform(0, 5, (8, 92))
+    a[1] = 0.0
+    l_mtu = params.lslack * (1 + rng.uniform(-0.05, 0.08, (8, 92)))
+    l_mtu = l_mtu + params.lopt * rng.uniform(-1, 3, (8, 92))
+    scale = 1 + np.abs(mus.tendon_force(l_mtu, s, params) / params.fmax)
+    sdot = mus.contraction_velocity(l_mtu, s, a, params)
+    assert np.all(np.abs(mus.contraction_residual(l_mtu, s, sdot, a, params)) <= 1e-12 * scale)
+    # the safeguarded Newton/bisection iteration alone (closed-form start disabled)
+    monkeypatch.setattr(mus, "_velocity_closed_form", lambda r, *args: np.zeros_like(r))
+    sdot2 = mus.contraction_velocity(l_mtu, s, a, params, max_iter=200)
+    assert np.all(np.abs(mus.contraction_residual(l_mtu, s, sdot2, a, params)) <= 1e-12 * scale)
+    np.testing.assert_allclose(sdot2, sdot, rtol=1e-9, atol=1e-9)
 
 
 def test_contraction_velocity_autodiff(model):

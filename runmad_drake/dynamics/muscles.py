@@ -221,8 +221,10 @@ class MusclePaths:
     ``MusclePaths()``. q is not clamped. Moment arms are ``-dL/dq``.
 
     Evaluation is vectorised over muscles, polynomial terms and poses with precomputed
-    index arrays. The Jacobian's sparsity pattern (:attr:`sparsity`) lists every
-    (muscle, spanned DOF) pair and does not depend on q.
+    index arrays (a power table P(q_d, p) per DOF and power, gathered per term; each term
+    keeps only its non-constant factors), and also runs on AutoDiffXd object arrays. The
+    Jacobian's sparsity pattern (:attr:`sparsity`) lists every (muscle, spanned DOF) pair
+    and does not depend on q.
 
     Args:
         dof_names: the 33 DOF names in toolbox order (columns of q).
@@ -296,13 +298,16 @@ class MusclePaths:
         self._coef = np.array(coef)[:, None]  # (T, 1)
         self._fac_idx = fac_idx  # (K, T) rows of the power table
         term_muscle = np.array(term_muscle, dtype=np.intp)
+        self._term_muscle = term_muscle
         self._term_segments = _segments(term_muscle, len(records))
         order = np.argsort(np.array(pair_entry, dtype=np.intp), kind="stable")
         pair_term = np.array(pair_term, dtype=np.intp)[order]
         pair_slot = np.array(pair_slot, dtype=np.intp)[order]
         self._pair_coef = self._coef[pair_term]  # (Np, 1)
         self._pair_drow = fac_idx[pair_slot, pair_term]  # rows of the derivative table
-        self._pair_excl = pair_slot * n_terms + pair_term  # rows of the (K*T) excl table
+        # rows of the power table of the other K-1 factors of each pair's term
+        others = np.array([[k2 for k2 in range(K) if k2 != k] for k in range(K)], dtype=np.intp)
+        self._pair_erows = fac_idx[others[pair_slot].T, pair_term[None, :]]  # (K-1, Np)
         self._pair_segments = _segments(np.array(pair_entry, dtype=np.intp)[order], len(rows))
         #: Row (muscle) indices of the Jacobian's nonzeros (nnz,).
         self.jacobian_rows = _readonly(rows, np.intp)
@@ -364,13 +369,12 @@ class MusclePaths:
             raise ValueError("q must have shape (33,) or (n, 33)")
         return np.ascontiguousarray(q2.T), single
 
-    def _terms(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Factors F (K, T, n) and term values c * prod_k F_k (T, n)."""
-        F = P[self._fac_idx]
-        prod = F[0]
+    def _terms(self, P: np.ndarray) -> np.ndarray:
+        """Term values c * prod_k P[factor_k] (T, n)."""
+        prod = P[self._fac_idx[0]]
         for k in range(1, self._K):
-            prod = prod * F[k]
-        return F, self._coef * prod
+            prod = prod * P[self._fac_idx[k]]
+        return self._coef * prod
 
     # --- public ------------------------------------------------------------------------
 
@@ -385,7 +389,7 @@ class MusclePaths:
         """
         qt, single = self._prepare(q)
         P, _ = self._powers(qt, derivative=False)
-        _, terms = self._terms(P)
+        terms = self._terms(P)
         L = _segment_sum(terms, self._term_segments).T  # (n, 92)
         return L[0] if single else np.ascontiguousarray(L)
 
@@ -407,23 +411,12 @@ class MusclePaths:
         qt, single = self._prepare(q)
         n = qt.shape[1]
         P, dP = self._powers(qt, derivative=True)
-        F, terms = self._terms(P)
+        terms = self._terms(P)
         L = np.ascontiguousarray(_segment_sum(terms, self._term_segments).T)  # (n, 92)
-        # leave-one-out products over the K factors (no division: factors may be 0)
-        K = self._K
-        excl = [None] * K
-        pre = None
-        for k in range(K):
-            excl[k] = pre
-            pre = F[k] if pre is None else pre * F[k]
-        suf = None
-        for k in range(K - 1, -1, -1):
-            if suf is not None:
-                excl[k] = suf if excl[k] is None else excl[k] * suf
-            suf = F[k] if suf is None else suf * F[k]
-        ones = np.ones((F.shape[1], n))
-        excl_tab = np.concatenate([ones if e is None else e for e in excl])  # (K*T, n)
-        vals = self._pair_coef * dP[self._pair_drow] * excl_tab[self._pair_excl]  # (Np, n)
+        # d term/d q_k = c * dP_k * (product of the other factors); no division
+        vals = self._pair_coef * dP[self._pair_drow]  # (Np, n)
+        for rows in self._pair_erows:
+            vals = vals * P[rows]
         data = np.ascontiguousarray(_segment_sum(vals, self._pair_segments).T)  # (n, nnz)
         J = None
         if dense:
@@ -439,6 +432,63 @@ class MusclePaths:
         """Moment arms -dL/dq [m], shape (92, 33) or (n, 92, 33)."""
         _, J, _ = self.lengths_and_jacobian(q, dense=True)
         return -J
+
+    def weighted_hessian(self, q: Any, weights: Any) -> np.ndarray:
+        """``Σ_i w_i ∂²L_i/∂q²``: the muscle-weighted Hessian of the path lengths.
+
+        With tendon forces as weights this is the derivative of the muscle moments'
+        geometric part, ``∂/∂q (Σ_i F_i ∂L_i/∂q)`` at fixed forces.
+
+        The second derivative of a substituted power is ``p (p − 1) q^(p−2)`` inside the fit
+        range and 0 outside (the tangent-line extrapolation is linear); terms are products
+        of single-DOF factors, so mixed entries are products of first derivatives.
+
+        Args:
+            q: coordinates, shape (33,) or (n, 33) [rad].
+            weights: per-muscle weights, shape (92,) or (n, 92) (e.g. forces [N]).
+
+        Returns:
+            (33, 33) or (n, 33, 33), symmetric [weight unit · m/rad²].
+        """
+        qt, single = self._prepare(q)
+        n = qt.shape[1]
+        w = np.asarray(weights, dtype=float).reshape(n, self.n_muscles)
+        P, dP = self._powers(qt, derivative=True)
+        lo, hi = self.fit_lower[:, None], self.fit_upper[:, None]
+        inside = (qt >= lo) & (qt <= hi)
+        d2 = [np.zeros(qt.shape), np.zeros(qt.shape)]
+        d2 += [np.where(inside, p * (p - 1) * qt ** (p - 2), 0.0) for p in range(2, _MAX_POWER + 1)]
+        d2P = np.concatenate([np.stack(d2, axis=1).reshape(-1, n), np.zeros((1, n))])
+        fac = self._fac_idx  # (K, T)
+        valid = fac != self._one_row
+        dof = np.where(valid, fac // (_MAX_POWER + 1), 0)
+        wt = self._coef * w.T[self._term_muscle]  # (T, n)
+        nd = self.n_dof
+        keys, vals = [], []
+        for k in range(self._K):
+            for m in range(self._K):
+                ok = valid[k] & valid[m]
+                if not np.any(ok):
+                    continue
+                prod = wt[ok]
+                for j in range(self._K):
+                    rows = fac[j, ok]
+                    if j == k == m:
+                        prod = prod * d2P[rows]
+                    elif j in (k, m):
+                        prod = prod * dP[rows]
+                    else:
+                        prod = prod * P[rows]
+                keys.append(dof[k, ok] * nd + dof[m, ok])
+                vals.append(prod)
+        H = np.zeros(n * nd * nd)
+        if keys:
+            key = np.concatenate(keys)
+            val = np.concatenate(vals, axis=0)  # (Ne, n)
+            flat = (np.arange(n)[None, :] * nd * nd + key[:, None]).ravel()
+            H = np.bincount(flat, weights=val.ravel(), minlength=n * nd * nd)
+        H = H.reshape(n, nd, nd)
+        return H[0] if single else H
 
 
 # ------------------------------------------------------------------------------------------
@@ -692,7 +742,7 @@ def contraction_velocity(
     branch (concentric iff f(0) cos(phi) < 0); on that branch f = 0 times the positive
     denominator of f_FV is a quadratic in sdot, whose root on the right half-line is the
     start of a vectorised safeguarded Newton iteration (bisection whenever a Newton step
-    leaves the bracket), which runs until ``|f| <= tol`` (usually 1-2 steps).
+    leaves the bracket), which runs until ``|f| <= tol (1 + |F4|)`` (usually 0-2 steps).
 
     For AutoDiffXd inputs the float root is found first and one implicit-function Newton
     step in AutoDiffXd gives d sdot = -(df/d(l, s, a))/(df/dsdot) exactly.
@@ -702,7 +752,7 @@ def contraction_velocity(
         s: contraction state [-].
         a: activation [-].
         params: muscle parameters.
-        tol: tolerance on |f| [F_max].
+        tol: tolerance on |f| relative to 1 + |F4| [F_max].
         max_iter: maximal number of iterations.
 
     Returns:
@@ -725,15 +775,16 @@ def contraction_velocity(
     lo = (f0 - bound) / CE_DAMPING - 1.0
     hi = (f0 + bound) / CE_DAMPING + 1.0
     x = np.clip(_velocity_closed_form(f0, a * f1 * cos, cos, a, p), lo, hi)
+    scale = 1.0 + np.abs(f4)  # |f| is limited by the rounding of F4
     for _ in range(max_iter):
         f, _, _, dfd, _ = contraction_residual_derivatives(l_mtu, s, x, a, p)
-        if np.all(np.abs(f) <= tol):
+        if np.all(np.abs(f) <= tol * scale):
             break
         pos = f > 0  # root is above x
         lo = np.where(pos, x, lo)
         hi = np.where(pos, hi, x)
         newton = x - f / dfd
-        ok = (newton > lo) & (newton < hi)
+        ok = (newton >= lo) & (newton <= hi)
         x = np.where(ok, newton, 0.5 * (lo + hi))
     return x
 

@@ -43,7 +43,7 @@ from functools import cached_property
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.multibody.math import SpatialForce_
-from pydrake.multibody.plant import MultibodyForces_
+from pydrake.multibody.tree import MultibodyForces_
 
 from runmad_drake import constants
 from runmad_drake.dynamics import contact as contact_model
@@ -164,6 +164,9 @@ class RunmadDynamics:
             body = plant.GetBodyByName(body_name)
             self.contact_bodies.append((body, body_ad, cp.positions[idx], idx))
         self.n_contacts = len(cp.bodies)
+        #: Indices of the contact points of the right and left foot.
+        self.right_points = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_r")])
+        self.left_points = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_l")])
         self._build_pattern()
 
     # ------------------------------------------------------------------ coordinate maps
@@ -296,6 +299,24 @@ class RunmadDynamics:
                 levers[i] = r
         return ContactKinematics(p, pd, dp, dpd), levers
 
+    def grf_and_jacobian(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ground reaction force of each foot [BW] and its exact Jacobian.
+
+        Args:
+            q, qdot: ``(33,)`` coordinates and rates.
+
+        Returns:
+            ``grf`` ``(6,)`` = ``[Fx, Fy, Fz]`` right then left foot in the world frame
+            [BW], and ``d grf / d[q, qdot]`` ``(6, 66)`` [BW/rad, BW s/rad, ...].
+        """
+        self._set_ad_state(np.asarray(q, float), np.asarray(qdot, float), None)
+        ck, _ = self._contact_kinematics_ad()
+        F, dF_dp, dF_dpd = contact_model.contact_forces_and_derivatives(ck.p, ck.pdot)
+        dF = np.einsum("kij,kjn->kin", dF_dp, ck.dp) + np.einsum("kij,kjn->kin", dF_dpd, ck.dpdot)
+        grf = np.concatenate([F[self.right_points].sum(0), F[self.left_points].sum(0)])
+        dgrf = np.concatenate([dF[self.right_points].sum(0), dF[self.left_points].sum(0)])
+        return grf / constants.BODY_WEIGHT, dgrf / constants.BODY_WEIGHT
+
     def contact_forces(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Contact forces on the 16 points in the world frame [N], shape ``(16, 3)``."""
         ck = self.contact_kinematics(q, qdot)
@@ -376,7 +397,7 @@ class RunmadDynamics:
             )
             out.update(f=f, df_dl=df_dl, df_ds=df_ds, df_dsd=df_dsd, df_da=df_da)
             out["dF_dl"], out["dF_ds"] = dF_dl, dF_ds
-            H = weighted_path_hessian(self.paths, q, Fsee)  # (n, 33, 33) Σ F_i H_i
+            H = self.paths.weighted_hessian(q, Fsee)  # (n, 33, 33) Σ F_i H_i
             out["dtau_dq"] = -H - np.einsum("nmj,nm,nmk->njk", J, dF_dl, J)
             out["dtau_ds"] = -J * dF_ds[:, :, None]  # (n, 92, 33): d tau_j / d s_m
         else:
@@ -481,7 +502,7 @@ class RunmadDynamics:
             mask[np.ix_(d, layout.Q_OFFSET + d)] = True
             mask[d, layout.S_OFFSET + i] = True
         diag = np.arange(N_Q)
-        pas = self.passive.active_mask
+        pas = self.passive.active
         mask[diag[pas], layout.Q_OFFSET + diag[pas]] = True
         mask[diag[pas], layout.QDOT_OFFSET + diag[pas]] = True
         arm_dofs = self.arms.dof_indices
@@ -549,59 +570,3 @@ class RunmadDynamics:
             mus["df_da"],
         ]
         return f, np.concatenate(parts, axis=1)
-
-
-def weighted_path_hessian(paths, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """``Σ_i w_i ∂²L_i/∂q²`` of the muscle-path polynomials, shape ``(n, 33, 33)``.
-
-    Args:
-        paths: :class:`~runmad_drake.dynamics.muscles.MusclePaths`.
-        q: ``(n, 33)`` coordinates.
-        weights: ``(n, 92)`` per-muscle weights (e.g. tendon forces [N]).
-
-    Second derivatives of the substituted powers: ``p (p − 1) q^(p−2)`` inside the fit
-    range and 0 outside (the tangent-line extrapolation is linear).
-    """
-    q = np.atleast_2d(q)
-    n = q.shape[0]
-    P, dP = paths._powers(q, derivative=True)  # (n, 33, 5)
-    inside = (q >= paths.fit_lower) & (q < paths.fit_upper)
-    inside = inside | ~paths._has_range
-    d2 = np.zeros_like(P)
-    for pw in range(2, P.shape[-1]):
-        d2[..., pw] = np.where(inside, pw * (pw - 1) * q ** (pw - 2), 0.0)
-    ti = paths._term_idx  # (T, 4)
-    F = P.reshape(n, -1)[:, ti]
-    dF = dP.reshape(n, -1)[:, ti]
-    d2F = d2.reshape(n, -1)[:, ti]
-    # muscle index per term and the weights per term
-    n_terms = ti.shape[0]
-    muscle_of_term = np.repeat(
-        np.arange(paths.n_muscles), np.diff(np.append(paths._starts, n_terms))
-    )
-    wt = weights[:, muscle_of_term] * paths._coef  # (n, T)
-    dof_of_slot = ti // P.shape[-1]  # (T, 4)
-    nd = paths.n_dof
-    valid = paths._slot_valid.reshape(paths.n_muscles, -1)[muscle_of_term]  # (T, 4)
-    keys, vals = [], []
-    slots = range(ti.shape[1])
-    for a_ in slots:
-        for b_ in slots:
-            ok = valid[:, a_] & valid[:, b_]
-            if not np.any(ok):
-                continue
-            prod = wt[:, ok].copy()
-            for c_ in slots:
-                if c_ == a_ and c_ == b_:
-                    prod *= d2F[:, ok, c_]
-                elif c_ in (a_, b_):
-                    prod *= dF[:, ok, c_]
-                else:
-                    prod *= F[:, ok, c_]
-            keys.append(dof_of_slot[ok, a_] * nd + dof_of_slot[ok, b_])
-            vals.append(prod)
-    keys = np.concatenate(keys)
-    vals = np.concatenate(vals, axis=1)  # (n, K)
-    flat = (np.arange(n)[:, None] * nd * nd + keys[None, :]).ravel()
-    H = np.bincount(flat, weights=vals.ravel(), minlength=n * nd * nd)
-    return H.reshape(n, nd, nd)

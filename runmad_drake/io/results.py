@@ -320,33 +320,37 @@ class Result:
                 raise ResultFileError(f"{p}: inconsistent result file: {exc}") from None
 
     # ------------------------------------------------------------- resampling
-    def resample(self, n_nodes: int) -> Result:
-        """Linear interpolation onto ``n_nodes`` equally spaced nodes (e.g. an initial guess
-        for a problem with another N).
+    def resample(self, n_nodes: int, include_end: bool | None = None) -> Result:
+        """Linear interpolation onto an equally spaced grid (e.g. an initial guess for a
+        problem with another N); same convention as ``TrackingData.resample``.
 
-        If this result includes the end node (time[-1] = duration), the new nodes are
-        ``linspace(0, duration, n_nodes)`` (so pass N + 1 for an N-interval periodic
-        problem); otherwise they are ``k · duration / n_nodes``, k = 0..n_nodes-1. For a
-        periodic result without the end node, the interval after the last node wraps to
-        the first node (pelvis_tx/tz continued by their last velocity). Solver info and
-        history are kept; ``problem["resampled_from"]`` records the original n.
+        New node k lies at t = k · duration / n_nodes, k = 0..n_nodes-1, plus the end node
+        t = duration if ``include_end`` (default: if this result has its end node), so an
+        N-interval periodic problem with N + 1 nodes uses ``resample(N)``. For a periodic
+        result without the end node, the interval after the last node wraps to the first
+        node (pelvis_tx/tz continued with their last velocity). Solver info and history are
+        kept; ``problem["resampled_from"]`` records the original number of nodes.
         """
         if not isinstance(n_nodes, int | np.integer) or n_nodes < 2:
             raise ValueError(f"n_nodes must be an integer >= 2, got {n_nodes!r}")
         if self.n_nodes < 2 or self.duration <= 0:
             raise ValueError("resample needs a result with >= 2 nodes and duration > 0")
+        if include_end is None:
+            include_end = self.includes_end
         t, x, u = self.time, self.x, self.u
-        if self.includes_end:
-            new_t = np.linspace(0.0, self.duration, n_nodes)
-        else:
-            new_t = np.arange(n_nodes) * (self.duration / n_nodes)
-            if self.periodic:
-                x_end = x[0].copy()
-                rate = (x[-1, list(_DRIFT_Q)] - x[-2, list(_DRIFT_Q)]) / (t[-1] - t[-2])
-                x_end[list(_DRIFT_Q)] = x[-1, list(_DRIFT_Q)] + rate * (self.duration - t[-1])
-                t = np.append(t, self.duration)
-                x = np.vstack([x, x_end])
-                u = np.vstack([u, u[0]])
+        new_t = np.arange(n_nodes + (1 if include_end else 0)) * (self.duration / n_nodes)
+        if not self.includes_end:
+            if not self.periodic:
+                raise ValueError(
+                    "resample of a non-periodic result needs its end node (time[-1] = duration)"
+                )
+            x_end = x[0].copy()
+            drift = list(_DRIFT_Q)
+            rate = (x[-1, drift] - x[-2, drift]) / (t[-1] - t[-2])
+            x_end[drift] = x[-1, drift] + rate * (self.duration - t[-1])
+            t = np.append(t, self.duration)
+            x = np.vstack([x, x_end])
+            u = np.vstack([u, u[0]])
         if t[0] > 0:
             raise ValueError("resample needs time[0] = 0")
         xi = _interp_rows(new_t, t, x)

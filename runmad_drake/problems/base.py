@@ -22,6 +22,8 @@ class Problem:
         costs: ``{term name: [bindings]}`` (for the objective split).
         settings: the settings object.
         solver_defaults: solver options this problem is meant to be solved with.
+        speed: prescribed pelvis speed ``(v_x, v_z)`` [m/s] (running problems).
+        data: the tracking data (running problems).
     """
 
     name: str
@@ -31,6 +33,8 @@ class Problem:
     costs: dict
     settings: object
     solver_defaults: dict
+    speed: tuple[float, float] | None = None
+    data: object | None = None
 
     @property
     def prog(self):

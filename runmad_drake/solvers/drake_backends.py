@@ -17,9 +17,10 @@ iterate with status ``"interrupted"``.  Ctrl-C is noticed only at the next objec
 evaluation, i.e. within one iteration (a long factorisation is not cut short).  The
 callback is removed from the program afterwards.
 
-SNOPT's print file is buffered, so its live progress may lag; the full history and the
-major-iteration count are parsed from the file after the solve.  ``max_wall_time_s`` is
-enforced for SNOPT by the same callback (status ``"wall_time_exceeded"``).
+SNOPT's print file is buffered, so its live progress may lag (and an interrupted SNOPT solve
+returns the last point SNOPT evaluated, which may be a line-search trial point); the full
+history and the major-iteration count are parsed from the file after the solve.
+``max_wall_time_s`` is enforced for SNOPT by the same callback (``"wall_time_exceeded"``).
 """
 
 from __future__ import annotations

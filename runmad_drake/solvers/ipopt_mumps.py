@@ -18,6 +18,9 @@ All of ``f, grad f, g, jac g`` at one ``x`` come from one evaluation of each eva
 (cached on ``x``).  :func:`solve_ipopt_mumps` hands them to ``casadi.nlpsol('ipopt')`` via a
 ``casadi.Callback`` that declares its Jacobian sparsity (``has_jac_sparsity`` /
 ``get_jac_sparsity`` and ``get_jacobian``).  casadi is imported only inside that function.
+Live progress records carry our unscaled ``inf_pr`` and ``inf_du = NaN`` (casadi's iteration
+callback gets no dual infeasibility); the final history uses IPOPT's own per-iteration
+``inf_pr``/``inf_du`` from ``solver.stats()``.
 
 Unsupported bindings (Lorentz cones, PSD/LMI, exponential cones, complementarity, L2-norm
 costs, binary variables) raise ``NotImplementedError`` naming the type.

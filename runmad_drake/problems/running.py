@@ -1,0 +1,201 @@
+"""Straight running: the paper's second problem (toolbox ExampleScripts running3D.m).
+
+``N`` intervals (``N + 1`` nodes, default 50), backward Euler, duration ``T`` free in
+[0.2, 2] s (or fixed), speed fixed to the data's, full periodicity of states and controls
+except the pelvis translations ``tx``, ``tz`` which advance by ``speed · T``, ``tx(0) =
+tz(0) = 0``, paper Table S2 running bounds.
+
+Objective (toolbox weights; every term is a mean over the ``N`` distinct nodes):
+
+* muscle effort 1000 · Σ w_i e_i³ / ‖v‖³ (volume weights summing to 1),
+* torque effort 1 · mean(m²),
+* regularisation 0.01 · mean over intervals and variables of (Δz / h)²,
+* tracking 1, split between angles and GRFs 1 : 5 by variable count:
+  ``w_ang = N_ang / (5 N_grf + N_ang)``, ``w_grf = 5 N_grf / (5 N_grf + N_ang)``, each term
+  the mean of (sim − mean)² / var. Tracked: the 30 angles except the pelvis translations
+  and the 6 GRF components. Variances are floored as the toolbox's ``correctVariance``:
+  (2°)² for angles, 0.0004 BW² for GRFs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from runmad_drake.dynamics import layout
+from runmad_drake.problems.base import Problem, muscle_effort_coefficients
+from runmad_drake.transcription import bounds as bounds_mod
+from runmad_drake.transcription.collocation import build_trajectory
+from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
+from runmad_drake.transcription.tracking import (
+    add_angle_tracking,
+    add_grf_tracking,
+    add_periodicity,
+)
+
+#: Variance floors of the toolbox's TrackingData.correctVariance.
+MIN_ANGLE_VARIANCE = np.deg2rad(2.0) ** 2
+MIN_GRF_VARIANCE = 0.0004
+
+
+@dataclass
+class RunningSettings:
+    """Settings of the straight-running problem (defaults: toolbox running3D.m).
+
+    Attributes:
+        n_intervals: ``N`` (≥ 2).
+        duration: fixed duration [s], or ``None`` for free within ``duration_bounds``.
+        duration_bounds: [s].
+        speed: ``(v_x, v_z)`` [m/s] of the pelvis, or ``None`` for the data's forward speed
+            along x.
+        scheme: ``"backward_euler"`` or ``"midpoint"``.
+        muscle_effort_weight, torque_effort_weight, regularization_weight,
+        tracking_weight: objective weights.
+        grf_to_angle_ratio: relative weight of one GRF vs one angle variable (5).
+        tracked_angles: DOF names to track (default: all but the pelvis translations).
+        track_grf: whether to track the GRFs.
+    """
+
+    n_intervals: int = 50
+    duration: float | None = None
+    duration_bounds: tuple[float, float] = (0.2, 2.0)
+    speed: tuple[float, float] | None = None
+    scheme: str = "backward_euler"
+    muscle_effort_weight: float = 1000.0
+    torque_effort_weight: float = 1.0
+    regularization_weight: float = 0.01
+    tracking_weight: float = 1.0
+    grf_to_angle_ratio: float = 5.0
+    tracked_angles: tuple[str, ...] | None = None
+    track_grf: bool = True
+    solver_defaults: dict = field(
+        default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
+    )
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the field for settings out of range."""
+        if int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
+            raise ValueError(f"n_intervals must be an integer >= 2, got {self.n_intervals}")
+        if self.duration is not None and not 0.05 <= self.duration <= 10.0:
+            raise ValueError(f"duration must be in [0.05, 10] s, got {self.duration}")
+        lo, hi = self.duration_bounds
+        if not 0 < lo <= hi:
+            raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {(lo, hi)}")
+        for name in (
+            "muscle_effort_weight",
+            "torque_effort_weight",
+            "regularization_weight",
+            "tracking_weight",
+            "grf_to_angle_ratio",
+        ):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+
+def tracking_weights(n_angles: int, n_grf: int, ratio: float = 5.0) -> tuple[float, float]:
+    """``(w_ang, w_grf)`` splitting the tracking weight by variable count (toolbox)."""
+    total = ratio * n_grf + n_angles
+    return n_angles / total, ratio * n_grf / total
+
+
+def build_running(model, dynamics, data, settings: RunningSettings | None = None) -> Problem:
+    """Transcribe straight running tracking ``data``.
+
+    Args:
+        model: the loaded model.
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics`.
+        data: :class:`~runmad_drake.data.tracking.TrackingData` of one gait cycle.
+        settings: problem settings.
+    """
+    settings = settings or RunningSettings()
+    settings.validate()
+    N = int(settings.n_intervals)
+    traj = build_trajectory(
+        dynamics,
+        N,
+        scheme=settings.scheme,
+        duration=settings.duration,
+        duration_bounds=settings.duration_bounds,
+    )
+    prog = traj.prog
+    nb = bounds_mod.node_bounds(model.dofs.records, "running")
+    bounds_mod.add_node_bounds(prog, traj.x, traj.u, nb)
+    i_tx = model.dof_names.index("pelvis_tx")
+    i_tz = model.dof_names.index("pelvis_tz")
+    prog.AddBoundingBoxConstraint(0.0, 0.0, traj.x[0, [i_tx, i_tz]])
+    if settings.speed is None:
+        if data.speed is None:
+            raise ValueError("tracking data has no speed; give RunningSettings.speed")
+        speed = (float(data.speed[0]), 0.0)
+    else:
+        speed = tuple(float(v) for v in settings.speed)
+    speed_norm = float(np.hypot(*speed))
+    if speed_norm <= 0:
+        raise ValueError(f"speed must be nonzero, got {speed}")
+    add_periodicity(traj, {i_tx: speed[0], i_tz: speed[1]})
+
+    costs = add_effort_terms(model, traj, settings, speed_norm)
+    costs.update(add_running_tracking(model, dynamics, traj, data, settings))
+    return Problem(
+        "running", traj, dynamics, nb, costs, settings, dict(settings.solver_defaults), speed, data
+    )
+
+
+def add_effort_terms(model, traj, settings, speed_norm: float) -> dict:
+    """Muscle effort, torque effort and regularisation over the first ``N`` nodes."""
+    N = traj.n_intervals
+    out = {
+        "muscle_effort": add_power_sum_cost(
+            traj.prog,
+            traj.u[:N, layout.E],
+            muscle_effort_coefficients(model),
+            3.0,
+            settings.muscle_effort_weight,
+            normaliser=speed_norm**3,
+            description="muscle_effort",
+        ),
+        "torque_effort": add_power_sum_cost(
+            traj.prog,
+            traj.u[:N, layout.M],
+            np.full(layout.N_ARM_TORQUES, 1.0 / layout.N_ARM_TORQUES),
+            2.0,
+            settings.torque_effort_weight,
+            description="torque_effort",
+        ),
+    }
+    if settings.regularization_weight > 0:
+        out["regularization"] = add_regularization_cost(traj, settings.regularization_weight)
+    return out
+
+
+def add_running_tracking(model, dynamics, traj, data, settings) -> dict:
+    """Angle and GRF tracking of ``data`` resampled to the ``N`` distinct nodes."""
+    N = traj.n_intervals
+    names = list(settings.tracked_angles or data_angle_names(model, data))
+    rs = data.resample(N).with_min_variance("angle", MIN_ANGLE_VARIANCE)
+    rs = rs.with_min_variance("GRF", MIN_GRF_VARIANCE)
+    n_grf = 6 if settings.track_grf else 0
+    w_ang, w_grf = tracking_weights(len(names), n_grf, settings.grf_to_angle_ratio)
+    out = {}
+    if names:
+        ang = rs.angles(names)
+        out["track_angles"] = add_angle_tracking(
+            traj,
+            [model.dof_names.index(n) for n in names],
+            ang.mean,
+            ang.var,
+            settings.tracking_weight * w_ang,
+        )
+    if n_grf:
+        grf = rs.grf()
+        out["track_grf"] = add_grf_tracking(
+            traj, dynamics, grf.mean, grf.var, settings.tracking_weight * w_grf
+        )
+    return out
+
+
+def data_angle_names(model, data) -> list[str]:
+    """The tracked angles: every DOF except the pelvis translations, in DOF order."""
+    skip = {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
+    return [n for n in model.dof_names if n not in skip]

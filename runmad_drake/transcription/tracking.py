@@ -1,0 +1,144 @@
+"""Tracking terms and boundary constraints shared by the running problems.
+
+* :func:`add_angle_tracking` — ``weight / n · Σ_nodes mean_j (q_j − q̄_j)² / σ_j²``
+  over tracked coordinates (a linear signal of the node's ``q``).
+* :func:`add_grf_tracking` — the same for the ground reaction forces of both feet
+  [BW], a nonlinear signal of the node's ``(q, qdot)`` through the contact model.
+* :func:`add_periodicity` — ``x_N = x_0 + shift``, ``u_N = u_0`` as linear equalities,
+  with the pelvis translations shifted by ``speed · T`` (``T`` free or fixed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from runmad_drake.dynamics import layout
+from runmad_drake.solvers import add_sparse_cost
+from runmad_drake.transcription.costs import TrackingCost
+
+
+def _check_table(name: str, mean: np.ndarray, var: np.ndarray, n: int, k: int) -> None:
+    if mean.shape != (n, k) or var.shape != (n, k):
+        raise ValueError(
+            f"{name}: mean and variance must have shape ({n}, {k}), got {mean.shape}, {var.shape}"
+        )
+    if not np.all(np.isfinite(mean)):
+        raise ValueError(f"{name}: mean contains NaN or inf")
+    if not np.all(var > 0):
+        raise ValueError(f"{name}: variances must be > 0 (floor them first)")
+
+
+def add_angle_tracking(
+    traj,
+    dof_indices: Sequence[int],
+    mean: np.ndarray,
+    var: np.ndarray,
+    weight: float,
+    nodes: Sequence[int] | None = None,
+    description: str = "track_angles",
+) -> list:
+    """Track coordinates ``q[dof_indices]`` at ``nodes`` (default ``0 … N−1``).
+
+    Args:
+        traj: the trajectory.
+        dof_indices: ``(k,)`` indices into ``q``.
+        mean, var: ``(len(nodes), k)`` measured means [rad, m] and variances.
+        weight: term weight; the term is the mean over nodes and variables.
+    """
+    nodes = list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+    idx = np.asarray(dof_indices, dtype=np.int64)
+    mean, var = np.asarray(mean, float), np.asarray(var, float)
+    _check_table(description, mean, var, len(nodes), idx.size)
+    k = idx.size
+    eye = np.eye(k)
+
+    def signal(z):
+        return z, eye
+
+    out = []
+    for row, i in enumerate(nodes):
+        ev = TrackingCost(signal, k, mean[row], var[row], weight / len(nodes))
+        out.append(add_sparse_cost(traj.prog, ev, traj.x[i, layout.Q][idx], f"{description}[{i}]"))
+    return out
+
+
+def add_grf_tracking(
+    traj,
+    dynamics,
+    mean: np.ndarray,
+    var: np.ndarray,
+    weight: float,
+    nodes: Sequence[int] | None = None,
+    description: str = "track_grf",
+) -> list:
+    """Track the ground reaction forces ``[x, y, z]_r, [x, y, z]_l`` [BW].
+
+    Args:
+        traj: the trajectory.
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (provides
+            ``grf_and_jacobian(q, qdot)``).
+        mean, var: ``(len(nodes), 6)`` [BW], [BW²].
+        weight: term weight.
+    """
+    nodes = list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+    mean, var = np.asarray(mean, float), np.asarray(var, float)
+    _check_table(description, mean, var, len(nodes), 6)
+    nq = layout.N_DOF
+
+    def signal(z):
+        grf, dgrf = dynamics.grf_and_jacobian(z[:nq], z[nq:])
+        return grf, dgrf
+
+    out = []
+    for row, i in enumerate(nodes):
+        ev = TrackingCost(signal, 2 * nq, mean[row], var[row], weight / len(nodes))
+        zvars = np.concatenate([traj.x[i, layout.Q], traj.x[i, layout.QDOT]])
+        out.append(add_sparse_cost(traj.prog, ev, zvars, f"{description}[{i}]"))
+    return out
+
+
+def add_periodicity(
+    traj,
+    translation_speed: dict[int, float] | None = None,
+    exclude_states: Sequence[int] = (),
+) -> None:
+    """Periodicity ``x_N = x_0`` and ``u_N = u_0``, with shifted translations.
+
+    Args:
+        traj: trajectory with ``N ≥ 1``.
+        translation_speed: ``{state index: speed [m/s]}``: those states satisfy
+            ``x_N − x_0 = speed · T`` instead (``T`` the duration variable or value).
+        exclude_states: state indices without a periodicity constraint.
+    """
+    if traj.n_intervals < 1:
+        raise ValueError("periodicity needs a trajectory with at least one interval")
+    prog = traj.prog
+    shifts = dict(translation_speed or {})
+    skip = set(exclude_states) | set(shifts)
+    keep = np.array([j for j in range(traj.x.shape[1]) if j not in skip], dtype=np.int64)
+    nk = keep.size
+    A = np.hstack([np.eye(nk), -np.eye(nk)])
+    prog.AddLinearEqualityConstraint(
+        A, np.zeros(nk), np.concatenate([traj.x[-1, keep], traj.x[0, keep]])
+    )
+    nu = traj.u.shape[1]
+    prog.AddLinearEqualityConstraint(
+        np.hstack([np.eye(nu), -np.eye(nu)]),
+        np.zeros(nu),
+        np.concatenate([traj.u[-1], traj.u[0]]),
+    )
+    for j, v in shifts.items():
+        if traj.duration is not None:
+            prog.AddLinearEqualityConstraint(
+                np.array([[1.0, -1.0, -v]]),
+                np.zeros(1),
+                np.array([traj.x[-1, j], traj.x[0, j], traj.duration]),
+            )
+        else:
+            prog.AddLinearEqualityConstraint(
+                np.array([[1.0, -1.0]]),
+                np.array([v * traj.fixed_duration]),
+                np.array([traj.x[-1, j], traj.x[0, j]]),
+            )
