@@ -39,6 +39,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from pydrake.math import RollPitchYaw, RotationMatrix
 
 from runmad_drake.constants import BODY_MASS, GRAVITY
 from runmad_drake.model.knee import Polynomial, SimmSpline
@@ -84,11 +85,11 @@ def _euler_xyz_body_fixed(angles: np.ndarray) -> np.ndarray:
 
 
 def _rpy(R: np.ndarray) -> np.ndarray:
-    """SDFormat roll-pitch-yaw (R = Rz(y)·Ry(p)·Rx(r)) of a rotation matrix."""
-    pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-    roll = math.atan2(R[2, 1], R[2, 2])
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return np.array([roll, pitch, yaw])
+    """SDFormat roll-pitch-yaw (R = Rz(y)·Ry(p)·Rx(r)) of a rotation matrix.
+
+    Drake's conversion handles the gimbal-lock case (pitch = ±90°, e.g. capsules along y).
+    """
+    return RollPitchYaw(RotationMatrix(np.asarray(R, dtype=float))).vector()
 
 
 def _pose(p: np.ndarray, R: np.ndarray | None = None) -> str:

@@ -28,14 +28,15 @@ class StandingSettings:
     Attributes:
         muscle_effort_weight: weight of the muscle effort term [-].
         torque_effort_weight: weight of the arm-torque effort term [-].
-        muscle_effort_exponent: exponent of the excitations (paper: 3).
+        muscle_effort_exponent: exponent of the excitations (the toolbox's standing3D.m
+            uses 2, with the same exponent for the arm torques).
         arm_bounds: ``"paper"`` (±40° arm flexion/adduction/rotation, Table S2) or
             ``"toolbox"`` (±88°, the toolbox's standing3D.m).
     """
 
     muscle_effort_weight: float = 1.0
     torque_effort_weight: float = 1.0
-    muscle_effort_exponent: float = 3.0
+    muscle_effort_exponent: float = 2.0
     arm_bounds: str = "paper"
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 1e-7, "constr_viol_tol": 1e-6, "max_iter": 3000}

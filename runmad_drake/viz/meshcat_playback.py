@@ -329,6 +329,7 @@ class _Viewer:
 def _setup_scene(meshcat: Meshcat, frames: PlaybackFrames, contact_points: bool) -> None:
     """Root rotation, ground, contact-point spheres and GRF arrow objects."""
     meshcat.SetTransform(ROOT_PATH, RigidTransform(R_MESHCAT_MODEL, np.zeros(3)))
+    meshcat.SetProperty("/Axes", "visible", False)
     meshcat.Delete(OVERLAY_PATH)
     tx, tz = frames.q[:, 3], frames.q[:, 5]
     length = float(tx.max() - tx.min()) + 4.0

@@ -254,7 +254,7 @@ def _joint_panels(dof_names: Sequence[str], extra_first: Sequence[str] = ()) -> 
         "elbow_flex",
         "pro_sup",
     ]
-    present = set(dof_names)
+    present = set(dof_names) | set(extra_first)
     panels = []
     for base in order:
         if base in present:
