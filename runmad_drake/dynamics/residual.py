@@ -25,10 +25,18 @@ spatial forces at the contact points, projected onto the minimal coordinates wit
 ``v̇_full = G q̈ + Ġ q̇``). This is exact: the knee translations are holonomic
 functions of θ and Gᵀ removes the constraint forces (d'Alembert).
 
-Jacobian: ``∂/∂q̈ = Gᵀ M_full G`` (mass matrix); ``∂/∂(q, q̇)`` of inverse dynamics and
-contact by forward-mode ``AutoDiffXd`` through Drake with 66 derivatives; the muscle,
-passive and arm terms analytically (including the Hessian of the muscle-path
-polynomials). The sparsity pattern is fixed at construction.
+Jacobian: ``∂/∂q̈ = Gᵀ M_full G`` (float mass matrix); ``∂/∂(q, q̇)`` of inverse dynamics
+and contact by one forward-mode ``AutoDiffXd`` pass through Drake per node with 66
+derivatives (positions and velocities seeded; the accelerations carry no derivatives and
+``M_full ∂v̇_full/∂(q, q̇)`` of the four knee rows is added in numpy); the contact points'
+kinematics and the 16 forces are computed in numpy from one pose/velocity query per
+contact body and enter as one AutoDiff spatial force per body; the muscle, passive and
+arm terms analytically from the sparse path Jacobian (including the Hessian of the
+muscle-path polynomials), vectorised over nodes. The sparsity pattern is fixed at
+construction. Cost (benchmarks/bench_residual.py): the AutoDiff inverse dynamics
+(kinematics + ID, ≈ 1.6–2 ms per node) is almost all of it; pydrake holds the GIL there,
+so threads do not help. ``residual`` (values only) uses one float inverse dynamics per
+node (≈ 0.25 ms per node in a batch).
 
 Where the toolbox differs from the paper, we follow the paper for the contact model (the
 two agree) and the toolbox's C code for the muscle (see
@@ -41,8 +49,9 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+import scipy.sparse as sp
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.multibody.math import SpatialForce_
+from pydrake.multibody.math import SpatialForce, SpatialForce_
 from pydrake.multibody.tree import MultibodyForces_
 
 from runmad_drake import constants
@@ -66,15 +75,56 @@ MULTIBODY_ROW_SCALE = 1.0 / constants.BODY_WEIGHT
 ACTIVATION_ROW_SCALE = constants.ACTIVATION_TIME
 
 
-def _third_derivative(fun, theta: float) -> float:
-    """Third derivative of a knee translation function (spline: piecewise constant)."""
+def _knee_evaluate(fun, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(f, f', f'')`` of a knee translation function at ``theta`` ``(n,)`` [rad]."""
+    if hasattr(fun, "evaluate"):
+        f, d1, d2 = fun.evaluate(theta)
+    else:
+        f, d1, d2 = fun(theta, 0), fun(theta, 1), fun(theta, 2)
+    return (np.asarray(f, dtype=float), np.asarray(d1, dtype=float), np.asarray(d2, dtype=float))
+
+
+def _third_derivatives(fun, theta: np.ndarray) -> np.ndarray:
+    """Third derivative ``(n,)`` [m/rad³] of a knee translation function at ``theta`` ``(n,)``
+    (polynomial: exact; spline: piecewise constant ``6 d_k`` inside the knots, 0 outside)."""
+    theta = np.asarray(theta, dtype=float)
     if hasattr(fun, "coefs"):  # Polynomial
-        return float(np.polyval(np.polyder(fun.coefs, 3), theta))
+        return np.polyval(np.polyder(fun.coefs, 3), theta)
     xs = fun.x
-    if theta < xs[0] or theta > xs[-1]:
-        return 0.0
-    k = int(np.clip(np.searchsorted(xs, theta, side="right") - 1, 0, xs.size - 2))
-    return 6.0 * float(fun.d[k])
+    k = np.clip(np.searchsorted(xs, theta, side="right") - 1, 0, xs.size - 2)
+    inside = (theta >= xs[0]) & (theta <= xs[-1])
+    return np.where(inside, 6.0 * np.asarray(fun.d)[k], 0.0)
+
+
+def _cross_ad(
+    a: np.ndarray, da: np.ndarray, b: np.ndarray, db: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``a × b`` ``(k, 3)`` and its derivative ``(k, 3, nd)`` from values ``(k, 3)`` and
+    derivatives ``(k, 3, nd)``, with AutoDiffXd's order of operations
+    (``d(x y − z w) = (dx y + x dy) − (dz w + z dw)``)."""
+    out = np.empty_like(a)
+    dout = np.empty(np.broadcast_shapes(da.shape, db.shape))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        out[:, i] = a[:, j] * b[:, k] - a[:, k] * b[:, j]
+        dout[:, i] = (da[:, j] * b[:, k, None] + a[:, j, None] * db[:, k]) - (
+            da[:, k] * b[:, j, None] + a[:, k, None] * db[:, j]
+        )
+    return out, dout
+
+
+_ZERO3 = np.zeros(3)
+
+
+@dataclass(frozen=True)
+class _KneeTerm:
+    """One knee translation coordinate evaluated for a batch of ``n`` poses."""
+
+    full: int  # Drake position index of the translation
+    dof: int  # minimal index of the knee angle θ
+    f: np.ndarray  # (n,) value [m]
+    d1: np.ndarray  # (n,) df/dθ [m/rad]
+    d2: np.ndarray  # (n,) d²f/dθ² [m/rad²]
+    d3: np.ndarray | None  # (n,) d³f/dθ³ [m/rad³] or None
 
 
 @dataclass(frozen=True)
@@ -164,12 +214,98 @@ class RunmadDynamics:
             body = plant.GetBodyByName(body_name)
             self.contact_bodies.append((body, body_ad, cp.positions[idx], idx))
         self.n_contacts = len(cp.bodies)
+        #: Contact body (index into ``contact_bodies``) and body-frame offset [m] per point.
+        self._point_body = np.empty(self.n_contacts, dtype=np.intp)
+        self._point_offsets = np.empty((self.n_contacts, 3))
+        self._body_sum = np.zeros((len(self.contact_bodies), self.n_contacts))
+        for j, (_, _, p_BQ, idx) in enumerate(self.contact_bodies):
+            self._point_body[idx] = j
+            self._point_offsets[idx] = p_BQ
+            self._body_sum[j, idx] = 1.0
         #: Indices of the contact points of the right and left foot.
         self.right_points = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_r")])
         self.left_points = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_l")])
+        # Reused buffers and constant seeds of the Drake passes.
+        nf, nd = self.nq_full, 2 * N_Q
+        self._forces = MultibodyForces_[float](plant)
+        self._forces_ad = MultibodyForces_[AutoDiffXd](self.plant_ad)
+        self._zero3_ad = InitializeAutoDiff(np.zeros(3), np.zeros((3, 0)))[:, 0]
+        self._no_grad = np.zeros((nf, 0))  # accelerations enter ID without derivatives
+        cols = np.arange(N_Q)
+        self._G0 = np.zeros((nf, N_Q))
+        self._G0[self.full_index, cols] = 1.0
+        self._seed_q0 = np.zeros((nf, nd))
+        self._seed_q0[self.full_index, cols] = 1.0
+        self._seed_v0 = np.zeros((nf, nd))
+        self._seed_v0[self.full_index, N_Q + cols] = 1.0
+        # Sparse muscle-path Jacobian: entries e = (muscle path_rows[e], DOF path_cols[e]).
+        pr, pc = self.paths.sparsity
+        self._path_rows, self._path_cols = np.asarray(pr, np.intp), np.asarray(pc, np.intp)
+        npath = self._path_rows.size
+        #: (npath, 33) 0/1 matrix summing path entries into their DOF.
+        self._path_to_dof = np.zeros((npath, N_Q))
+        self._path_to_dof[np.arange(npath), self._path_cols] = 1.0
+        e1, e2 = [], []
+        for i in range(layout.N_MUSCLES):
+            ent = np.flatnonzero(self._path_rows == i)
+            e1.append(np.repeat(ent, ent.size))
+            e2.append(np.tile(ent, ent.size))
+        self._pair_e1 = np.concatenate(e1)
+        self._pair_e2 = np.concatenate(e2)
+        key = self._path_cols[self._pair_e1] * N_Q + self._path_cols[self._pair_e2]
+        #: (33*33, npairs) scatter of the pairs (e1, e2) of one muscle into ∂τ/∂q.
+        self._pair_scatter = sp.csr_matrix(
+            (np.ones(key.size), (key, np.arange(key.size))), shape=(N_Q * N_Q, key.size)
+        )
         self._build_pattern()
 
     # ------------------------------------------------------------------ coordinate maps
+    def _knee_terms(self, q: np.ndarray, third: bool = False) -> list[_KneeTerm]:
+        """Knee translation functions evaluated once for a batch of poses.
+
+        Args:
+            q: ``(n, 33)`` minimal coordinates.
+            third: also evaluate the third derivatives.
+
+        Returns:
+            One :class:`_KneeTerm` per translation coordinate (4), with ``(n,)`` arrays
+            ``f`` [m], ``d1`` [m/rad], ``d2`` [m/rad²], ``d3`` [m/rad³] (``None`` unless
+            ``third``).
+        """
+        out = []
+        for k in self.knees:
+            th = q[:, k.dof]
+            for fun, i in ((k.fx, k.full_tx), (k.fy, k.full_ty)):
+                f, d1, d2 = _knee_evaluate(fun, th)
+                d3 = _third_derivatives(fun, th) if third else None
+                out.append(_KneeTerm(i, k.dof, f, d1, d2, d3))
+        return out
+
+    def _full_state_batch(
+        self,
+        q: np.ndarray,
+        qdot: np.ndarray,
+        qddot: np.ndarray | None,
+        kn: list[_KneeTerm],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(q_full, v_full, vdot_full)`` ``(n, 37)`` from ``(n, 33)`` minimal arrays."""
+        n = q.shape[0]
+        qf = np.empty((n, self.nq_full))
+        vf = np.empty((n, self.nq_full))
+        qf[:, self.full_index] = q
+        vf[:, self.full_index] = qdot
+        af = None
+        if qddot is not None:
+            af = np.empty((n, self.nq_full))
+            af[:, self.full_index] = qddot
+        for t in kn:
+            thd = qdot[:, t.dof]
+            qf[:, t.full] = t.f
+            vf[:, t.full] = t.d1 * thd
+            if af is not None:
+                af[:, t.full] = t.d1 * qddot[:, t.dof] + t.d2 * thd * thd
+        return qf, vf, af
+
     def full_state(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None = None):
         """Drake's full positions, velocities (and accelerations) from the 33 minimal ones.
 
@@ -180,39 +316,43 @@ class RunmadDynamics:
             ``(q_full, v_full, vdot_full)`` of shape ``(37,)`` (``vdot_full`` is ``None``
             when ``qddot`` is).
         """
-        qf = np.empty(self.nq_full)
-        vf = np.empty(self.nq_full)
-        qf[self.full_index] = q
-        vf[self.full_index] = qdot
-        af = None
-        if qddot is not None:
-            af = np.empty(self.nq_full)
-            af[self.full_index] = qddot
-        for k in self.knees:
-            th, thd = q[k.dof], qdot[k.dof]
-            for fun, i in ((k.fx, k.full_tx), (k.fy, k.full_ty)):
-                d1, d2 = float(fun(th, 1)), float(fun(th, 2))
-                qf[i] = float(fun(th))
-                vf[i] = d1 * thd
-                if af is not None:
-                    af[i] = d1 * qddot[k.dof] + d2 * thd * thd
-        return qf, vf, af
+        q2 = np.asarray(q, dtype=float).reshape(1, N_Q)
+        qd2 = np.asarray(qdot, dtype=float).reshape(1, N_Q)
+        qdd2 = None if qddot is None else np.asarray(qddot, dtype=float).reshape(1, N_Q)
+        qf, vf, af = self._full_state_batch(q2, qd2, qdd2, self._knee_terms(q2))
+        return qf[0], vf[0], None if af is None else af[0]
 
     def position_map_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``G = ∂q_full/∂q`` ``(37, 33)`` at ``q`` (33,)."""
-        G = np.zeros((self.nq_full, N_Q))
-        G[self.full_index, np.arange(N_Q)] = 1.0
-        for k in self.knees:
-            G[k.full_tx, k.dof] = float(k.fx(q[k.dof], 1))
-            G[k.full_ty, k.dof] = float(k.fy(q[k.dof], 1))
+        q2 = np.asarray(q, dtype=float).reshape(1, N_Q)
+        return self._position_map_jacobian(self._knee_terms(q2), 0)
+
+    def _position_map_jacobian(self, kn: list[_KneeTerm], k: int) -> np.ndarray:
+        """``G`` ``(37, 33)`` of node ``k`` of a batch's knee terms."""
+        G = self._G0.copy()
+        for t in kn:
+            G[t.full, t.dof] = t.d1[k]
         return G
 
     def project(self, q: np.ndarray, tau_full: np.ndarray) -> np.ndarray:
-        """Generalized forces on the 33 minimal coordinates: ``Gᵀ τ_full``."""
-        tau = np.asarray(tau_full)[self.full_index].copy()
-        for k in self.knees:
-            tau[k.dof] += float(k.fx(q[k.dof], 1)) * tau_full[k.full_tx]
-            tau[k.dof] += float(k.fy(q[k.dof], 1)) * tau_full[k.full_ty]
+        """Generalized forces on the 33 minimal coordinates: ``Gᵀ τ_full``.
+
+        Args:
+            q: ``(33,)`` or ``(n, 33)`` coordinates; tau_full: ``(37,)`` or ``(n, 37)``.
+
+        Returns:
+            ``(33,)`` or ``(n, 33)`` [N·m, N].
+        """
+        q2 = np.asarray(q, dtype=float).reshape(-1, N_Q)
+        tf = np.asarray(tau_full, dtype=float).reshape(q2.shape[0], self.nq_full)
+        out = self._project_batch(tf, self._knee_terms(q2))
+        return out[0] if np.ndim(q) == 1 else out
+
+    def _project_batch(self, tau_full: np.ndarray, kn: list[_KneeTerm]) -> np.ndarray:
+        """``Gᵀ τ_full`` for a batch: ``(n, 37)`` -> ``(n, 33)``."""
+        tau = tau_full[:, self.full_index].copy()
+        for t in kn:
+            tau[:, t.dof] += t.d1 * tau_full[:, t.full]
         return tau
 
     # ------------------------------------------------------------------ contact
@@ -220,84 +360,102 @@ class RunmadDynamics:
         self, q: np.ndarray, qdot: np.ndarray, derivatives: bool = False
     ) -> ContactKinematics:
         """World positions/velocities of the 16 contact points (and their derivatives)."""
+        q2 = np.asarray(q, dtype=float).reshape(1, N_Q)
+        qd2 = np.asarray(qdot, dtype=float).reshape(1, N_Q)
+        kn = self._knee_terms(q2)
+        qf, vf, _ = self._full_state_batch(q2, qd2, None, kn)
         if not derivatives:
-            qf, vf, _ = self.full_state(q, qdot)
-            self.plant.SetPositions(self.context, qf)
-            self.plant.SetVelocities(self.context, vf)
-            p = np.empty((self.n_contacts, 3))
-            pd = np.empty((self.n_contacts, 3))
-            for body, _, p_BQ, idx in self.contact_bodies:
-                X = self.plant.EvalBodyPoseInWorld(self.context, body)
-                V = self.plant.EvalBodySpatialVelocityInWorld(self.context, body)
-                r = X.rotation().matrix() @ p_BQ.T  # (3, k)
-                p[idx] = (X.translation()[:, None] + r).T
-                pd[idx] = (V.translational()[:, None] + np.cross(V.rotational(), r.T).T).T
+            self.plant.SetPositions(self.context, qf[0])
+            self.plant.SetVelocities(self.context, vf[0])
+            p, pd, _ = self._contact_kinematics_float()
             return ContactKinematics(p, pd, None, None)
-        self._set_ad_state(q, qdot, None)
-        ck, _ = self._contact_kinematics_ad()
+        self._set_ad_state(qf, vf, qd2, kn, 0)
+        ck, _, _ = self._contact_kinematics_ad()
         return ck
 
-    def _set_ad_state(self, q, qdot, qddot):
-        """Set the AutoDiff context at (q, qdot) seeded with d/d[q, qdot] (66 derivatives).
-
-        Returns ``vdot_full`` as AutoDiff (derivatives from the knee terms) if ``qddot``.
-        """
-        nf = self.nq_full
-        qf, vf, af = self.full_state(q, qdot, qddot)
-        gq = np.zeros((nf, 2 * N_Q))
-        gv = np.zeros((nf, 2 * N_Q))
-        ga = np.zeros((nf, 2 * N_Q)) if qddot is not None else None
-        cols = np.arange(N_Q)
-        gq[self.full_index, cols] = 1.0
-        gv[self.full_index, N_Q + cols] = 1.0
-        for k in self.knees:
-            th, thd = q[k.dof], qdot[k.dof]
-            for fun, i in ((k.fx, k.full_tx), (k.fy, k.full_ty)):
-                d1, d2 = float(fun(th, 1)), float(fun(th, 2))
-                gq[i, k.dof] = d1
-                gv[i, k.dof] = d2 * thd
-                gv[i, N_Q + k.dof] = d1
-                if ga is not None:
-                    d3 = _third_derivative(fun, th)
-                    ga[i, k.dof] = d2 * qddot[k.dof] + d3 * thd * thd
-                    ga[i, N_Q + k.dof] = 2.0 * d2 * thd
-        self.plant_ad.SetPositions(self.context_ad, InitializeAutoDiff(qf, gq)[:, 0])
-        self.plant_ad.SetVelocities(self.context_ad, InitializeAutoDiff(vf, gv)[:, 0])
-        if ga is None:
-            return None
-        return InitializeAutoDiff(af, ga)[:, 0]
-
-    def _contact_kinematics_ad(self):
-        """Contact kinematics from the AutoDiff context (already set)."""
+    def _contact_kinematics_float(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points' ``p``, ``pdot`` and lever arms ``r = R p_BQ`` ``(16, 3)`` from the float
+        context (already set) [m, m/s, m]; one pose/velocity query per body."""
         n = self.n_contacts
         p = np.empty((n, 3))
         pd = np.empty((n, 3))
-        dp = np.empty((n, 3, 2 * N_Q))
-        dpd = np.empty((n, 3, 2 * N_Q))
-        levers = [None] * n
-        for _, body, p_BQ, idx in self.contact_bodies:
+        lever = np.empty((n, 3))
+        for body, _, p_BQ, idx in self.contact_bodies:
+            X = self.plant.EvalBodyPoseInWorld(self.context, body)
+            V = self.plant.EvalBodySpatialVelocityInWorld(self.context, body)
+            r = p_BQ @ X.rotation().matrix().T  # (k, 3)
+            lever[idx] = r
+            p[idx] = X.translation() + r
+            pd[idx] = V.translational() + np.cross(V.rotational(), r)
+        return p, pd, lever
+
+    def _set_ad_state(
+        self, qf: np.ndarray, vf: np.ndarray, qdot: np.ndarray, kn: list[_KneeTerm], k: int
+    ) -> None:
+        """Set the AutoDiff context to node ``k`` seeded with d/d[q, qdot] (66 derivatives).
+
+        Args:
+            qf, vf: ``(n, 37)`` full positions and velocities of the batch.
+            qdot: ``(n, 33)`` minimal rates (for ``∂v_full/∂θ`` of the knee rows).
+            kn: the batch's knee terms; k: node index.
+        """
+        gq = self._seed_q0.copy()
+        gv = self._seed_v0.copy()
+        for t in kn:
+            d1 = t.d1[k]
+            gq[t.full, t.dof] = d1
+            gv[t.full, t.dof] = t.d2[k] * qdot[k, t.dof]
+            gv[t.full, N_Q + t.dof] = d1
+        self.plant_ad.SetPositions(self.context_ad, InitializeAutoDiff(qf[k], gq)[:, 0])
+        self.plant_ad.SetVelocities(self.context_ad, InitializeAutoDiff(vf[k], gv)[:, 0])
+
+    def _contact_kinematics_ad(self) -> tuple[ContactKinematics, np.ndarray, np.ndarray]:
+        """Contact kinematics and lever arms from the AutoDiff context (already set).
+
+        One pose and one spatial-velocity query per contact body; the points' positions,
+        velocities and their derivatives follow in numpy from the body's ``R``, ``o``,
+        ``ω``, ``v`` and their gradients (``p = o + R p_BQ``, ``ṗ = v + ω × r``).
+
+        Returns:
+            ``(kinematics, r, dr)``: lever arms ``r = R p_BQ`` ``(16, 3)`` [m] and
+            ``dr`` ``(16, 3, 66)``.
+        """
+        nd = 2 * N_Q
+        nb = len(self.contact_bodies)
+        val = np.empty((nb, 18))
+        grad = np.empty((nb, 18, nd))
+        for j, (_, body, _, _) in enumerate(self.contact_bodies):
             X = self.plant_ad.EvalBodyPoseInWorld(self.context_ad, body)
             V = self.plant_ad.EvalBodySpatialVelocityInWorld(self.context_ad, body)
-            R = X.rotation().matrix()
-            o = X.translation()
-            w = V.rotational()
-            v = V.translational()
-            for k, i in enumerate(idx):
-                r = R @ p_BQ[k]
-                pos = o + r
-                vel = v + np.array(
-                    [
-                        w[1] * r[2] - w[2] * r[1],
-                        w[2] * r[0] - w[0] * r[2],
-                        w[0] * r[1] - w[1] * r[0],
-                    ]
-                )
-                p[i] = ExtractValue(pos)[:, 0]
-                pd[i] = ExtractValue(vel)[:, 0]
-                dp[i] = ExtractGradient(pos)
-                dpd[i] = ExtractGradient(vel)
-                levers[i] = r
-        return ContactKinematics(p, pd, dp, dpd), levers
+            vec = np.concatenate(
+                [
+                    X.rotation().matrix().reshape(-1),
+                    X.translation(),
+                    V.rotational(),
+                    V.translational(),
+                ]
+            )
+            val[j] = ExtractValue(vec)[:, 0]
+            grad[j] = ExtractGradient(vec)  # (18, 66)
+        b, p_BQ = self._point_body, self._point_offsets  # (16,), (16, 3)
+        R, dR = val[b, :9].reshape(-1, 3, 3), grad[b, :9].reshape(-1, 3, 3, nd)
+        # The sums and products below follow the order of AutoDiffXd arithmetic on the
+        # per-point expressions (r = R p_BQ, ṗ = v + ω × r), so that entries that vanish
+        # structurally come out exactly 0 (the sparsity pattern is found numerically).
+        p0, p1, p2 = p_BQ[:, None, 0], p_BQ[:, None, 1], p_BQ[:, None, 2]
+        lever = R[:, :, 0] * p0 + R[:, :, 1] * p1 + R[:, :, 2] * p2  # r = R p_BQ (16, 3)
+        dlever = (
+            dR[:, :, 0] * p0[:, :, None]
+            + dR[:, :, 1] * p1[:, :, None]
+            + dR[:, :, 2] * p2[:, :, None]
+        )  # (16, 3, 66)
+        w, dw = val[b, 12:15], grad[b, 12:15]
+        p = val[b, 9:12] + lever
+        dp = grad[b, 9:12] + dlever
+        wxr, dwxr = _cross_ad(w, dw, lever, dlever)
+        pd = val[b, 15:18] + wxr
+        dpd = grad[b, 15:18] + dwxr
+        return ContactKinematics(p, pd, dp, dpd), lever, dlever
 
     def grf_and_jacobian(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ground reaction force of each foot [BW] and its exact Jacobian.
@@ -309,8 +467,7 @@ class RunmadDynamics:
             ``grf`` ``(6,)`` = ``[Fx, Fy, Fz]`` right then left foot in the world frame
             [BW], and ``d grf / d[q, qdot]`` ``(6, 66)`` [BW/rad, BW s/rad, ...].
         """
-        self._set_ad_state(np.asarray(q, float), np.asarray(qdot, float), None)
-        ck, _ = self._contact_kinematics_ad()
+        ck = self.contact_kinematics(np.asarray(q, float), np.asarray(qdot, float), True)
         F, dF_dp, dF_dpd = contact_model.contact_forces_and_derivatives(ck.p, ck.pdot)
         dF = np.einsum("kij,kjn->kin", dF_dp, ck.dp) + np.einsum("kij,kjn->kin", dF_dpd, ck.dpdot)
         grf = np.concatenate([F[self.right_points].sum(0), F[self.left_points].sum(0)])
@@ -322,75 +479,134 @@ class RunmadDynamics:
         ck = self.contact_kinematics(q, qdot)
         return contact_model.contact_forces(ck.p, ck.pdot)
 
-    # ------------------------------------------------------------------ residual
-    def _multibody_float(self, q, qdot, qddot):
+    # ------------------------------------------------------------------ multibody rows
+    def _multibody_float_batch(
+        self, qf: np.ndarray, vf: np.ndarray, af: np.ndarray, kn: list[_KneeTerm]
+    ) -> np.ndarray:
         """Multibody generalized-force imbalance ``Gᵀ ID(q, v, v̇; gravity, contact)``
-        [N·m, N] (33,), without muscles, passive and arm torques."""
-        qf, vf, af = self.full_state(q, qdot, qddot)
-        plant, ctx = self.plant, self.context
-        plant.SetPositions(ctx, qf)
-        plant.SetVelocities(ctx, vf)
-        forces = MultibodyForces_[float](plant)
-        plant.CalcForceElementsContribution(ctx, forces)
-        ck = self.contact_kinematics(q, qdot)
-        F = contact_model.contact_forces(ck.p, ck.pdot)
+        [N·m, N] ``(n, 33)`` for a batch (``(n, 37)`` full states), without muscles,
+        passive and arm torques. The 16 contact forces enter as one spatial force per
+        contact body at its origin (force ``Σ F_i``, moment ``Σ r_i × F_i``)."""
+        plant, ctx, forces = self.plant, self.context, self._forces
         world = plant.world_frame()
-        from pydrake.multibody.math import SpatialForce
+        tau_full = np.empty_like(qf)
+        for k in range(qf.shape[0]):
+            plant.SetPositions(ctx, qf[k])
+            plant.SetVelocities(ctx, vf[k])
+            plant.CalcForceElementsContribution(ctx, forces)
+            p, pd, lever = self._contact_kinematics_float()
+            F = contact_model.contact_forces(p, pd)
+            moment = np.cross(lever, F)
+            for body, _, _, idx in self.contact_bodies:
+                body.AddInForce(
+                    ctx,
+                    _ZERO3,
+                    SpatialForce(moment[idx].sum(0), F[idx].sum(0)),
+                    world,
+                    forces,
+                )
+            tau_full[k] = plant.CalcInverseDynamics(ctx, af[k], forces)
+        return self._project_batch(tau_full, kn)
 
-        for body, _, p_BQ, idx in self.contact_bodies:
-            X = plant.EvalBodyPoseInWorld(ctx, body)
-            R = X.rotation().matrix()
-            for k, i in enumerate(idx):
-                body.AddInForce(ctx, R @ p_BQ[k], SpatialForce(np.zeros(3), F[i]), world, forces)
-        tau_full = plant.CalcInverseDynamics(ctx, af, forces)
-        return self.project(q, tau_full)
+    def _multibody_ad_node(
+        self,
+        qf: np.ndarray,
+        vf: np.ndarray,
+        af: np.ndarray,
+        qdot: np.ndarray,
+        qddot: np.ndarray,
+        kn: list[_KneeTerm],
+        k: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Multibody imbalance of node ``k`` and its derivatives.
 
-    def _multibody_ad(self, q, qdot, qddot):
-        """Multibody imbalance (33,) and its derivatives: ``d/d[q, qdot]`` (33, 66) and
-        ``d/dqddot = Gᵀ M G`` (33, 33)."""
-        af_ad = self._set_ad_state(q, qdot, qddot)
-        plant = self.plant_ad
-        ctx = self.context_ad
-        forces = MultibodyForces_[AutoDiffXd](plant)
+        One AutoDiffXd inverse dynamics with 66 derivatives ``d/d[q, qdot]`` (the
+        accelerations carry no derivatives: ``∂ID/∂v̇_full = M_full`` is applied in numpy
+        to ``∂v̇_full/∂[q, qdot]`` of the four knee rows); contact forces as one AutoDiff
+        spatial force per contact body, with their derivatives from numpy.
+
+        Args:
+            qf, vf, af: ``(n, 37)`` full positions, velocities, accelerations.
+            qdot, qddot: ``(n, 33)`` minimal rates and accelerations.
+            kn: the batch's knee terms (with third derivatives); k: node index.
+
+        Returns:
+            ``tau`` ``(33,)`` [N·m, N], ``d tau/d[q, qdot]`` ``(33, 66)`` and
+            ``d tau/d qddot = Gᵀ M G`` ``(33, 33)``.
+        """
+        nd = 2 * N_Q
+        self._set_ad_state(qf, vf, qdot, kn, k)
+        plant, ctx, forces = self.plant_ad, self.context_ad, self._forces_ad
         plant.CalcForceElementsContribution(ctx, forces)
-        ck, levers = self._contact_kinematics_ad()
+        ck, lever, dlever = self._contact_kinematics_ad()
         F, dF_dp, dF_dpd = contact_model.contact_forces_and_derivatives(ck.p, ck.pdot)
         dF = np.einsum("kij,kjn->kin", dF_dp, ck.dp) + np.einsum("kij,kjn->kin", dF_dpd, ck.dpdot)
+        moment, dmoment = _cross_ad(lever, dlever, F, dF)
+        # one spatial force per contact body at its origin: [Σ r × F, Σ F] (nb, 6)
+        S = self._body_sum  # (nb, 16)
+        wrench = S @ np.concatenate([moment, F], axis=1)
+        dwrench = (S @ np.concatenate([dmoment, dF], axis=1).reshape(self.n_contacts, -1)).reshape(
+            -1, nd
+        )
+        w_ad = InitializeAutoDiff(wrench.reshape(-1), dwrench)[:, 0].reshape(-1, 6)
         world = plant.world_frame()
-        zero3 = InitializeAutoDiff(np.zeros(3), np.zeros((3, 2 * N_Q)))[:, 0]
-        for _, body, _, idx in self.contact_bodies:
-            for i in idx:
-                f_ad = InitializeAutoDiff(F[i], dF[i])[:, 0]
-                body.AddInForce(
-                    ctx, levers[i], SpatialForce_[AutoDiffXd](zero3, f_ad), world, forces
-                )
-        tau_full_ad = plant.CalcInverseDynamics(ctx, af_ad, forces)
+        for j, (_, body, _, _) in enumerate(self.contact_bodies):
+            body.AddInForce(
+                ctx,
+                self._zero3_ad,
+                SpatialForce_[AutoDiffXd](w_ad[j, :3], w_ad[j, 3:]),
+                world,
+                forces,
+            )
+        tau_full_ad = plant.CalcInverseDynamics(
+            ctx, InitializeAutoDiff(af[k], self._no_grad), forces
+        )
         tau_full = ExtractValue(tau_full_ad)[:, 0]
         dtau_full = ExtractGradient(tau_full_ad)  # (37, 66)
+        # mass matrix at the same q (float): ∂/∂q̈ and the knee rows of ∂v̇_full/∂[q, q̇]
+        self.plant.SetPositions(self.context, qf[k])
+        M = self.plant.CalcMassMatrix(self.context)
+        ga = np.zeros((len(kn), nd))
+        cols = np.empty(len(kn), dtype=np.intp)
+        for j, t in enumerate(kn):
+            thd, thdd = qdot[k, t.dof], qddot[k, t.dof]
+            ga[j, t.dof] = t.d2[k] * thdd + t.d3[k] * thd * thd
+            ga[j, N_Q + t.dof] = 2.0 * t.d2[k] * thd
+            cols[j] = t.full
+        dtau_full += M[:, cols] @ ga
         tau = tau_full[self.full_index].copy()
         dtau = dtau_full[self.full_index].copy()
-        for k in self.knees:
-            th = q[k.dof]
-            for fun, i in ((k.fx, k.full_tx), (k.fy, k.full_ty)):
-                d1, d2 = float(fun(th, 1)), float(fun(th, 2))
-                tau[k.dof] += d1 * tau_full[i]
-                dtau[k.dof] += d1 * dtau_full[i]
-                dtau[k.dof, k.dof] += d2 * tau_full[i]
-        # d/dqddot = Gᵀ M_full G (mass matrix at the same q).
-        qf, _, _ = self.full_state(q, qdot)
-        self.plant.SetPositions(self.context, qf)
-        M = self.plant.CalcMassMatrix(self.context)
-        G = self.position_map_jacobian(q)
+        for t in kn:
+            d1 = t.d1[k]
+            tau[t.dof] += d1 * tau_full[t.full]
+            dtau[t.dof] += d1 * dtau_full[t.full]
+            dtau[t.dof, t.dof] += t.d2[k] * tau_full[t.full]
+        G = self._position_map_jacobian(kn, k)
         return tau, dtau, G.T @ M @ G
 
+    def _multibody_ad(self, q, qdot, qddot):
+        """Multibody imbalance (33,) and its derivatives for one node: ``d/d[q, qdot]``
+        (33, 66) and ``d/dqddot = Gᵀ M G`` (33, 33)."""
+        q2, qd2, qdd2 = (np.asarray(a, dtype=float).reshape(1, N_Q) for a in (q, qdot, qddot))
+        kn = self._knee_terms(q2, third=True)
+        qf, vf, af = self._full_state_batch(q2, qd2, qdd2, kn)
+        return self._multibody_ad_node(qf, vf, af, qd2, qdd2, kn, 0)
+
+    # ------------------------------------------------------------------ muscles
     def _muscle_terms(self, q, s, sdot, a, derivatives):
-        """Muscle lengths, forces, residuals and moments for a batch (n, ·)."""
+        """Muscle lengths, forces, residuals and moments for a batch ``(n, ·)``.
+
+        Uses only the sparse path Jacobian ``dL/dq`` at :attr:`MusclePaths.sparsity`
+        (``Jd`` ``(n, nnz_path)``); the moment derivative ``∂τ_mus/∂q`` ``(n, 33, 33)`` is
+        ``−Σ_i F_i ∂²L_i/∂q² − Σ_i ∂F_i/∂L_i ∂L_i/∂q ∂L_i/∂qᵀ``, the second sum scattered
+        from the pairs of path entries of each muscle.
+        """
         p = self.muscle_params
-        L, J, _ = self.paths.lengths_and_jacobian(q, dense=True)  # (n,92), (n,92,33)
-        out = {"L": L, "J": J}
+        n = q.shape[0]
+        L, _, Jd = self.paths.lengths_and_jacobian(q, dense=False)  # (n,92), (n,npath)
         Fsee, dF_dl, dF_ds = muscle_model.tendon_force_derivatives(L, s, p)
-        out["F"] = Fsee
-        out["tau"] = -np.einsum("nmj,nm->nj", J, Fsee)
+        out = {"L": L, "Jd": Jd, "F": Fsee}
+        out["tau"] = -(Jd * Fsee[:, self._path_rows]) @ self._path_to_dof
         if derivatives:
             f, df_dl, df_ds, df_dsd, df_da = muscle_model.contraction_residual_derivatives(
                 L, s, sdot, a, p
@@ -398,8 +614,10 @@ class RunmadDynamics:
             out.update(f=f, df_dl=df_dl, df_ds=df_ds, df_dsd=df_dsd, df_da=df_da)
             out["dF_dl"], out["dF_ds"] = dF_dl, dF_ds
             H = self.paths.weighted_hessian(q, Fsee)  # (n, 33, 33) Σ F_i H_i
-            out["dtau_dq"] = -H - np.einsum("nmj,nm,nmk->njk", J, dF_dl, J)
-            out["dtau_ds"] = -J * dF_ds[:, :, None]  # (n, 92, 33): d tau_j / d s_m
+            e1, e2 = self._pair_e1, self._pair_e2
+            vals = Jd[:, e1] * Jd[:, e2] * dF_dl[:, self._path_rows[e1]]  # (n, npairs)
+            outer = np.asarray(self._pair_scatter @ vals.T).T.reshape(n, N_Q, N_Q)
+            out["dtau_dq"] = -H - outer
         else:
             out["f"] = muscle_model.contraction_residual(L, s, sdot, a, p)
         return out
@@ -417,7 +635,12 @@ class RunmadDynamics:
         return x, xdot, u
 
     def residual(self, x: np.ndarray, xdot: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Scaled residual ``f(x, xdot, u)``, shape ``(n, 250)`` for ``(n, 250)`` inputs."""
+        """Scaled residual ``f(x, xdot, u)``, shape ``(n, 250)`` for ``(n, 250)`` inputs
+        (``(250,)`` and ``(102,)`` for one node are accepted too).
+
+        Float Drake path only (one ``CalcInverseDynamics`` per node); the muscle, passive,
+        arm and activation terms are vectorised over the nodes.
+        """
         x, xdot, u = self._split(x, xdot, u)
         n = x.shape[0]
         q, qd = x[:, layout.Q], x[:, layout.QDOT]
@@ -426,13 +649,13 @@ class RunmadDynamics:
         e, m = u[:, layout.E], u[:, layout.M]
         out = np.empty((n, N_X))
         out[:, ROW_KIN:ROW_MB] = qd - xdot[:, layout.Q]
+        kn = self._knee_terms(q)
+        qf, vf, af = self._full_state_batch(q, qd, qdd, kn)
+        tau_mb = self._multibody_float_batch(qf, vf, af, kn)
         mus = self._muscle_terms(q, s, xdot[:, layout.S], a, derivatives=False)
         tau_pas = self.passive.moments(q, qd)
         tau_arm = self.arms.torques(m)
-        for k in range(n):
-            tau_mb = self._multibody_float(q[k], qd[k], qdd[k])
-            out[k, ROW_MB:ROW_ACT] = tau_mb - mus["tau"][k] - tau_pas[k] - tau_arm[k]
-        out[:, ROW_MB:ROW_ACT] *= MULTIBODY_ROW_SCALE
+        out[:, ROW_MB:ROW_ACT] = (tau_mb - mus["tau"] - tau_pas - tau_arm) * MULTIBODY_ROW_SCALE
         out[:, ROW_ACT:ROW_CON] = ACTIVATION_ROW_SCALE * muscle_model.activation_residual(
             xdot[:, layout.A], a, e, self.muscle_params
         )
@@ -460,8 +683,6 @@ class RunmadDynamics:
         rows += [ROW_ACT + mi] * 3
         cols += [N_X + layout.A_OFFSET + mi, layout.A_OFFSET + mi, 2 * N_X + layout.E_OFFSET + mi]
         # contraction rows: q of the spanned DOFs, s, sdot, a
-        pr, pc = self.paths.sparsity
-        self._path_rows, self._path_cols = np.asarray(pr), np.asarray(pc)
         rows += [ROW_CON + self._path_rows, ROW_CON + mi, ROW_CON + mi, ROW_CON + mi]
         cols += [
             layout.Q_OFFSET + self._path_cols,
@@ -474,6 +695,42 @@ class RunmadDynamics:
         keys = self._rows * N_W + self._cols
         if np.unique(keys).size != keys.size:
             raise AssertionError("duplicate entries in the residual's sparsity pattern")
+        self._build_multibody_sources()
+
+    def _build_multibody_sources(self) -> None:
+        """Where each multibody-row entry of the pattern comes from.
+
+        ``q``, ``qdot`` and ``qddot`` columns: the dense per-node block ``D`` ``(33, 99)``
+        (AutoDiff inverse dynamics and contact, ``Gᵀ M G``, muscle moments' ``∂/∂q``,
+        passive moments); ``s`` columns: path entry ``e`` (``∂L/∂q · ∂F_SEE/∂s``);
+        ``m`` columns: the constant arm torque scale.
+        """
+        r, c = self._mb_rows, self._mb_cols
+        xdd0 = N_X + layout.QDOT_OFFSET
+        m0 = 2 * N_X + layout.M_OFFSET
+        in_q = c < layout.QDOT_OFFSET + N_Q
+        in_a = (c >= xdd0) & (c < xdd0 + N_Q)
+        in_s = (c >= layout.S_OFFSET) & (c < layout.S_OFFSET + layout.N_MUSCLES)
+        in_m = (c >= m0) & (c < m0 + layout.N_ARM_TORQUES)
+        if not np.all(in_q | in_a | in_s | in_m):
+            raise AssertionError("multibody pattern entry in an unexpected column block")
+        dense = in_q | in_a
+        self._mb_dense_pos = np.flatnonzero(dense)
+        dcol = np.where(in_a, c - xdd0 + 2 * N_Q, c)
+        self._mb_dense_src = (r * 3 * N_Q + dcol)[dense]
+        path_entry = {
+            (int(i), int(j)): e
+            for e, (i, j) in enumerate(zip(self._path_rows, self._path_cols, strict=True))
+        }
+        self._mb_s_pos = np.flatnonzero(in_s)
+        self._mb_s_src = np.array(
+            [
+                path_entry[(int(cc) - layout.S_OFFSET, int(rr))]
+                for rr, cc in zip(r[in_s], c[in_s], strict=True)
+            ],
+            dtype=np.intp,
+        )
+        self._mb_m_pos = np.flatnonzero(in_m)
 
     def _multibody_structure(self) -> np.ndarray:
         """Boolean (33, 602) structure of the multibody rows.
@@ -523,7 +780,11 @@ class RunmadDynamics:
         self, x: np.ndarray, xdot: np.ndarray, u: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Residual ``(n, 250)`` and Jacobian values ``(n, nnz)`` in ``jacobian_sparsity``
-        order, for inputs ``x, xdot (n, 250)``, ``u (n, 102)``."""
+        order, for inputs ``x, xdot (n, 250)``, ``u (n, 102)``.
+
+        Per node one AutoDiffXd pass through Drake (66 derivatives) and one float mass
+        matrix; everything else is vectorised over the nodes.
+        """
         x, xdot, u = self._split(x, xdot, u)
         n = x.shape[0]
         q, qd = x[:, layout.Q], x[:, layout.QDOT]
@@ -533,34 +794,38 @@ class RunmadDynamics:
         p = self.muscle_params
         f = np.empty((n, N_X))
         f[:, ROW_KIN:ROW_MB] = qd - xdot[:, layout.Q]
+        kn = self._knee_terms(q, third=True)
+        qf, vf, af = self._full_state_batch(q, qd, qdd, kn)
+        # D: per node [d/dq | d/dqdot | d/dqddot] of the multibody rows (before scaling)
+        D = np.empty((n, N_Q, 3 * N_Q))
+        tau_mb = np.empty((n, N_Q))
+        for k in range(n):
+            tau_mb[k], D[k, :, : 2 * N_Q], D[k, :, 2 * N_Q :] = self._multibody_ad_node(
+                qf, vf, af, qd, qdd, kn, k
+            )
         mus = self._muscle_terms(q, s, sdot, a, derivatives=True)
         tau_pas, dpas_dq, dpas_dqd = self.passive.moments_and_derivatives(q, qd)
         tau_arm = self.arms.torques(m)
-        dmb = np.zeros((n, N_Q, N_W))
-        for k in range(n):
-            tau_mb, dtau, Mg = self._multibody_ad(q[k], qd[k], qdd[k])
-            f[k, ROW_MB:ROW_ACT] = tau_mb - mus["tau"][k] - tau_pas[k] - tau_arm[k]
-            dmb[k, :, layout.Q] = dtau[:, :N_Q]
-            dmb[k, :, layout.QDOT] = dtau[:, N_Q:]
-            dmb[k, :, N_X + layout.QDOT_OFFSET : N_X + layout.QDOT_OFFSET + N_Q] = Mg
-        dmb[:, :, layout.Q] -= mus["dtau_dq"]
-        dmb[:, :, layout.S] -= np.transpose(mus["dtau_ds"], (0, 2, 1))
+        f[:, ROW_MB:ROW_ACT] = (tau_mb - mus["tau"] - tau_pas - tau_arm) * MULTIBODY_ROW_SCALE
+        D[:, :, :N_Q] -= mus["dtau_dq"]
         diag = np.arange(N_Q)
-        dmb[:, diag, layout.Q_OFFSET + diag] -= dpas_dq
-        dmb[:, diag, layout.QDOT_OFFSET + diag] -= dpas_dqd
-        arm_dofs = self.arms.dof_indices
-        dmb[:, arm_dofs, 2 * N_X + layout.M_OFFSET + np.arange(arm_dofs.size)] -= self.arms.scale
-        f[:, ROW_MB:ROW_ACT] *= MULTIBODY_ROW_SCALE
-        dmb *= MULTIBODY_ROW_SCALE
+        D[:, diag, diag] -= dpas_dq
+        D[:, diag, N_Q + diag] -= dpas_dqd
+        mb = np.empty((n, self._mb_rows.size))
+        mb[:, self._mb_dense_pos] = D.reshape(n, -1)[:, self._mb_dense_src]
+        # d(-tau_mus)/ds_i = +dL_i/dq_j dF_SEE,i/ds_i
+        src = self._mb_s_src
+        mb[:, self._mb_s_pos] = mus["Jd"][:, src] * mus["dF_ds"][:, self._path_rows[src]]
+        mb[:, self._mb_m_pos] = -self.arms.scale
+        mb *= MULTIBODY_ROW_SCALE
         ra, ra_dadot, ra_da, ra_de = muscle_model.activation_residual_derivatives(adot, a, e, p)
         f[:, ROW_ACT:ROW_CON] = ACTIVATION_ROW_SCALE * ra
         f[:, ROW_CON:] = mus["f"]
-        jl = mus["J"][:, self._path_rows, self._path_cols]  # dL/dq at the pattern
-        dcon_dq = mus["df_dl"][:, self._path_rows] * jl
+        dcon_dq = mus["df_dl"][:, self._path_rows] * mus["Jd"]
         parts = [
             np.ones((n, N_Q)),
             -np.ones((n, N_Q)),
-            dmb[:, self._mb_rows, self._mb_cols],
+            mb,
             ACTIVATION_ROW_SCALE * ra_dadot,
             ACTIVATION_ROW_SCALE * ra_da,
             ACTIVATION_ROW_SCALE * ra_de,

@@ -1,6 +1,7 @@
 """Standing: the paper's first problem.
 
-One node, static (``xdot = 0``): the implicit dynamics ``f(x, 0, u) = 0`` with states in
+One node, static (``xdot = 0``, velocities 0): the implicit dynamics ``f(x, 0, u) = 0``
+(without its trivial kinematic rows, see ``transcription.static``) with states in
 paper Table S2's standing bounds (``pelvis_rotation``, ``pelvis_tx``, ``pelvis_tz`` fixed at
 0, ``pelvis_ty`` ∈ [0.5, 1.5] m), minimising muscle effort (volume-weighted excitations
 cubed, weights summing to 1) plus arm-torque effort (mean squared control), from a
@@ -17,8 +18,8 @@ import numpy as np
 from runmad_drake.dynamics import layout
 from runmad_drake.problems.base import Problem, muscle_effort_coefficients
 from runmad_drake.transcription import bounds as bounds_mod
-from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import add_power_sum_cost
+from runmad_drake.transcription.static import build_static
 
 
 @dataclass
@@ -54,8 +55,10 @@ def build_standing(model, dynamics, settings: StandingSettings | None = None) ->
     settings = settings or StandingSettings()
     if settings.arm_bounds not in ("paper", "toolbox"):
         raise ValueError(f"arm_bounds must be 'paper' or 'toolbox', got {settings.arm_bounds!r}")
-    traj = build_trajectory(dynamics, 0)
+    qdot = np.arange(layout.QDOT_OFFSET, layout.QDOT_OFFSET + layout.N_DOF)
+    traj = build_static(dynamics, qdot, np.arange(layout.N_DOF))
     nb = bounds_mod.node_bounds(model.dofs.records, "standing")
+    nb.x_lower[layout.QDOT] = nb.x_upper[layout.QDOT] = 0.0
     if settings.arm_bounds == "toolbox":
         for name in model.dof_names:
             if name.startswith(("arm_flex", "arm_add", "arm_rot")):

@@ -14,8 +14,15 @@ and scipy only,
 - the Jacobian of ``g`` in CSC form with the exact union of the declared structures
   (duplicate (row, col) entries summed, no other structural zeros).
 
-All of ``f, grad f, g, jac g`` at one ``x`` come from one evaluation of each evaluator
-(cached on ``x``).  :func:`solve_ipopt_mumps` hands them to ``casadi.nlpsol('ipopt')`` via a
+``f, g`` (IPOPT's ``eval_f``/``eval_g``, e.g. at line-search trial points) are evaluated
+without derivatives; ``grad f, jac g`` (and ``f, g`` again) at the points where IPOPT asks
+for derivatives; both are cached on ``x``. Registered sparse constraints that share one
+evaluator object with ``batch_value_and_jacobian`` (and optionally ``batch_value``), such
+as the collocation defects of all intervals, are evaluated in one batched call per point.
+(pydrake holds the GIL in ``CalcInverseDynamics``, so a thread pool would not help; see
+``benchmarks/bench_residual.py``.)
+
+:func:`solve_ipopt_mumps` hands them to ``casadi.nlpsol('ipopt')`` via a
 ``casadi.Callback`` that declares its Jacobian sparsity (``has_jac_sparsity`` /
 ``get_jac_sparsity`` and ``get_jacobian``).  casadi is imported only inside that function.
 Live progress records carry our unscaled ``inf_pr`` and ``inf_du = NaN`` (casadi's iteration
@@ -96,7 +103,12 @@ class _Block:
         self.cols = np.zeros(0, dtype=np.int64)
 
     def eval(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Value ``(m,)`` and Jacobian data ``(len(rows),)`` at the binding's inputs ``z``."""
         raise NotImplementedError
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        """Value ``(m,)`` only (default: from :meth:`eval`)."""
+        return self.eval(z)[0]
 
 
 class _LinearBlock(_Block):
@@ -112,6 +124,9 @@ class _LinearBlock(_Block):
     def eval(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.A @ z, self.data
 
+    def value(self, z: np.ndarray) -> np.ndarray:
+        return self.A @ z
+
 
 class _SparseBlock(_Block):
     kind = "sparse"
@@ -125,6 +140,80 @@ class _SparseBlock(_Block):
     def eval(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         v, d = self.ev.value_and_jacobian(z)
         return np.asarray(v, dtype=float).ravel(), np.asarray(d, dtype=float).ravel()
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        if hasattr(self.ev, "value"):
+            return np.asarray(self.ev.value(z), dtype=float).ravel()
+        return self.eval(z)[0]
+
+
+class _BatchGroup:
+    """Sparse blocks that share one evaluator offering ``batch_value_and_jacobian``.
+
+    Evaluated with one call per evaluation of ``x``: ``Z = x[idx]`` ``(n_b, num_inputs)``
+    -> values ``(n_b, m)`` and Jacobian data ``(n_b, nnz)``; ``batch_value(Z)`` (if the
+    evaluator has it) for values only.
+
+    Attributes:
+        ev: the shared evaluator; blocks: the grouped blocks (row order).
+        idx: ``(n_b, num_inputs)`` variable indices; g_index ``(n_b, m)`` rows of g;
+        d_index ``(n_b, nnz)`` positions in the COO Jacobian data.
+    """
+
+    def __init__(self, ev: Any, blocks: list[_SparseBlock]) -> None:
+        self.ev = ev
+        self.blocks = blocks
+        self.name = f"{blocks[0].name} (+{len(blocks) - 1} batched)"
+        self.idx = np.stack([bl.idx for bl in blocks])
+        self.m = blocks[0].m
+        self.nnz = blocks[0].rows.size
+        self.g_index = np.empty((0, self.m), dtype=np.int64)
+        self.d_index = np.empty((0, self.nnz), dtype=np.int64)
+
+    def set_offsets(self, d_offsets: dict[int, int]) -> None:
+        """Fix ``g_index``/``d_index`` after the blocks' row offsets are assigned."""
+        self.g_index = np.stack([bl.offset + np.arange(self.m) for bl in self.blocks])
+        self.d_index = np.stack([d_offsets[id(bl)] + np.arange(self.nnz) for bl in self.blocks])
+
+    def _check(self, v: np.ndarray, d: np.ndarray | None) -> None:
+        nb = self.idx.shape[0]
+        if v.shape != (nb, self.m) or (d is not None and d.shape != (nb, self.nnz)):
+            raise ValueError(
+                f"batched constraint {self.name!r} returned values {v.shape} / Jacobian "
+                f"{None if d is None else d.shape}, expected {(nb, self.m)} / {(nb, self.nnz)}"
+            )
+
+    def eval(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(n_b, m)`` and Jacobian data ``(n_b, nnz)`` at the NLP point ``x``."""
+        v, d = self.ev.batch_value_and_jacobian(x[self.idx])
+        v, d = np.asarray(v, dtype=float), np.asarray(d, dtype=float)
+        self._check(v, d)
+        return v, d
+
+    def value(self, x: np.ndarray) -> np.ndarray:
+        """Values ``(n_b, m)`` at the NLP point ``x``."""
+        if hasattr(self.ev, "batch_value"):
+            v = np.asarray(self.ev.batch_value(x[self.idx]), dtype=float)
+            self._check(v, None)
+            return v
+        return self.eval(x)[0]
+
+
+def _batch_groups(blocks: list[_Block]) -> tuple[list[_BatchGroup], list[_Block]]:
+    """Split constraint blocks into batch groups (>= 2 sparse blocks sharing one evaluator
+    with ``batch_value_and_jacobian``, same input size) and the remaining single blocks."""
+    by_ev: dict[int, list[_SparseBlock]] = {}
+    for bl in blocks:
+        if isinstance(bl, _SparseBlock) and hasattr(bl.ev, "batch_value_and_jacobian"):
+            by_ev.setdefault(id(bl.ev), []).append(bl)
+    groups, grouped = [], set()
+    for members in by_ev.values():
+        if len(members) < 2 or len({bl.idx.size for bl in members}) != 1:
+            continue
+        groups.append(_BatchGroup(members[0].ev, members))
+        grouped |= {id(bl) for bl in members}
+    singles = [bl for bl in blocks if id(bl) not in grouped]
+    return groups, singles
 
 
 class _AutoDiffBlock(_Block):
@@ -156,6 +245,9 @@ class _AutoDiffBlock(_Block):
         self.colour_of_nz = colour[self.cols]
         self.num_colours = ncol
 
+    def value(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(self.ev.Eval(np.asarray(z, dtype=float)), dtype=float).ravel()
+
     def eval(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         za = InitializeAutoDiff(z.reshape(-1, 1), self.seed).ravel()
         y = np.asarray(self.ev.Eval(za)).ravel()
@@ -169,17 +261,33 @@ class _AutoDiffBlock(_Block):
 class AssembledNLP:
     """The program as ``min f(x) s.t. lbg <= g(x) <= ubg, lbx <= x <= ubx`` on numpy.
 
+    Evaluation: :meth:`evaluate_values` gives ``f, g`` only (IPOPT's ``eval_f``/``eval_g``,
+    e.g. line-search trial points), :meth:`evaluate` also ``grad f`` and ``jac g``
+    (``eval_grad_f``/``eval_jac_g``); each is cached on ``x``. Registered sparse
+    constraints that share one evaluator object offering ``batch_value_and_jacobian``
+    (e.g. the collocation defects of all intervals) are evaluated with one batched call per
+    point (``batch_value`` for values only); all others binding by binding.
+
     Args:
         prog: the program; bindings are read once (later changes are not seen).
+        batch: group bindings that share a batch-capable evaluator (default True).
+        lazy_jacobian: evaluate Jacobians only when IPOPT asks for them (default True);
+            False evaluates ``f, grad f, g, jac g`` together at every new point.
 
     Attributes:
         n, m: numbers of variables and constraint rows.
         lbx, ubx: variable bounds (n,); lbg, ubg: constraint bounds (m,).
         jac_indptr, jac_indices: CSC structure of the (m, n) Jacobian of g; ``nnz``.
         blocks: constraint blocks in row order (names via ``block.name``).
+        groups: the batch groups (each covers several of ``blocks``).
+        num_evaluations: distinct points at which ``f, g`` were evaluated;
+        num_jacobian_evaluations: of those, with derivatives; eval_time_s,
+        jacobian_time_s: wall time of all evaluations / of those with derivatives [s].
     """
 
-    def __init__(self, prog: MathematicalProgram) -> None:
+    def __init__(
+        self, prog: MathematicalProgram, batch: bool = True, lazy_jacobian: bool = True
+    ) -> None:
         self.prog = prog
         n = self.n = int(prog.num_vars())
         self._check_supported(prog)
@@ -237,10 +345,21 @@ class AssembledNLP:
                 self.gen_costs.append(_SparseBlock(self._name(b), self._idx(b), sev, one, one))
             else:
                 self.gen_costs.append(_AutoDiffBlock(self._name(b), self._idx(b), ev, one, one))
+        self.lazy_jacobian = bool(lazy_jacobian)
+        if batch:
+            self.groups, self._singles = _batch_groups(self.blocks)
+        else:
+            self.groups, self._singles = [], list(self.blocks)
+        for grp in self.groups:
+            grp.set_offsets(self._d_offsets)
         self._cache_x: np.ndarray | None = None
         self._cache: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._vcache_x: np.ndarray | None = None
+        self._vcache: tuple[float, np.ndarray] | None = None
         self.num_evaluations = 0
+        self.num_jacobian_evaluations = 0
         self.eval_time_s = 0.0
+        self.jacobian_time_s = 0.0
 
     # ------------------------------------------------------------------ setup helpers
     def _idx(self, b: Any) -> np.ndarray:
@@ -273,12 +392,15 @@ class AssembledNLP:
                 )
 
     def _assemble_jacobian(self) -> None:
-        rows, cols, off = [], [], 0
+        rows, cols, off, doff = [], [], 0, 0
+        self._d_offsets: dict[int, int] = {}  # id(block) -> start in the COO data
         for bl in self.blocks:
             bl.offset = off
+            self._d_offsets[id(bl)] = doff
             rows.append(bl.rows + off)
             cols.append(bl.idx[bl.cols])
             off += bl.m
+            doff += bl.rows.size
         self.m = off
         r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
         c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
@@ -294,43 +416,97 @@ class AssembledNLP:
         self.jac_indptr = np.searchsorted(jcols, np.arange(self.n + 1)).astype(np.int64)
 
     # ------------------------------------------------------------------ evaluation
+    def _objective(self, x: np.ndarray, gradient: bool) -> tuple[float, np.ndarray | None]:
+        """Objective and (if ``gradient``) its dense gradient (n,) at ``x``."""
+        f = 0.0
+        grad = np.zeros(self.n) if gradient else None
+        for idx, a, b in self.lin_costs:
+            f += float(a @ x[idx]) + b
+            if gradient:
+                np.add.at(grad, idx, a)
+        for idx, Q, b, c in self.quad_costs:
+            z = x[idx]
+            Qz = Q @ z
+            f += 0.5 * float(z @ Qz) + float(b @ z) + c
+            if gradient:
+                np.add.at(grad, idx, 0.5 * (Qz + Q.T @ z) + b)
+        for bl in self.gen_costs:
+            if gradient:
+                v, d = bl.eval(x[bl.idx])
+                np.add.at(grad, bl.idx[bl.cols], d)
+            else:
+                v = bl.value(x[bl.idx])
+            f += float(v[0])
+        return f, grad
+
+    def _constraints(self, x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """``g`` (m,) and (if ``jacobian``) the COO Jacobian data (coo_nnz,) at ``x``."""
+        g = np.empty(self.m)
+        d = np.empty(self.coo_nnz) if jacobian else None
+        for grp in self.groups:
+            if jacobian:
+                v, jd = grp.eval(x)
+                d[grp.d_index] = jd
+            else:
+                v = grp.value(x)
+            g[grp.g_index] = v
+        for bl in self._singles:
+            z = x[bl.idx]
+            if jacobian:
+                v, jd = bl.eval(z)
+                if jd.size != bl.rows.size:
+                    raise ValueError(
+                        f"constraint {bl.name!r} returned {jd.size} Jacobian entries, "
+                        f"expected {bl.rows.size}"
+                    )
+                o = self._d_offsets[id(bl)]
+                d[o : o + jd.size] = jd
+            else:
+                v = bl.value(z)
+            if v.size != bl.m:
+                raise ValueError(
+                    f"constraint {bl.name!r} returned {v.size} values, expected {bl.m}"
+                )
+            g[bl.offset : bl.offset + bl.m] = v
+        return g, d
+
+    def evaluate_values(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(f, g (m,))`` at ``x`` (n,), cached on x; no derivatives are computed (unless
+        ``lazy_jacobian`` is False: then this is :meth:`evaluate`)."""
+        x = np.asarray(x, dtype=float).ravel()
+        if self._cache_x is not None and np.array_equal(x, self._cache_x):
+            return self._cache[0], self._cache[2]  # type: ignore[index]
+        if not self.lazy_jacobian:
+            f, _, g, _ = self.evaluate(x)
+            return f, g
+        if self._vcache_x is not None and np.array_equal(x, self._vcache_x):
+            return self._vcache  # type: ignore[return-value]
+        t0 = time.perf_counter()
+        f, _ = self._objective(x, gradient=False)
+        g, _ = self._constraints(x, jacobian=False)
+        self._vcache_x = x.copy()
+        self._vcache = (f, g)
+        self.num_evaluations += 1
+        self.eval_time_s += time.perf_counter() - t0
+        return self._vcache
+
     def evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """``(f, grad f (n,), g (m,), jac g CSC data (nnz,))`` at ``x`` (n,), cached on x."""
         x = np.asarray(x, dtype=float).ravel()
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache  # type: ignore[return-value]
         t0 = time.perf_counter()
-        f = 0.0
-        grad = np.zeros(self.n)
-        for idx, a, b in self.lin_costs:
-            f += float(a @ x[idx]) + b
-            np.add.at(grad, idx, a)
-        for idx, Q, b, c in self.quad_costs:
-            z = x[idx]
-            Qz = Q @ z
-            f += 0.5 * float(z @ Qz) + float(b @ z) + c
-            np.add.at(grad, idx, 0.5 * (Qz + Q.T @ z) + b)
-        for bl in self.gen_costs:
-            v, d = bl.eval(x[bl.idx])
-            f += float(v[0])
-            np.add.at(grad, bl.idx[bl.cols], d)
-        gs, ds = [], []
-        for bl in self.blocks:
-            v, d = bl.eval(x[bl.idx])
-            if v.size != bl.m or d.size != bl.rows.size:
-                raise ValueError(
-                    f"constraint {bl.name!r} returned {v.size} values / {d.size} Jacobian "
-                    f"entries, expected {bl.m} / {bl.rows.size}"
-                )
-            gs.append(v)
-            ds.append(d)
-        g = np.concatenate(gs) if gs else np.zeros(0)
-        d = np.concatenate(ds) if ds else np.zeros(0)
+        f, grad = self._objective(x, gradient=True)
+        g, d = self._constraints(x, jacobian=True)
         jac = np.bincount(self.jac_pos, weights=d, minlength=self.nnz) if self.nnz else d
+        if self._vcache_x is None or not np.array_equal(x, self._vcache_x):
+            self.num_evaluations += 1  # a point not seen by evaluate_values
         self._cache_x = x.copy()
         self._cache = (f, grad, g, jac)
-        self.num_evaluations += 1
-        self.eval_time_s += time.perf_counter() - t0
+        self.num_jacobian_evaluations += 1
+        dt = time.perf_counter() - t0
+        self.eval_time_s += dt
+        self.jacobian_time_s += dt
         return self._cache
 
     def expected_ipopt_counts(self) -> dict[str, int]:
@@ -423,7 +599,7 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
             return ca.Sparsity.dense(1, 1) if i == 0 else ca.Sparsity.dense(m, 1)
 
         def eval(self, arg: list) -> list:
-            f, _, g, _ = nlp.evaluate(np.asarray(arg[0]).ravel())
+            f, g = nlp.evaluate_values(np.asarray(arg[0]).ravel())
             return [ca.DM(f), ca.DM(g)]
 
         def has_jacobian(self) -> bool:
@@ -579,7 +755,10 @@ def solve_ipopt_mumps(
     details = {
         "setup_s": setup_s,
         "num_evaluations": nlp.num_evaluations,
+        "num_jacobian_evaluations": nlp.num_jacobian_evaluations,
         "eval_time_s": nlp.eval_time_s,
+        "jacobian_time_s": nlp.jacobian_time_s,
+        "batched_bindings": sum(len(grp.blocks) for grp in nlp.groups),
         "jacobian_nnz": nlp.nnz,
         "jacobian_coo_entries": nlp.coo_nnz,
         "casadi_t_wall": {k: v for k, v in st.items() if k.startswith("t_wall")},

@@ -15,7 +15,10 @@ A *static* problem (standing) has one node and ``f(x_0, 0, u_0) = 0``.
 Each binding declares its exact gradient sparsity (chain rule of the model's fixed
 pattern through the scheme), so every solver receives a sparse Jacobian, and carries a
 fast numpy path (:class:`~runmad_drake.solvers.SparseEvaluator`) for the IPOPT+MUMPS
-backend.
+backend. All interval bindings share one :class:`IntervalDynamicsEvaluator`, whose
+``batch_value``/``batch_value_and_jacobian`` evaluate every interval in one call of the
+model (the backend batches bindings that share such an evaluator); Drake's own solvers
+call the per-binding ``value``/``value_and_jacobian``.
 """
 
 from __future__ import annotations
@@ -169,9 +172,14 @@ class IntervalDynamicsEvaluator:
         return x, xdot, u, h, T
 
     def value(self, z: np.ndarray) -> np.ndarray:
-        """Residual rows ``(n_x,)`` at ``z``."""
+        """Residual rows ``(n_x,)`` at ``z`` ``(num_inputs,)``."""
+        return self.batch_value(np.atleast_2d(z))[0]
+
+    def batch_value(self, z: np.ndarray) -> np.ndarray:
+        """Residuals ``(n, n_x)`` of ``n`` intervals, ``z`` ``(n, num_inputs)`` (values only;
+        the ``ipopt-mumps`` backend calls this once for all intervals at a trial point)."""
         x, xdot, u, _, _ = self.split(z)
-        return self.dynamics.residual(x, xdot, u)[0]
+        return self.dynamics.residual(x, xdot, u)
 
     def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residual ``(n_x,)`` and Jacobian values ``(nnz,)`` in ``sparsity`` order."""

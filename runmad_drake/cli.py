@@ -1,0 +1,344 @@
+"""The ``runmad`` command line.
+
+Subcommands::
+
+    runmad standing [--seed S] [--out DIR]            static standing from a random guess
+    runmad run      [--nodes N] [--init random|standing|FILE] [--track-data F] [--track-grf F]
+    runmad curve    --radius R --speed V [--turn left|right] [--mode predict|track]
+    runmad show     RESULT                            play in meshcat (browser)
+    runmad export   RESULT --to DIR                   OpenSim files
+    runmad plot     RESULT [--to DIR]                 figures (PNG + PDF)
+
+Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline`) and ends
+with a one-line summary. User mistakes (bad arguments, missing or malformed files) end
+with a one-line ``runmad: error: …`` and exit status 2, never a traceback (set
+``RUNMAD_DEBUG=1`` to see one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+EXIT_USAGE = 2
+
+
+class UserError(Exception):
+    """A mistake in the user's input (reported in one line, exit status 2)."""
+
+
+def _positive_int(name: str, lo: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {lo}, got {v}")
+        return v
+
+    return parse
+
+
+def _float(name: str, lo: float | None = None, allow_inf: bool = False):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if math.isnan(v) or (math.isinf(v) and not allow_inf):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if lo is not None and not v > lo:
+            raise argparse.ArgumentTypeError(f"{name} must be > {lo}, got {v}")
+        return v
+
+    return parse
+
+
+def _existing_file(text: str) -> Path:
+    p = Path(text)
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"file not found: {text}")
+    return p
+
+
+def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
+    p.add_argument("--seed", type=int, default=0, help="random initial-guess seed (default 0)")
+    p.add_argument(
+        "--solver",
+        choices=["ipopt-mumps", "ipopt", "snopt"],
+        default="ipopt-mumps",
+        help="NLP solver backend (default ipopt-mumps)",
+    )
+    p.add_argument("--max-iter", type=_positive_int("--max-iter", 1), default=None)
+    p.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+    p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-animation", action="store_true", help="skip animation.html")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``runmad``."""
+    parser = argparse.ArgumentParser(
+        prog="runmad",
+        description="Predict and track human running with the runMaD 3D musculoskeletal "
+        "model on Drake.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("standing", help="static standing with minimal effort")
+    _add_solve_options(p, "out/standing")
+
+    p = sub.add_parser("run", help="straight running tracking measured data")
+    _add_solve_options(p, "out/running")
+    p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50, help="N intervals")
+    p.add_argument(
+        "--init",
+        default="random",
+        help="initial guess: random, standing (solve standing first) or a result .npz",
+    )
+    p.add_argument(
+        "--duration",
+        type=_float("--duration", 0.0),
+        default=None,
+        help="fixed cycle duration [s] (default: free in [0.2, 2] s)",
+    )
+    p.add_argument(
+        "--track-data",
+        type=_existing_file,
+        default=None,
+        help="kinematics .mot/.sto (or our tracking .csv) to track",
+    )
+    p.add_argument(
+        "--track-grf",
+        type=_existing_file,
+        default=None,
+        help="ground reaction forces .mot (N or BW) to track",
+    )
+
+    p = sub.add_parser("curve", help="curved running on a circle")
+    _add_solve_options(p, "out/curve")
+    p.add_argument(
+        "--radius",
+        type=_float("--radius", 0.0, allow_inf=True),
+        required=True,
+        help="circle radius [m] (inf = straight)",
+    )
+    p.add_argument("--speed", type=_float("--speed", 0.0), required=True, help="speed [m/s]")
+    p.add_argument("--turn", choices=["left", "right"], default="left")
+    p.add_argument("--mode", choices=["predict", "track"], default="predict")
+    p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50)
+    p.add_argument("--init", default="random", help="random or a result .npz")
+    p.add_argument("--track-data", type=_existing_file, default=None)
+    p.add_argument("--track-grf", type=_existing_file, default=None)
+    p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
+
+    p = sub.add_parser("show", help="play a result in meshcat")
+    p.add_argument("result", type=_existing_file)
+    p.add_argument("--rate", type=_float("--rate", 0.0), default=1.0, help="playback speed")
+    p.add_argument("--loops", type=_positive_int("--loops", 1), default=None)
+
+    p = sub.add_parser("export", help="write OpenSim files of a result")
+    p.add_argument("result", type=_existing_file)
+    p.add_argument("--to", required=True, help="output folder")
+
+    p = sub.add_parser("plot", help="write the figures of a result")
+    p.add_argument("result", type=_existing_file)
+    p.add_argument("--to", default=None, help="folder (default: <result folder>/figures)")
+    return parser
+
+
+# ------------------------------------------------------------------------- commands
+def _model_and_dynamics():
+    from runmad_drake.dynamics.residual import RunmadDynamics
+    from runmad_drake.model import load_runmad
+
+    model = load_runmad()
+    return model, RunmadDynamics(model)
+
+
+def _job(args):
+    from runmad_drake.pipeline import JobSettings
+
+    return JobSettings(
+        solver=args.solver, seed=args.seed, max_iter=args.max_iter, progress=not args.quiet
+    )
+
+
+def _load_result(path: Path):
+    from runmad_drake.io.results import Result
+    from runmad_drake.pipeline import model_hash
+
+    return Result.load(path, expected_model_hash=model_hash())
+
+
+def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
+    from runmad_drake.pipeline import write_outputs
+
+    write_outputs(
+        result,
+        model,
+        dyn,
+        out,
+        figures=not args.no_figures,
+        animation=not args.no_animation,
+        tracking=tracking,
+    )
+    s = result.solver
+    print(
+        f"{result.problem.get('name')}: {s.status} in {s.wall_time:.1f} s, {s.iterations} "
+        f"iterations, objective {s.objective:.6g}, max violation {s.constraint_violation:.1e} "
+        f"-> {out}/"
+    )
+    return 0 if s.success else 1
+
+
+def cmd_standing(args) -> int:
+    from runmad_drake.pipeline import solve_problem
+    from runmad_drake.problems.standing import build_standing
+
+    model, dyn = _model_and_dynamics()
+    problem = build_standing(model, dyn)
+    result, _ = solve_problem(problem, _job(args))
+    return _finish(result, Path(args.out), args, model, dyn)
+
+
+def _tracking_data(args):
+    from runmad_drake.data.tracking import load_bundled
+
+    if args.track_data is None and args.track_grf is None:
+        return load_bundled("straight")
+    from runmad_drake.data.user import load_user_tracking
+
+    return load_user_tracking(kinematics=args.track_data, grf=args.track_grf)
+
+
+def _initial_result(args, model, dyn):
+    from runmad_drake.pipeline import solve_problem
+
+    if args.init == "random":
+        return None
+    if args.init == "standing":
+        from runmad_drake.problems.standing import build_standing
+
+        standing, _ = solve_problem(build_standing(model, dyn), _job(args))
+        if not standing.solver.success:
+            raise UserError(f"standing (for --init standing) failed: {standing.solver.status}")
+        return standing
+    path = Path(args.init)
+    if not path.is_file():
+        raise UserError(f"--init must be random, standing or an existing result file: {path}")
+    return _load_result(path)
+
+
+def cmd_run(args) -> int:
+    from runmad_drake.pipeline import solve_problem
+    from runmad_drake.problems.running import RunningSettings, build_running
+
+    model, dyn = _model_and_dynamics()
+    data = _tracking_data(args)
+    settings = RunningSettings(n_intervals=args.nodes, duration=args.duration)
+    problem = build_running(model, dyn, data, settings)
+    init = _initial_result(args, model, dyn)
+    result, _ = solve_problem(problem, _job(args), initial_result=init)
+    return _finish(result, Path(args.out), args, model, dyn, tracking=data)
+
+
+def cmd_curve(args) -> int:
+    try:
+        from runmad_drake.problems import curved
+    except ImportError as exc:  # pragma: no cover - depends on the installed version
+        raise UserError(f"curved running is not available: {exc}") from None
+    from runmad_drake.pipeline import solve_problem
+
+    model, dyn = _model_and_dynamics()
+    settings = curved.CurvedSettings.from_cli(args)
+    data = curved.tracking_data_for(settings, args)
+    problem = curved.build_curved(model, dyn, data, settings)
+    init = _initial_result(args, model, dyn)
+    result, _ = solve_problem(problem, _job(args), initial_result=init)
+    return _finish(result, Path(args.out), args, model, dyn, tracking=data)
+
+
+def cmd_show(args) -> int:
+    from runmad_drake.io.export import ground_reactions
+    from runmad_drake.viz.meshcat_playback import play
+
+    model, dyn = _model_and_dynamics()
+    result = _load_result(args.result)
+    from runmad_drake.dynamics import layout
+
+    gr = ground_reactions(dyn, result.x[:, layout.Q], result.x[:, layout.QDOT])
+    play(
+        model,
+        result.time,
+        result.x[:, layout.Q],
+        grf=gr["grf_bw"],
+        rate=args.rate,
+        max_loops=args.loops,
+    )
+    return 0
+
+
+def cmd_export(args) -> int:
+    from runmad_drake.io.export import export_opensim
+
+    model, dyn = _model_and_dynamics()
+    result = _load_result(args.result)
+    paths = export_opensim(result, model, dyn, args.to)
+    print(f"wrote {len(paths)} files to {args.to}/")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from runmad_drake.dynamics import layout
+    from runmad_drake.io.export import ground_reactions
+    from runmad_drake.viz.plots import figures_for_result, save_figure
+
+    model, dyn = _model_and_dynamics()
+    result = _load_result(args.result)
+    out = Path(args.to) if args.to else args.result.parent / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    gr = ground_reactions(dyn, result.x[:, layout.Q], result.x[:, layout.QDOT])
+    figs = figures_for_result(result, muscle_names=model.muscle_names, grf=gr["grf_bw"])
+    n = 0
+    for name, fig in figs.items():
+        n += len(save_figure(fig, out / name))
+    print(f"wrote {n} files to {out}/")
+    return 0
+
+
+COMMANDS = {
+    "standing": cmd_standing,
+    "run": cmd_run,
+    "curve": cmd_curve,
+    "show": cmd_show,
+    "export": cmd_export,
+    "plot": cmd_plot,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``runmad``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from runmad_drake.io.results import ResultFileError
+
+    try:
+        return COMMANDS[args.command](args)
+    except (UserError, ResultFileError, FileNotFoundError, ValueError, KeyError) as exc:
+        if os.environ.get("RUNMAD_DEBUG"):
+            raise
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"runmad: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("runmad: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

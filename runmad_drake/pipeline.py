@@ -1,0 +1,279 @@
+"""End-to-end jobs: build a problem, solve it, and write one output folder.
+
+Output folder layout (stable; documented in the README):
+
+====================  ======================================================
+``result.npz``        the saved :class:`~runmad_drake.io.results.Result`
+``kinematics.mot``    coordinates for OpenSim (degrees)
+``states.sto``        activations, contraction states, muscle forces, speeds
+``controls.sto``      excitations and arm torques
+``grf.mot``           ground reaction forces per foot (ExternalLoads layout)
+``external_loads.xml`` OpenSim ExternalLoads referencing ``grf.mot``
+``summary.json``      status, iterations, wall time, objective terms, checks
+``figures/``          PNG + PDF plots
+``animation.html``    self-contained 3D animation (meshcat)
+====================  ======================================================
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runmad_drake import __version__, constants
+from runmad_drake.dynamics import layout
+from runmad_drake.io.atomic import atomic_write_text
+from runmad_drake.io.results import Result, SolverInfo
+from runmad_drake.model.paths import SDF_PATH, SIDECAR_PATH
+from runmad_drake.solvers import SolverOptions, solve
+from runmad_drake.transcription.initial_guess import guess_from_trajectory, random_guess
+
+
+def model_hash(knee: str = "spline") -> str:
+    """SHA-256 (first 16 hex digits) of the committed model files and the knee option."""
+    h = hashlib.sha256()
+    for p in (SDF_PATH, SIDECAR_PATH):
+        h.update(Path(p).read_bytes())
+    h.update(knee.encode())
+    return h.hexdigest()[:16]
+
+
+@dataclass
+class JobSettings:
+    """How to solve a problem.
+
+    Attributes:
+        solver: ``"ipopt-mumps"`` (default), ``"ipopt"`` or ``"snopt"``.
+        init: ``"random"`` or a path to a saved result (``.npz``) to start from.
+        seed: random initial-guess seed.
+        max_iter: iteration limit (``None``: the problem's default).
+        tol: IPOPT tolerance (``None``: the problem's default).
+        progress: print one line per iteration.
+        options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
+    """
+
+    solver: str = "ipopt-mumps"
+    init: str = "random"
+    seed: int = 0
+    max_iter: int | None = None
+    tol: float | None = None
+    progress: bool = True
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def initial_guess(problem, settings: JobSettings, initial_result: Result | None = None):
+    """Decision vector to start from: random within bounds, or a result resampled."""
+    traj = problem.traj
+    z0 = random_guess(problem.prog, seed=settings.seed)
+    if initial_result is None:
+        # neutral controls, as the toolbox does for its random initial guesses
+        z0[traj.var_index(traj.u)] = 0.0
+        return z0
+    return guess_from_trajectory(
+        traj,
+        initial_result.x,
+        initial_result.u,
+        duration=initial_result.duration or None,
+        base=z0,
+    )
+
+
+def solve_problem(
+    problem,
+    settings: JobSettings | None = None,
+    initial_result: Result | None = None,
+    knee: str = "spline",
+) -> tuple[Result, Any]:
+    """Solve ``problem`` and package the solution as a :class:`Result`.
+
+    Returns:
+        ``(result, solve_result)``.
+    """
+    settings = settings or JobSettings()
+    defaults = dict(problem.solver_defaults)
+    if settings.max_iter is not None:
+        defaults["max_iter"] = int(settings.max_iter)
+    if settings.tol is not None:
+        defaults["tol"] = float(settings.tol)
+    defaults.update(settings.options)
+    options = SolverOptions(**defaults)
+    z0 = initial_guess(problem, settings, initial_result)
+    sr = solve(
+        problem.prog,
+        settings.solver,
+        initial_guess=z0,
+        options=options,
+        progress=True if settings.progress else None,
+    )
+    return package_result(problem, sr, knee=knee), sr
+
+
+def package_result(problem, sr, knee: str = "spline") -> Result:
+    """A :class:`Result` from a problem and its :class:`~runmad_drake.solvers.SolveResult`."""
+    traj = problem.traj
+    z = sr.x
+    x = z[traj.var_index(traj.x)]
+    u = z[traj.var_index(traj.u)]
+    T = traj.duration_value(z)
+    n = traj.n_nodes
+    t = np.linspace(0.0, T, n) if n > 1 else np.zeros(1)
+    hist = {}
+    if sr.history:
+        for key in ("objective", "inf_pr", "inf_du", "elapsed_s"):
+            hist[key] = np.array([getattr(r, key) for r in sr.history], dtype=float)
+    speed = problem.speed or (0.0, 0.0)
+    info = SolverInfo(
+        status=str(sr.status),
+        success=bool(sr.success),
+        iterations=int(sr.iterations),
+        wall_time=float(sr.wall_time_s),
+        constraint_violation=float(sr.constraint_violation),
+        objective=float(sr.objective),
+        objective_terms=problem.objective_terms(z),
+        solver=str(sr.solver),
+    )
+    settings = problem.settings
+    problem_dict = {"name": problem.name, "n_intervals": traj.n_intervals, "scheme": traj.scheme}
+    problem_dict["settings"] = _jsonable_settings(settings)
+    problem_dict["speed_xz"] = list(speed)
+    return Result(
+        time=t,
+        x=x,
+        u=u,
+        duration=T,
+        speed=float(math.hypot(*speed)),
+        problem=problem_dict,
+        model_hash=model_hash(knee),
+        solver=info,
+        history=hist,
+        periodic=traj.n_intervals > 0,
+        package_version=__version__,
+    )
+
+
+def _jsonable_settings(settings) -> dict:
+    out = {}
+    for k, v in vars(settings).items():
+        if isinstance(v, int | float | str | bool) or v is None:
+            out[k] = v
+        elif isinstance(v, tuple | list):
+            out[k] = list(v)
+        elif isinstance(v, dict):
+            out[k] = {str(a): b for a, b in v.items() if isinstance(b, int | float | str | bool)}
+    return out
+
+
+def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
+    """Physics of a solution: GRF vs body weight, pelvis speed, stance phases, symmetry.
+
+    Returns a JSON-serialisable dict (used in ``summary.json`` and by tests).
+    """
+    from runmad_drake.io.export import ground_reactions
+
+    q, qd = result.x[:, layout.Q], result.x[:, layout.QDOT]
+    gr = ground_reactions(dynamics, q, qd)
+    out: dict[str, Any] = {}
+    fy = gr["grf_bw"][:, [1, 4]]
+    if result.n_nodes == 1:
+        out["vertical_grf_bw"] = float(fy.sum())
+        pts, forces = _per_body_loads(dynamics, q[0], qd[0])
+        out["load_split_bw"] = forces
+        names = model.dof_names
+        pairs = [(n, n[:-2] + "_l") for n in names if n.endswith("_r")]
+        out["max_left_right_difference_deg"] = float(
+            max(abs(np.rad2deg(q[0, names.index(a)] - q[0, names.index(b)])) for a, b in pairs)
+        )
+        out["pelvis_height_m"] = float(q[0, names.index("pelvis_ty")])
+        return out
+    # running: mean vertical GRF over the cycle (the N distinct nodes), speed, stance
+    N = result.n_nodes - 1
+    out["mean_vertical_grf_bw"] = float(fy[:N].sum(axis=1).mean())
+    i_tx = model.dof_names.index("pelvis_tx")
+    i_tz = model.dof_names.index("pelvis_tz")
+    dist = np.hypot(q[-1, i_tx] - q[0, i_tx], q[-1, i_tz] - q[0, i_tz])
+    out["mean_pelvis_speed_m_s"] = float(dist / result.duration)
+    stance = fy[:N] > 0.05  # 5 % BW threshold
+    out["stance_fraction"] = {"r": float(stance[:, 0].mean()), "l": float(stance[:, 1].mean())}
+    out["duration_s"] = float(result.duration)
+    return out
+
+
+def _per_body_loads(dynamics, q, qd):
+    F = dynamics.contact_forces(q, qd)
+    out = {}
+    for body, _, _, idx in dynamics.contact_bodies:
+        out[body.name()] = float(F[idx, 1].sum() / constants.BODY_WEIGHT)
+    return None, out
+
+
+def write_outputs(
+    result: Result,
+    model,
+    dynamics,
+    out_dir: str | Path,
+    *,
+    figures: bool = True,
+    animation: bool = True,
+    tracking=None,
+    extra_summary: dict | None = None,
+) -> Path:
+    """Write the output folder of one solve (see the module docstring for the layout).
+
+    The result is saved first (atomically; a failed solve never replaces a successful
+    ``result.npz``: it goes to ``result.failed.npz``), then the exports.
+    """
+    from runmad_drake.io.export import export_opensim, ground_reactions
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    saved = result.save(out / "result.npz")
+    export_opensim(result, model, dynamics, out)
+    summary = {
+        "problem": result.problem.get("name"),
+        "status": result.solver.status,
+        "success": result.solver.success,
+        "iterations": result.solver.iterations,
+        "wall_time_s": result.solver.wall_time,
+        "objective": result.solver.objective,
+        "objective_terms": result.solver.objective_terms,
+        "constraint_violation": result.solver.constraint_violation,
+        "result_file": saved.name,
+        "checks": physical_checks(result, model, dynamics),
+        "package_version": result.package_version,
+        "model_hash": result.model_hash,
+    }
+    if extra_summary:
+        summary.update(extra_summary)
+    if figures:
+        from runmad_drake.viz.plots import figures_for_result, save_figure
+
+        gr = ground_reactions(dynamics, result.x[:, layout.Q], result.x[:, layout.QDOT])
+        figs = figures_for_result(
+            result, tracking=tracking, muscle_names=model.muscle_names, grf=gr["grf_bw"]
+        )
+        (out / "figures").mkdir(exist_ok=True)
+        for name, fig in figs.items():
+            save_figure(fig, out / "figures" / name)
+    if animation and result.n_nodes > 1:
+        from runmad_drake.viz.meshcat_playback import export_html
+
+        gr = ground_reactions(dynamics, result.x[:, layout.Q], result.x[:, layout.QDOT])
+        export_html(
+            model, result.time, result.x[:, layout.Q], out / "animation.html", grf=gr["grf_bw"]
+        )
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
+    return out
+
+
+def timed(fn, *args, **kwargs):
+    """``(fn(*args, **kwargs), wall seconds)``."""
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0
