@@ -53,6 +53,10 @@ class JobSettings:
         solver: ``"ipopt-mumps"`` (default), ``"ipopt"`` or ``"snopt"``.
         init: ``"random"`` or a path to a saved result (``.npz``) to start from.
         seed: random initial-guess seed.
+        ground_feet: in a random guess, set each node's pelvis height so that its lowest
+            contact point touches the ground (all other variables stay random). Without it,
+            a random pelvis height puts the feet up to a metre into the ground, where the
+            contact model's forces are thousands of body weights.
         max_iter: iteration limit (``None``: the problem's default).
         tol: IPOPT tolerance (``None``: the problem's default).
         progress: print one line per iteration.
@@ -65,6 +69,7 @@ class JobSettings:
     max_iter: int | None = None
     tol: float | None = None
     progress: bool = True
+    ground_feet: bool = True
     options: dict[str, Any] = field(default_factory=dict)
 
 
@@ -75,6 +80,8 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
     if initial_result is None:
         # neutral controls, as the toolbox does for its random initial guesses
         z0[traj.var_index(traj.u)] = 0.0
+        if settings.ground_feet:
+            ground_random_guess(problem, z0)
         return z0
     return guess_from_trajectory(
         traj,
@@ -83,6 +90,23 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
         duration=initial_result.duration or None,
         base=z0,
     )
+
+
+def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> None:
+    """Set each node's pelvis height in ``z`` (in place) so that the lowest contact point is
+    ``penetration`` [m] below the ground, clipped to the pelvis-height bounds."""
+    from runmad_drake.transcription.initial_guess import variable_bounds
+
+    traj, dyn = problem.traj, problem.dynamics
+    i_ty = dyn.dof_names.index("pelvis_ty")
+    idx = traj.var_index(traj.x[:, layout.Q_OFFSET + i_ty])
+    lo, hi = variable_bounds(problem.prog)
+    xi = traj.var_index(traj.x)
+    for k in range(traj.n_nodes):
+        q = z[xi[k, layout.Q]].copy()
+        q[i_ty] = 0.0
+        lowest = dyn.contact_kinematics(q, np.zeros_like(q)).p[:, 1].min()
+        z[idx[k]] = np.clip(-lowest - penetration, lo[idx[k]], hi[idx[k]])
 
 
 def solve_problem(

@@ -81,9 +81,11 @@ __all__ = [
     "SimulationResult",
     "TimeFunctionSource",
     "build_forward_diagram",
+    "contact_point_kinematics",
     "contact_potential_energy",
     "equilibrium_contraction_state",
     "passive_potential_energy",
+    "set_initial_state",
     "simulate",
 ]
 
@@ -117,10 +119,10 @@ def _as_time_function(value: Any, size: int, name: str) -> Callable[[float], NDA
         return None
     if callable(value):
         return value
-    arr = np.asarray(value, dtype=float)
+    arr = np.array(value, dtype=float)
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},) or be a callable, got {arr.shape}")
-    return lambda t, _a=arr.copy(): _a
+    return lambda t: arr
 
 
 class TimeFunctionSource(LeafSystem):
@@ -328,6 +330,39 @@ class JointTorqueSystem(LeafSystem):
 # ------------------------------------------------------------------------------------------
 
 
+def contact_point_kinematics(
+    model: RunmadModel, plant: MultibodyPlant, context: Context, x_full: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World positions and velocities (16, 3) each [m, m/s] of the 16 contact points.
+
+    Args:
+        model: the loaded model (contact point bodies and body-frame positions).
+        plant: a plant with the runMaD topology; ``context`` one of its contexts (it is
+            overwritten with the state).
+        x_full: plant state ``[q_full (37), v_full (37)]``.
+    """
+    plant.SetPositionsAndVelocities(context, np.asarray(x_full, float))
+    cp = model.contact_points
+    p = np.empty((N_CONTACT_POINTS, 3))
+    pd = np.empty((N_CONTACT_POINTS, 3))
+    for name in dict.fromkeys(cp.bodies):
+        idx = [i for i, b in enumerate(cp.bodies) if b == name]
+        body = plant.GetBodyByName(name)
+        X = plant.EvalBodyPoseInWorld(context, body)
+        V = plant.EvalBodySpatialVelocityInWorld(context, body)
+        r = (X.rotation().matrix() @ cp.positions[idx].T).T
+        p[idx] = X.translation() + r
+        w = V.rotational()
+        pd[idx] = V.translational() + np.column_stack(
+            [
+                w[1] * r[:, 2] - w[2] * r[:, 1],
+                w[2] * r[:, 0] - w[0] * r[:, 2],
+                w[0] * r[:, 1] - w[1] * r[:, 0],
+            ]
+        )
+    return p, pd
+
+
 class ContactSystem(LeafSystem):
     """Ground contact of the 16 points (S16–S19) as externally applied spatial forces.
 
@@ -382,23 +417,7 @@ class ContactSystem(LeafSystem):
 
     def point_kinematics(self, x_full: ArrayLike) -> tuple[NDArray, NDArray]:
         """World positions and velocities (16, 3) each [m, m/s] of the contact points."""
-        self.plant.SetPositionsAndVelocities(self._ctx, np.asarray(x_full, float))
-        p = np.empty((N_CONTACT_POINTS, 3))
-        pd = np.empty((N_CONTACT_POINTS, 3))
-        for body, idx in self._bodies:
-            X = self.plant.EvalBodyPoseInWorld(self._ctx, body)
-            V = self.plant.EvalBodySpatialVelocityInWorld(self._ctx, body)
-            r = (X.rotation().matrix() @ self._p_B[idx].T).T
-            p[idx] = X.translation() + r
-            w = V.rotational()
-            pd[idx] = V.translational() + np.column_stack(
-                [
-                    w[1] * r[:, 2] - w[2] * r[:, 1],
-                    w[2] * r[:, 0] - w[0] * r[:, 2],
-                    w[0] * r[:, 1] - w[1] * r[:, 0],
-                ]
-            )
-        return p, pd
+        return contact_point_kinematics(self.model, self.plant, self._ctx, x_full)
 
     def point_forces(self, x_full: ArrayLike) -> NDArray[np.float64]:
         """Contact forces (16, 3) [N, world] at the plant state (74,)."""

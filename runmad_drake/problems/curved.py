@@ -517,11 +517,17 @@ def curve_report(problem: CurvedProblem, z: np.ndarray) -> dict:
     tx, tz = X[:, I_TX], X[:, I_TZ]
     if math.isfinite(problem.radius):
         cx, cz, r = curve_mod.fit_circle(tx, tz)
+        # the periodic continuation: the cycle rotated by j θ, for one full revolution
+        n_rep = max(1, math.ceil(2 * math.pi / abs(th)))
+        pts = np.column_stack([tx[:-1], tz[:-1]])
+        rep = np.vstack([pts @ curve_mod.rotation_xz(j * th).T for j in range(n_rep)])
+        fx, fz, fr = curve_mod.fit_circle(rep[:, 0], rep[:, 1])
         out["circle"] = {
-            "centre": (cx, cz),
-            "centre_distance": math.hypot(cx, cz),
-            "radius": r,
-            "radius_error": r / problem.radius - 1.0,
+            "centre": (fx, fz),
+            "centre_distance": math.hypot(fx, fz),
+            "radius": fr,
+            "radius_error": fr / problem.radius - 1.0,
+            "one_cycle_fit": {"centre": (cx, cz), "radius": r},
             "radial_deviation_max": float(np.abs(np.hypot(tx, tz) - problem.radius).max()),
         }
     leg = clearance_mod.min_leg_distance(model, X[:, layout.Q])
