@@ -38,7 +38,9 @@ def build(name: str, model, dyn, nodes: int):
     if name == "straight":
         from runmad_drake.problems.running import RunningSettings, build_running
 
-        return build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=nodes))
+        return build_running(
+            model, dyn, load_bundled("straight"), RunningSettings(n_intervals=nodes)
+        )
     if name == "curved":
         from runmad_drake.problems import curved
 
@@ -127,7 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "load_average_at_end": list(np.round(__import__("os").getloadavg(), 2)),
     }
-    atomic_write_text(RESULTS / f"{args.tag}.json", json.dumps({"meta": meta, "rows": rows}, indent=1))
+    atomic_write_text(
+        RESULTS / f"{args.tag}.json", json.dumps({"meta": meta, "rows": rows}, indent=1)
+    )
     md = f"# {args.tag}\n\n{json.dumps(meta)}\n\n" + markdown(rows)
     atomic_write_text(RESULTS / f"{args.tag}.md", md)
     print(md)

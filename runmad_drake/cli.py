@@ -66,7 +66,9 @@ def _existing_file(text: str) -> Path:
 
 
 def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
-    p.add_argument("--seed", type=int, default=0, help="random initial-guess seed (default 0)")
+    p.add_argument(
+        "--seed", type=int, default=None, help="random initial-guess seed (default: per problem)"
+    )
     p.add_argument(
         "--solver",
         choices=["ipopt-mumps", "ipopt", "snopt"],
@@ -164,7 +166,10 @@ def _job(args):
     from runmad_drake.pipeline import JobSettings
 
     return JobSettings(
-        solver=args.solver, seed=args.seed, max_iter=args.max_iter, progress=not args.quiet
+        solver=args.solver,
+        seed=0 if args.seed is None else args.seed,
+        max_iter=args.max_iter,
+        progress=not args.quiet,
     )
 
 
@@ -198,8 +203,10 @@ def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
 
 def cmd_standing(args) -> int:
     from runmad_drake.pipeline import solve_problem
-    from runmad_drake.problems.standing import build_standing
+    from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 
+    if args.seed is None:
+        args.seed = DEFAULT_SEED
     model, dyn = _model_and_dynamics()
     problem = build_standing(model, dyn)
     result, _ = solve_problem(problem, _job(args))
@@ -222,9 +229,11 @@ def _initial_result(args, model, dyn):
     if args.init == "random":
         return None
     if args.init == "standing":
-        from runmad_drake.problems.standing import build_standing
+        from runmad_drake.pipeline import JobSettings
+        from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 
-        standing, _ = solve_problem(build_standing(model, dyn), _job(args))
+        job = JobSettings(solver=args.solver, seed=DEFAULT_SEED, progress=not args.quiet)
+        standing, _ = solve_problem(build_standing(model, dyn), job)
         if not standing.solver.success:
             raise UserError(f"standing (for --init standing) failed: {standing.solver.status}")
         return standing

@@ -285,13 +285,15 @@ def write_outputs(
         (out / "figures").mkdir(exist_ok=True)
         for name, fig in figs.items():
             save_figure(fig, out / "figures" / name)
-    if animation and result.n_nodes > 1:
+    if animation:
         from runmad_drake.viz.meshcat_playback import export_html
 
-        gr = ground_reactions(dynamics, result.x[:, layout.Q], result.x[:, layout.QDOT])
-        export_html(
-            model, result.time, result.x[:, layout.Q], out / "animation.html", grf=gr["grf_bw"]
-        )
+        q = result.x[:, layout.Q]
+        gr = ground_reactions(dynamics, q, result.x[:, layout.QDOT])["grf_bw"]
+        t = result.time
+        if result.n_nodes == 1:  # a static pose: show it for one second
+            t, q, gr = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(gr, 2, 0)
+        export_html(model, t, q, out / "animation.html", grf=gr)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
     return out
 

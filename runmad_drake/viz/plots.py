@@ -603,6 +603,14 @@ def figures_for_result(
     x = np.asarray(result.x, dtype=float)
     T = float(getattr(result, "duration", 0.0)) or None
     q = x[:, layout.Q]
+    hist = getattr(result, "history", None) or {}
+    if x.shape[0] == 1:  # a static pose (standing)
+        figs = {"pose": plot_static_pose(q[0], x[0, layout.A], muscle_names=muscle_names)}
+        if "objective" in hist and "inf_pr" in hist:
+            figs["convergence"] = plot_convergence(
+                hist["objective"], hist["inf_pr"], dual_infeasibility=hist.get("inf_du")
+            )
+        return figs
     figs = {
         "joint_angles": plot_joint_angles(
             t, q, duration=T, data=bands_from_tracking(tracking, "angle")
@@ -618,12 +626,49 @@ def figures_for_result(
         )
     if grf is not None:
         figs["grf"] = plot_grf(t, grf, duration=T, data=bands_from_tracking(tracking, "GRF"))
-    hist = getattr(result, "history", None) or {}
     if "objective" in hist and "inf_pr" in hist:
         figs["convergence"] = plot_convergence(
             hist["objective"], hist["inf_pr"], dual_infeasibility=hist.get("inf_du")
         )
     return figs
+
+
+def plot_static_pose(
+    q: ArrayLike,
+    activations: ArrayLike,
+    *,
+    muscle_names: Sequence[str] | None = None,
+    dof_names: Sequence[str] = DOF_NAMES,
+    n_muscles: int = 20,
+) -> Figure:
+    """A static pose: joint angles [deg] right (red) vs left (blue) vs pelvis/trunk
+    (black) as bars, and the ``n_muscles`` most active muscles.
+
+    Args:
+        q: (33,) coordinates [rad, m] (pelvis translations are left out).
+        activations: (92,) activations [-].
+        muscle_names: 92 names.
+    """
+    q = np.asarray(q, dtype=float).reshape(-1)
+    a = np.asarray(activations, dtype=float).reshape(-1)
+    names = list(dof_names)
+    fig = Figure(figsize=(12.0, 5.0), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
+    rot = [i for i, n in enumerate(names) if n not in ("pelvis_tx", "pelvis_ty", "pelvis_tz")]
+    vals = np.rad2deg(q[rot])
+    ax1.bar(range(len(rot)), vals, color=[_side_color(names[i]) for i in rot])
+    ax1.set_xticks(range(len(rot)), [_pretty(names[i]) for i in rot], rotation=90, fontsize=7)
+    ax1.set_ylabel("angle [deg]")
+    ax1.axhline(0.0, color="0.6", lw=0.8)
+    ax1.set_title("joint angles")
+    order = np.argsort(a)[::-1][:n_muscles]
+    labels = [muscle_names[i] if muscle_names else str(i) for i in order]
+    ax2.barh(range(order.size), a[order], color=[_side_color(lab) for lab in labels])
+    ax2.set_yticks(range(order.size), labels, fontsize=7)
+    ax2.invert_yaxis()
+    ax2.set_xlabel("activation [-]")
+    ax2.set_title(f"{order.size} most active muscles")
+    return fig
 
 
 # ------------------------------------------------------------------------- saving
