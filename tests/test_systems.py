@@ -27,11 +27,8 @@ def model():
 
 
 def drop_pose(model, clearance: float) -> np.ndarray:
-    """Neutral pose, slightly flexed knees, lowest contact point ``clearance`` above y=0."""
+    """Neutral pose with the lowest contact point ``clearance`` [m] above y = 0."""
     q = model.dofs.default.copy()
-    for name in ("knee_angle_r", "knee_angle_l"):
-        if name in model.dof_names:
-            q[model.dof_names.index(name)] = -0.1
     q[model.dof_names.index(PELVIS_TY)] = 1.0
     low = model.contact_points_in_world(q)[:, 1].min()
     q[model.dof_names.index(PELVIS_TY)] += clearance - low
@@ -56,9 +53,9 @@ def test_passive_drop_does_not_blow_up(model, passive_drop):
     # feet on the ground at the end: the lowest point penetrates by a few mm at most
     y = model.contact_points_in_world(r.q[-1])[:, 1]
     assert -0.01 < y.min() < 0.002
-    # pelvis lower than at the start but still standing height
+    # pelvis at standing height (the passive muscles and joints may lift it a little)
     ty = r.q[:, model.dof_names.index(PELVIS_TY)]
-    assert 0.75 < ty[-1] < q0[model.dof_names.index(PELVIS_TY)]
+    assert 0.8 < ty.min() and ty.max() < q0[model.dof_names.index(PELVIS_TY)] + 0.03
     # contact carried load during the run, and the forces stayed bounded
     fy = r.grf[:, 1] + r.grf[:, 4]
     assert fy.max() > 0.3 * model.body_weight
@@ -113,9 +110,7 @@ def test_energy_conserved_without_dissipation(model):
     q0 = drop_pose(model, 0.005)
     qd0 = np.zeros(layout.N_DOF)
     qd0[model.dof_names.index("pelvis_tx")] = 0.3  # sliding: friction would dissipate
-    r = systems.simulate(
-        model, q0, qd0, 0.08, muscles=False, dissipative=False, accuracy=1e-5
-    )
+    r = systems.simulate(model, q0, qd0, 0.08, muscles=False, dissipative=False, accuracy=1e-5)
     E = r.energy["total"]
     assert (r.grf[:, 1] + r.grf[:, 4]).max() > 0.5 * model.body_weight  # impact happened
     assert r.energy["contact"].max() > 0.5  # [J] the ground springs were loaded
@@ -173,9 +168,7 @@ def test_forward_dynamics_satisfy_implicit_residual(model):
 
 def test_baumgarte_removes_drift(model):
     """Starting off the knee constraint, the violation decays (ω = KNEE_BAUMGARTE_RATE)."""
-    diagram, h = systems.build_forward_diagram(
-        model, muscles=False, contact=False, log_period=1e-3
-    )
+    diagram, h = systems.build_forward_diagram(model, muscles=False, contact=False, log_period=1e-3)
     from pydrake.systems.analysis import Simulator
 
     sim = Simulator(diagram)

@@ -320,9 +320,7 @@ def net_joint_moments(
         model.set_state(ctx, q[k], qd[k])
         forces = MultibodyForces(plant)
         plant.CalcForceElementsContribution(ctx, forces)
-        tau = plant.CalcInverseDynamics(
-            ctx, model.full_accelerations(q[k], qd[k], qdd[k]), forces
-        )
+        tau = plant.CalcInverseDynamics(ctx, model.full_accelerations(q[k], qd[k], qdd[k]), forces)
         for i, fr in enumerate(frames):
             Jv = plant.CalcJacobianTranslationalVelocity(
                 ctx, JacobianWrtVariable.kV, fr, np.zeros(3), world, world

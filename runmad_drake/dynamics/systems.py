@@ -246,11 +246,18 @@ def equilibrium_contraction_state(
 ) -> NDArray[np.float64]:
     """Contraction states s (92,) with ṡ = 0 at pose q (33,) and activations a (92,).
 
-    Solves F_SEE(l_MTU(q), s) = (F_CE(a, s, 0) + F_PEE(s)) cos φ(s) per muscle by
-    bisection on s ∈ [0.05, l_MTU/l_CE,opt] (the residual decreases from positive, where
-    the tendon is long, to negative at zero tendon length... for the runMaD parameters it
-    has a single sign change there; where it has none the nearer bound is returned).
-    Useful as a consistent initial muscle state for :func:`simulate`.
+    Solves F_SEE(l_MTU(q), s) = (F_CE(a, s, 0) + F_PEE(s)) cos φ(s) + 0 per muscle by
+    bisection on s ∈ [0.05, (l_MTU − l_slack)/l_CE,opt + 0.5] (the residual falls from a
+    stretched tendon to a slack one). Where the bracket holds no sign change the returned
+    s is at the end of the bracket nearer to the root. Useful as a consistent initial
+    muscle state for :func:`simulate` (its default).
+
+    Args:
+        model: the loaded model; q: pose (33,); a: activations (92,) or scalar [-].
+        params: muscle parameters (default: from the model); tol: bracket width [-].
+
+    Returns:
+        s (92,) [-].
     """
     p = params or muscle_model.MuscleParameters.from_records(model.muscle_records)
     paths = muscle_model.MusclePaths(
@@ -396,10 +403,6 @@ class ContactSystem(LeafSystem):
         self._ctx = self.plant.CreateDefaultContext()
         self.dissipative = dissipative
         cp = model.contact_points
-        self._bodies = []
-        for name in dict.fromkeys(cp.bodies):
-            idx = np.array([i for i, b in enumerate(cp.bodies) if b == name])
-            self._bodies.append((self.plant.GetBodyByName(name), idx))
         self._p_B = cp.positions
         self._body_index = [self.plant.GetBodyByName(b).index() for b in cp.bodies]
         self.right = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_r")])
@@ -541,9 +544,7 @@ class KneeConstraintSystem(LeafSystem):
         sf = None
         if self.spatial_force_port.HasValue(context):
             sf = self.spatial_force_port.Eval(context)
-        tau = self.constraint_force(
-            self.state_port.Eval(context), self.tau_port.Eval(context), sf
-        )
+        tau = self.constraint_force(self.state_port.Eval(context), self.tau_port.Eval(context), sf)
         output.SetFromVector(tau)
 
     def _calc_violation(self, context: Context, output: BasicVector) -> None:
@@ -583,9 +584,8 @@ def passive_potential_energy(
     act = passive.active
     below = np.maximum(passive.lower - q, 0.0)
     above = np.maximum(q - passive.upper, 0.0)
-    u = (
-        0.5 * constants.PASSIVE_K1 * (q - passive.neutral) ** 2
-        + constants.PASSIVE_K2 / 3.0 * (below**3 + above**3)
+    u = 0.5 * constants.PASSIVE_K1 * (q - passive.neutral) ** 2 + constants.PASSIVE_K2 / 3.0 * (
+        below**3 + above**3
     )
     return np.sum(np.where(act, u, 0.0), axis=-1)
 
@@ -647,8 +647,8 @@ def build_forward_diagram(
             state, the GRF and the knee violation.
 
     Returns:
-        ``(diagram, handles)``; set the initial state with :func:`set_initial_state`-like
-        code or use :func:`simulate`.
+        ``(diagram, handles)``; set the initial state of a diagram context with
+        :func:`set_initial_state`, or use :func:`simulate`.
     """
     builder = DiagramBuilder()
     plant, scene_graph = add_runmad_to_builder(builder, time_step=0.0)
@@ -874,4 +874,3 @@ def simulate(
     return SimulationResult(
         t, q, qd, qf, vf, s, a, grf, kv, energy, wall, int(integ.get_num_steps_taken())
     )
-
