@@ -199,3 +199,43 @@ def data_angle_names(model, data) -> list[str]:
     """The tracked angles: every DOF except the pelvis translations, in DOF order."""
     skip = {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
     return [n for n in model.dof_names if n not in skip]
+
+
+def data_guess(problem, excitation: float = 0.05) -> np.ndarray:
+    """Initial guess from the tracking data (the "from data" option).
+
+    Joint angles and the pelvis height from the data resampled to the ``N + 1`` nodes, the
+    pelvis advancing at the prescribed speed, rates by finite differences, ``s = 1``,
+    ``a = e = excitation``, arm controls 0, ``T`` the data's duration. Shape
+    ``(num_vars,)``.
+    """
+    traj = problem.traj
+    model = problem.dynamics.model
+    data = problem.data
+    N = traj.n_intervals
+    T = traj.fixed_duration or float(data.duration)
+    rs = data.resample(N, include_end=True)
+    names = model.dof_names
+    q = np.zeros((N + 1, layout.N_DOF))
+    for j, n in enumerate(names):
+        kind = "translation" if n in ("pelvis_tx", "pelvis_ty", "pelvis_tz") else "angle"
+        if (kind, n) in rs:
+            q[:, j] = rs[(kind, n)].mean
+    phase = np.arange(N + 1) / N
+    vx, vz = problem.speed
+    q[:, names.index("pelvis_tx")] = vx * T * phase
+    q[:, names.index("pelvis_tz")] = vz * T * phase
+    qd = np.gradient(q, T / N, axis=0)
+    x = np.zeros((N + 1, layout.N_STATES))
+    x[:, layout.Q] = q
+    x[:, layout.QDOT] = qd
+    x[:, layout.S] = 1.0
+    x[:, layout.A] = excitation
+    u = np.zeros((N + 1, layout.N_CONTROLS))
+    u[:, layout.E] = excitation
+    z = np.zeros(traj.prog.num_vars())
+    z[traj.var_index(traj.x)] = x
+    z[traj.var_index(traj.u)] = u
+    if traj.duration is not None:
+        z[traj.prog.FindDecisionVariableIndex(traj.duration)] = T
+    return z
