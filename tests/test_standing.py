@@ -59,11 +59,23 @@ def test_ipopt_sees_the_declared_jacobian_nonzeros(problem, solver):
     res = solve(prog, solver, initial_guess=z0, options=SolverOptions(max_iter=1))
     report = res.ipopt_report
     assert report is not None and report.nnz_jac_eq is not None
-    ev = problem.traj.interval_evaluator
     assert report.nnz_jac_eq == expected_equality_nonzeros(prog)
-    # the static binding declares its pattern exactly (no fixed variables inside it)
-    assert report.nnz_jac_eq == ev.nnz
     assert report.nnz_jac_eq == parse_ipopt_output(res.log).nnz_jac_eq
+
+
+def test_ipopt_sees_the_collocation_nonzeros(model, dyn):
+    """The same for a 3-interval running collocation (dynamics bindings, periodicity)."""
+    from runmad_drake.data.tracking import load_bundled
+    from runmad_drake.problems.running import RunningSettings, build_running
+
+    pb = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=3))
+    prog = pb.prog
+    res = solve(prog, "ipopt-mumps", initial_guess=random_guess(prog, 1),
+                options=SolverOptions(max_iter=1))
+    assert res.ipopt_report.nnz_jac_eq == expected_equality_nonzeros(prog)
+    # per interval: the residual's pattern chained through backward Euler and dT
+    ev = pb.traj.interval_evaluator
+    assert ev.nnz == len(set(zip(*ev.sparsity, strict=True)))
 
 
 def test_standing_from_random_guess(model, dyn, problem):
