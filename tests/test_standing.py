@@ -70,8 +70,9 @@ def test_ipopt_sees_the_collocation_nonzeros(model, dyn):
 
     pb = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=3))
     prog = pb.prog
-    res = solve(prog, "ipopt-mumps", initial_guess=random_guess(prog, 1),
-                options=SolverOptions(max_iter=1))
+    res = solve(
+        prog, "ipopt-mumps", initial_guess=random_guess(prog, 1), options=SolverOptions(max_iter=1)
+    )
     assert res.ipopt_report.nnz_jac_eq == expected_equality_nonzeros(prog)
     # per interval: the residual's pattern chained through backward Euler and dT
     ev = pb.traj.interval_evaluator

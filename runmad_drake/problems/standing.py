@@ -21,7 +21,6 @@ from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.costs import add_power_sum_cost
 from runmad_drake.transcription.static import build_static
 
-
 #: Seed of the default random initial guess; chosen to end on flat feet (see the README's
 #: seed study: some seeds end on the toes, a local optimum the toolbox also warns about).
 DEFAULT_SEED = 2
