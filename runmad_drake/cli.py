@@ -257,19 +257,25 @@ def cmd_run(args) -> int:
 
 
 def cmd_curve(args) -> int:
-    try:
-        from runmad_drake.problems import curved
-    except ImportError as exc:  # pragma: no cover - depends on the installed version
-        raise UserError(f"curved running is not available: {exc}") from None
     from runmad_drake.pipeline import solve_problem
+    from runmad_drake.problems.curved import CurvedSettings, build_curved
 
     model, dyn = _model_and_dynamics()
-    settings = curved.CurvedSettings.from_cli(args)
-    data = curved.tracking_data_for(settings, args)
-    problem = curved.build_curved(model, dyn, data, settings)
+    settings = CurvedSettings(
+        mode=args.mode,
+        radius=args.radius,
+        turn=args.turn,
+        speed=(args.speed, 0.0),
+        n_intervals=args.nodes,
+        clearance=not args.no_clearance,
+    )
+    data = None
+    if args.track_data is not None or args.track_grf is not None:
+        data = _tracking_data(args)
+    problem = build_curved(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
     result, _ = solve_problem(problem, _job(args), initial_result=init)
-    return _finish(result, Path(args.out), args, model, dyn, tracking=data)
+    return _finish(result, Path(args.out), args, model, dyn, tracking=problem.data)
 
 
 def cmd_show(args) -> int:

@@ -32,8 +32,8 @@ def dynamics(model):
     "kwargs, field",
     [
         ({"mode": "fly"}, "mode"),
-        ({"radius": 1.0}, "radius"),
-        ({"radius": 80.0}, "radius"),
+        ({"radius": -1.0}, "radius"),
+        ({"radius": 0.0}, "radius"),
         ({"turn": "up"}, "turn"),
         ({"mode": "track", "turn": "right"}, "turn"),
         ({"speed": (0.1, 0.0)}, "speed"),

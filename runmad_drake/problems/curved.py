@@ -73,6 +73,7 @@ from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
 
 MODES = ("predict", "track")
+#: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
 RADIUS_RANGE = (2.0, 50.0)
 I_ROT, I_TX, I_TZ = curve_mod.I_ROT, curve_mod.I_TX, curve_mod.I_TZ
 
@@ -84,8 +85,8 @@ class CurvedSettings:
     Attributes:
         mode: ``"predict"`` (track straight data on the circle) or ``"track"`` (track the
             measured curved data).
-        radius: circle radius [m] in [2, 50] or ``math.inf``; ``None`` = the measured
-            curved data's (3.734 m).
+        radius: circle radius [m] (> 0 and > chord / 2, typically 2–50) or ``math.inf``;
+            ``None`` = the measured curved data's (3.734 m).
         turn: ``"left"`` or ``"right"`` (``"track"`` needs ``"left"``, the data's turn).
         speed: ``(v_x, v_z)`` [m/s]; only the norm enters on a circle (chord = ‖v‖ T);
             ``None`` = the curved data's (2.705, 0.388).
@@ -137,9 +138,9 @@ class CurvedSettings:
             raise ValueError("turn must be 'left' in mode 'track' (the measured data turn left)")
         if self.radius is not None:
             r = self.radius
-            lo, hi = RADIUS_RANGE
-            if not (isinstance(r, int | float) and (math.isinf(r) and r > 0 or lo <= r <= hi)):
-                raise ValueError(f"radius must be in [{lo}, {hi}] m or inf, got {r!r}")
+            if not (isinstance(r, int | float) and r > 0):
+                raise ValueError(f"radius must be a number > 0 m (or inf), got {r!r}")
+            # the geometric bound r > chord / 2 is checked by build_curved
         if self.speed is not None:
             sp = tuple(self.speed)
             if len(sp) != 2 or not all(math.isfinite(v) for v in sp):

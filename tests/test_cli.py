@@ -1,0 +1,143 @@
+"""The ``runmad`` command line: every user-error path ends with a one-line message naming
+the problem and exit status 2 (no traceback); a real standing solve writes the documented
+output folder."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runmad_drake.cli import main
+from runmad_drake.data.names import DOF_NAMES
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m runmad_drake.cli`` in a subprocess (the installed entry point's code)."""
+    return subprocess.run(
+        [sys.executable, "-m", "runmad_drake.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
+def write_mot(path: Path, names: list[str], data: np.ndarray) -> None:
+    lines = [
+        "Coordinates",
+        "version=1",
+        f"nRows={data.shape[0]}",
+        f"nColumns={data.shape[1] + 1}",
+        "inDegrees=yes",
+        "endheader",
+        "\t".join(["time", *names]),
+    ]
+    t = np.linspace(0, 0.8, data.shape[0])
+    for k in range(data.shape[0]):
+        lines.append("\t".join(f"{v:.6f}" for v in [t[k], *data[k]]))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def assert_user_error(proc: subprocess.CompletedProcess, *fragments: str) -> None:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    err = proc.stderr.strip().splitlines()[-1]
+    assert "error" in err
+    for f in fragments:
+        assert f in err, (f, err)
+
+
+def test_missing_file():
+    proc = run_cli("export", "/nonexistent/result.npz", "--to", "/tmp/x")
+    assert_user_error(proc, "file not found", "/nonexistent/result.npz")
+
+
+def test_unknown_dof_name_in_data(tmp_path):
+    names = list(DOF_NAMES)
+    names[9] = "knee_angel_r"  # typo
+    write_mot(tmp_path / "trial.mot", names, np.zeros((11, len(names))))
+    proc = run_cli(
+        "run",
+        "--nodes",
+        "4",
+        "--track-data",
+        str(tmp_path / "trial.mot"),
+        "--out",
+        str(tmp_path / "out"),
+    )
+    assert_user_error(proc, "knee_angel_r")
+
+
+def test_nan_in_data(tmp_path):
+    data = np.zeros((11, len(DOF_NAMES)))
+    data[3, 7] = np.nan
+    write_mot(tmp_path / "trial.mot", list(DOF_NAMES), data)
+    proc = run_cli(
+        "run",
+        "--nodes",
+        "4",
+        "--track-data",
+        str(tmp_path / "trial.mot"),
+        "--out",
+        str(tmp_path / "out"),
+    )
+    assert_user_error(proc, "NaN")
+
+
+@pytest.mark.parametrize("radius", ["-3", "0"])
+def test_negative_radius(radius):
+    proc = run_cli("curve", "--radius", radius, "--speed", "3")
+    assert_user_error(proc, "--radius", "> 0")
+
+
+def test_radius_smaller_than_half_chord(tmp_path):
+    # 0.733 s at 6 m/s is a 4.4 m chord: r = 1.5 m < c/2
+    proc = run_cli(
+        "curve", "--radius", "1.5", "--speed", "6", "--nodes", "4", "--out", str(tmp_path / "out")
+    )
+    assert_user_error(proc, "radius 1.5 m is too small", "chord")
+
+
+@pytest.mark.parametrize("nodes", ["1", "0", "-5"])
+def test_too_few_nodes(nodes):
+    proc = run_cli("run", "--nodes", nodes)
+    assert_user_error(proc, "--nodes must be >= 2")
+
+
+def test_bad_init_file(tmp_path):
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a result")
+    proc = run_cli("run", "--nodes", "4", "--init", str(bad), "--out", str(tmp_path / "o"))
+    assert_user_error(proc, "broken.npz")
+
+
+def test_standing_writes_the_output_folder(tmp_path, capsys):
+    """A real (small) job through the CLI's code path: standing, default seed."""
+    out = tmp_path / "standing"
+    status = main(["standing", "--out", str(out), "--quiet", "--no-animation"])
+    assert status == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("standing: Solve_Succeeded") and str(out) in line
+    for name in (
+        "result.npz",
+        "kinematics.mot",
+        "states.sto",
+        "controls.sto",
+        "grf.mot",
+        "external_loads.xml",
+        "summary.json",
+    ):
+        assert (out / name).is_file(), name
+    assert (out / "figures" / "pose.png").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] and abs(summary["checks"]["vertical_grf_bw"] - 1) < 0.005
+    # export and plot of the saved result
+    assert main(["export", str(out / "result.npz"), "--to", str(tmp_path / "exp")]) == 0
+    assert (tmp_path / "exp" / "kinematics.mot").is_file()
+    assert main(["plot", str(out / "result.npz"), "--to", str(tmp_path / "fig")]) == 0
+    assert (tmp_path / "fig" / "pose.pdf").is_file()
