@@ -1,0 +1,75 @@
+"""Straight running, reduced for CI: N = 10, warm-started from a small checked-in solution
+(``tests/data/straight_N10.npz``, made by ``tests/data/make_straight_warm_start.py``),
+solved again with ipopt-mumps; the solution must satisfy the physics of periodic running."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics import layout
+from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.io.export import ground_reactions
+from runmad_drake.io.results import Result
+from runmad_drake.model import load_runmad
+from runmad_drake.pipeline import JobSettings, physical_checks, solve_problem
+from runmad_drake.problems.running import RunningSettings, build_running, tracking_weights
+
+WARM_START = Path(__file__).parent / "data" / "straight_N10.npz"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_runmad()
+
+
+@pytest.fixture(scope="module")
+def dyn(model):
+    return RunmadDynamics(model)
+
+
+def test_tracking_weight_split():
+    w_ang, w_grf = tracking_weights(30, 6, 5.0)
+    assert w_ang == pytest.approx(30 / 60) and w_grf == pytest.approx(30 / 60)
+    assert w_ang + w_grf == pytest.approx(1.0)
+
+
+def test_running_settings_are_validated():
+    with pytest.raises(ValueError, match="n_intervals"):
+        RunningSettings(n_intervals=1).validate()
+    with pytest.raises(ValueError, match="duration"):
+        RunningSettings(duration=-1.0).validate()
+
+
+@pytest.mark.skipif(not WARM_START.is_file(), reason="warm start not generated")
+def test_reduced_running_converges_and_is_physical(model, dyn):
+    data = load_bundled("straight")
+    problem = build_running(model, dyn, data, RunningSettings(n_intervals=10))
+    warm = Result.load(WARM_START)
+    result, sr = solve_problem(
+        problem, JobSettings(max_iter=1500, progress=False), initial_result=warm
+    )
+    assert sr.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), sr.status
+    x, u = result.x, result.u
+    names = model.dof_names
+    # periodic: everything but tx/tz equal at both ends; tx advances by v·T, tz by 0
+    keep = [
+        j
+        for j in range(layout.N_STATES)
+        if j not in (names.index("pelvis_tx"), names.index("pelvis_tz"))
+    ]
+    np.testing.assert_allclose(x[-1, keep], x[0, keep], atol=1e-3)
+    np.testing.assert_allclose(u[-1], u[0], atol=1e-3)
+    checks = physical_checks(result, model, dyn)
+    assert checks["mean_pelvis_speed_m_s"] == pytest.approx(float(data.speed[0]), rel=1e-3)
+    # vertical impulse over the cycle carries the weight (within 2 %)
+    assert checks["mean_vertical_grf_bw"] == pytest.approx(1.0, abs=0.02)
+    # two stance phases, one per foot
+    gr = ground_reactions(dyn, x[:, layout.Q], x[:, layout.QDOT])["grf_bw"][:-1]
+    for col, side in ((1, "r"), (4, "l")):
+        stance = gr[:, col] > 0.05
+        assert 0.1 <= stance.mean() <= 0.6, (side, stance.mean())
+        assert stance.any() and (~stance).any()
