@@ -60,6 +60,12 @@ class JobSettings:
         max_iter: iteration limit (``None``: the problem's default).
         tol: IPOPT tolerance (``None``: the problem's default).
         progress: print one line per iteration.
+        warm_barrier: when starting from a previous result, start IPOPT with a small
+            barrier parameter and keep the start (``mu_init = 1e-4``,
+            ``bound_push = bound_frac = 1e-6``, see :data:`WARM_START_IPOPT_OPTIONS`). With
+            IPOPT's default ``mu_init = 0.1`` an interior-point solve first walks away from
+            a good start; measured at N = 10 straight running: default 1500 iterations
+            without convergence, warm barrier 302 iterations to Solve_Succeeded.
         options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
     """
 
@@ -70,7 +76,12 @@ class JobSettings:
     tol: float | None = None
     progress: bool = True
     ground_feet: bool = True
+    warm_barrier: bool = True
     options: dict[str, Any] = field(default_factory=dict)
+
+
+#: IPOPT options for a warm start from a previous result (see ``JobSettings.warm_barrier``).
+WARM_START_IPOPT_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 
 def initial_guess(problem, settings: JobSettings, initial_result: Result | None = None):
@@ -126,7 +137,12 @@ def solve_problem(
         defaults["max_iter"] = int(settings.max_iter)
     if settings.tol is not None:
         defaults["tol"] = float(settings.tol)
-    defaults.update(settings.options)
+    if initial_result is not None and settings.warm_barrier and settings.solver != "snopt":
+        defaults["extra"] = {**WARM_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
+    user = dict(settings.options)
+    if "extra" in user:
+        user["extra"] = {**defaults.get("extra", {}), **user["extra"]}
+    defaults.update(user)
     options = SolverOptions(**defaults)
     z0 = initial_guess(problem, settings, initial_result)
     sr = solve(
