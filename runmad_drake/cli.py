@@ -100,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--init",
         default="random",
-        help="initial guess: random, standing (solve standing first) or a result .npz",
+        help="initial guess: random, data (the tracked data), standing (solve standing "
+        "first) or a result .npz",
     )
     p.add_argument(
         "--duration",
@@ -133,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--turn", choices=["left", "right"], default="left")
     p.add_argument("--mode", choices=["predict", "track"], default="predict")
     p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50)
-    p.add_argument("--init", default="random", help="random or a result .npz")
+    p.add_argument("--init", default="random", help="random, data or a result .npz")
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
@@ -165,8 +166,10 @@ def _model_and_dynamics():
 def _job(args):
     from runmad_drake.pipeline import JobSettings
 
+    init = getattr(args, "init", "random")
     return JobSettings(
         solver=args.solver,
+        init=init if init in ("random", "data") else "random",
         seed=0 if args.seed is None else args.seed,
         max_iter=args.max_iter,
         progress=not args.quiet,
@@ -226,7 +229,7 @@ def _tracking_data(args):
 def _initial_result(args, model, dyn):
     from runmad_drake.pipeline import solve_problem
 
-    if args.init == "random":
+    if args.init in ("random", "data"):
         return None
     if args.init == "standing":
         from runmad_drake.pipeline import JobSettings
@@ -239,7 +242,7 @@ def _initial_result(args, model, dyn):
         return standing
     path = Path(args.init)
     if not path.is_file():
-        raise UserError(f"--init must be random, standing or an existing result file: {path}")
+        raise UserError(f"--init must be random, data, standing or an existing result file: {path}")
     return _load_result(path)
 
 

@@ -51,7 +51,8 @@ class JobSettings:
 
     Attributes:
         solver: ``"ipopt-mumps"`` (default), ``"ipopt"`` or ``"snopt"``.
-        init: ``"random"`` or a path to a saved result (``.npz``) to start from.
+        init: ``"random"``, ``"data"`` (the problem's ``data_guess``: tracked data on the
+            nodes) or a path to a saved result (``.npz``) to start from.
         seed: random initial-guess seed.
         ground_feet: in a random guess, set each node's pelvis height so that its lowest
             contact point touches the ground (all other variables stay random). Without it,
@@ -82,12 +83,20 @@ class JobSettings:
 
 #: IPOPT options for a warm start from a previous result (see ``JobSettings.warm_barrier``).
 WARM_START_IPOPT_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+#: IPOPT options for a start from the tracking data (``init="data"``): measured at N = 10
+#: straight running, 822 iterations to Solve_Succeeded (objective 8.61) versus no
+#: convergence in 3000 iterations with IPOPT's default ``mu_init = 0.1``.
+DATA_START_IPOPT_OPTIONS = {"mu_init": 1e-3, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 
 def initial_guess(problem, settings: JobSettings, initial_result: Result | None = None):
     """Decision vector to start from: random within bounds, or a result resampled."""
     traj = problem.traj
     z0 = random_guess(problem.prog, seed=settings.seed)
+    if initial_result is None and settings.init == "data":
+        if problem.data_guess is None:
+            raise ValueError(f"init 'data' is not available for the {problem.name} problem")
+        return problem.data_guess(problem)
     if initial_result is None:
         # neutral controls, as the toolbox does for its random initial guesses
         z0[traj.var_index(traj.u)] = 0.0
@@ -137,8 +146,11 @@ def solve_problem(
         defaults["max_iter"] = int(settings.max_iter)
     if settings.tol is not None:
         defaults["tol"] = float(settings.tol)
-    if initial_result is not None and settings.warm_barrier and settings.solver != "snopt":
-        defaults["extra"] = {**WARM_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
+    if settings.warm_barrier and settings.solver != "snopt":
+        if initial_result is not None:
+            defaults["extra"] = {**WARM_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
+        elif settings.init == "data":
+            defaults["extra"] = {**DATA_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
     user = dict(settings.options)
     if "extra" in user:
         user["extra"] = {**defaults.get("extra", {}), **user["extra"]}

@@ -24,6 +24,7 @@ class Problem:
         solver_defaults: solver options this problem is meant to be solved with.
         speed: prescribed pelvis speed ``(v_x, v_z)`` [m/s] (running problems).
         data: the tracking data (running problems).
+        data_guess: ``problem ↦ z0`` initial guess from the tracking data, or ``None``.
     """
 
     name: str
@@ -35,6 +36,7 @@ class Problem:
     solver_defaults: dict
     speed: tuple[float, float] | None = None
     data: object | None = None
+    data_guess: object | None = None
 
     @property
     def prog(self):

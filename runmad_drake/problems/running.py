@@ -138,7 +138,16 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(add_running_tracking(model, dynamics, traj, data, settings))
     return Problem(
-        "running", traj, dynamics, nb, costs, settings, dict(settings.solver_defaults), speed, data
+        "running",
+        traj,
+        dynamics,
+        nb,
+        costs,
+        settings,
+        dict(settings.solver_defaults),
+        speed,
+        data,
+        data_guess,
     )
 
 
