@@ -67,6 +67,9 @@ class JobSettings:
             IPOPT's default ``mu_init = 0.1`` an interior-point solve first walks away from
             a good start; measured at N = 10 straight running: default 1500 iterations
             without convergence, warm barrier 302 iterations to Solve_Succeeded.
+        restart_when_stalled: if IPOPT stops at ``max_iter`` at a feasible point, restart
+            once from that iterate with the warm-start barrier options (measured at N = 10:
+            a run stalled at objective 10.93 after 3000 iterations converged in 302 more).
         options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
     """
 
@@ -78,6 +81,7 @@ class JobSettings:
     progress: bool = True
     ground_feet: bool = True
     warm_barrier: bool = True
+    restart_when_stalled: bool = True
     options: dict[str, Any] = field(default_factory=dict)
 
 
@@ -157,13 +161,29 @@ def solve_problem(
     defaults.update(user)
     options = SolverOptions(**defaults)
     z0 = initial_guess(problem, settings, initial_result)
-    sr = solve(
-        problem.prog,
-        settings.solver,
-        initial_guess=z0,
-        options=options,
-        progress=True if settings.progress else None,
-    )
+    progress = True if settings.progress else None
+    sr = solve(problem.prog, settings.solver, initial_guess=z0, options=options, progress=progress)
+    if (
+        settings.restart_when_stalled
+        and settings.solver != "snopt"
+        and sr.status == "Maximum_Iterations_Exceeded"
+        and sr.constraint_violation <= 10 * options.constr_viol_tol
+    ):
+        # Feasible but stalled (L-BFGS with a large barrier parameter): restart from the
+        # last iterate with the warm-start barrier options.
+        extra = {**options.extra, **WARM_START_IPOPT_OPTIONS}
+        sr2 = solve(
+            problem.prog,
+            settings.solver,
+            initial_guess=sr.x,
+            options=options.replace(extra=extra),
+            progress=progress,
+        )
+        sr2.iterations += sr.iterations
+        sr2.wall_time_s += sr.wall_time_s
+        sr2.history = list(sr.history) + list(sr2.history)
+        sr2.details = {**(sr2.details or {}), "restarts": 1, "first_status": sr.status}
+        sr = sr2
     return package_result(problem, sr, knee=knee), sr
 
 

@@ -2,7 +2,8 @@
 
 Solves the reduced predicted curved running (N = 8, default CurvedSettings: straight
 data tracked on the 3.734 m circle, 2.733 m/s, T = 0.733 s, clearance on) from the data
-guess (:func:`runmad_drake.problems.curved.data_guess`) and saves the result
+guess (:func:`runmad_drake.problems.curved.data_guess`, with the data-start barrier
+options of :mod:`runmad_drake.pipeline`) and saves the result
 (:class:`runmad_drake.io.results.Result`, a few tens of kB)::
 
     /work/venv/bin/python tests/data/make_curved_warm_start.py [--max-iter 3000]
@@ -38,7 +39,12 @@ def main() -> None:
 
         r0 = Result.load(args.init)
         z0 = guess_from_trajectory(pb.traj, r0.x, r0.u, duration=r0.duration)
-    opts = SolverOptions(tol=1e-4, constr_viol_tol=1e-5, max_iter=args.max_iter)
+    from runmad_drake.pipeline import DATA_START_IPOPT_OPTIONS, WARM_START_IPOPT_OPTIONS
+
+    barrier = DATA_START_IPOPT_OPTIONS if args.init is None else WARM_START_IPOPT_OPTIONS
+    opts = SolverOptions(
+        tol=1e-4, constr_viol_tol=1e-5, max_iter=args.max_iter, extra=dict(barrier)
+    )
     res = solve(pb.prog, "ipopt-mumps", initial_guess=z0, options=opts, progress=True)
     traj = pb.traj
     T = traj.duration_value(res.x)
