@@ -277,6 +277,39 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     return out
 
 
+def tracking_quality(result: Result, model, dynamics, data) -> dict[str, Any]:
+    """How well a running result tracks ``data``: per tracked angle the RMS difference to
+    the measured mean [deg], per GRF component [% BW], and the fraction of samples within
+    ±1 SD (angles and GRFs separately). Evaluated at the ``N`` distinct nodes against the
+    data resampled to them (periodically). JSON-serialisable."""
+    from runmad_drake.data.names import GRF_NAMES
+    from runmad_drake.io.export import ground_reactions
+
+    N = result.n_nodes - 1
+    rs = data.resample(N)
+    q, qd = result.x[:N, layout.Q], result.x[:N, layout.QDOT]
+    out: dict[str, Any] = {"angles_rms_deg": {}, "grf_rms_percent_bw": {}}
+    inside_a, inside_g = [], []
+    for j, name in enumerate(model.dof_names):
+        if ("angle", name) not in rs:
+            continue
+        v = rs[("angle", name)]
+        err = q[:, j] - v.mean
+        out["angles_rms_deg"][name] = float(np.rad2deg(np.sqrt(np.mean(err**2))))
+        inside_a.append(np.abs(err) <= np.sqrt(v.var))
+    grf = ground_reactions(dynamics, q, qd)["grf_bw"]
+    for j, name in enumerate(GRF_NAMES):
+        if ("GRF", name) not in rs:
+            continue
+        v = rs[("GRF", name)]
+        err = grf[:, j] - v.mean
+        out["grf_rms_percent_bw"][name] = float(100 * np.sqrt(np.mean(err**2)))
+        inside_g.append(np.abs(err) <= np.sqrt(v.var))
+    out["angles_within_1sd"] = float(np.mean(inside_a)) if inside_a else None
+    out["grf_within_1sd"] = float(np.mean(inside_g)) if inside_g else None
+    return out
+
+
 def _per_body_loads(dynamics, q, qd):
     F = dynamics.contact_forces(q, qd)
     out = {}
@@ -321,6 +354,8 @@ def write_outputs(
         "package_version": result.package_version,
         "model_hash": result.model_hash,
     }
+    if tracking is not None and result.n_nodes > 1 and result.problem.get("name") == "running":
+        summary["tracking"] = tracking_quality(result, model, dynamics, tracking)
     if extra_summary:
         summary.update(extra_summary)
     if figures:

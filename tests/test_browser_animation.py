@@ -163,15 +163,19 @@ def test_exported_html_shows_the_runner(chromium: str) -> None:
     assert stats["red"] > 2e-5, f"right-foot GRF arrow not visible {stats}"
 
 
-def write_readme_image(path: Path = README_IMAGE, pad: int = 40) -> Path:
-    """Side view of the default pose, cropped around the runner, as a small PNG."""
+def write_readme_image(
+    path: Path = README_IMAGE, pad: int = 40, q: np.ndarray | None = None
+) -> Path:
+    """Side view of a pose (default: the model's default pose), cropped around the
+    runner, as a small PNG."""
     from runmad_drake.model import load_runmad
     from runmad_drake.viz.meshcat_playback import export_html
 
     model = load_runmad()
+    pose = model.dofs.default if q is None else np.asarray(q, dtype=float)
     with tempfile.TemporaryDirectory() as tmp:
         html, png = Path(tmp) / "pose.html", Path(tmp) / "pose.png"
-        export_html(model, [0.0], model.dofs.default[None, :], html, contact_points=True)
+        export_html(model, [0.0], pose[None, :], html, contact_points=True)
         stats, _, log = render(html, png)
         if stats.get("body", 0.0) <= 0.002:
             raise RuntimeError(f"the runner was not rendered:\n{log}")
