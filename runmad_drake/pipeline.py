@@ -359,11 +359,17 @@ def write_outputs(
     if extra_summary:
         summary.update(extra_summary)
     if figures:
+        from runmad_drake.dynamics.analysis import joint_moments
         from runmad_drake.viz.plots import figures_for_result, save_figure
 
         gr = ground_reactions(dynamics, result.x[:, layout.Q], result.x[:, layout.QDOT])
+        moments = joint_moments(model, result.x, result.u).total if result.n_nodes > 1 else None
         figs = figures_for_result(
-            result, tracking=tracking, muscle_names=model.muscle_names, grf=gr["grf_bw"]
+            result,
+            tracking=tracking,
+            muscle_names=model.muscle_names,
+            grf=gr["grf_bw"],
+            moments=moments,
         )
         (out / "figures").mkdir(exist_ok=True)
         for name, fig in figs.items():

@@ -1,0 +1,54 @@
+"""Straight running at the data's 4.0 m/s tracking the bundled data, end to end.
+
+    python examples/straight_running.py [--nodes 50] [--init data|random|standing|RESULT]
+                                        [--seed 0] [--out out/running]
+
+``--init data`` (default) starts from the tracked data on the nodes; ``random`` from a
+seeded random guess within the bounds (the paper's claim; slow to converge in this
+version); ``standing`` from a standing solution; or a saved result (resampled to N).
+Writes the output folder (result.npz, OpenSim files, figures incl. the Fig. S1-style
+angles/moments/GRFs vs data, animation.html) and prints the tracking quality.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.io.results import Result
+from runmad_drake.model import load_runmad
+from runmad_drake.pipeline import JobSettings, solve_problem, tracking_quality, write_outputs
+from runmad_drake.problems.running import RunningSettings, build_running
+from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", type=int, default=50)
+    ap.add_argument("--init", default="data")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="out/running")
+    args = ap.parse_args()
+    model = load_runmad()
+    dyn = RunmadDynamics(model)
+    data = load_bundled("straight")
+    problem = build_running(model, dyn, data, RunningSettings(n_intervals=args.nodes))
+    initial = None
+    init = args.init
+    if init == "standing":
+        initial, _ = solve_problem(build_standing(model, dyn), JobSettings(seed=DEFAULT_SEED))
+        init = "random"
+    elif init not in ("data", "random"):
+        initial, init = Result.load(init), "random"
+    result, sr = solve_problem(
+        problem, JobSettings(init=init, seed=args.seed), initial_result=initial
+    )
+    write_outputs(result, model, dyn, args.out, tracking=data)
+    print(sr.summary(), "->", args.out)
+    print(json.dumps(tracking_quality(result, model, dyn, data), indent=1))
+
+
+if __name__ == "__main__":
+    main()
