@@ -27,11 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from runmad_drake.dynamics.residual import RunmadDynamics
-from runmad_drake.io.results import Result, SolverInfo
+from runmad_drake.io.results import Result
 from runmad_drake.model.runmad import load_runmad
-from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_report, data_guess
-from runmad_drake.solvers import SolverOptions, solve
-from runmad_drake.transcription.initial_guess import guess_from_trajectory, random_guess
+from runmad_drake.pipeline import JobSettings, solve_problem, write_outputs
+from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_report
 
 
 def _radius(text: str) -> float:
@@ -95,66 +94,20 @@ def main(argv: list[str] | None = None) -> int:
         f"built {problem.name} in {time.perf_counter() - t0:.1f} s: "
         f"{problem.prog.num_vars()} variables, theta = {problem.theta():.4f} rad"
     )
-    if args.init == "data":
-        z0 = data_guess(problem)
-    elif args.init == "random":
-        z0 = random_guess(problem.prog, seed=args.seed)
-    else:
-        r0 = Result.load(args.init)
-        z0 = guess_from_trajectory(
-            problem.traj, r0.x, r0.u, duration=r0.duration, base=data_guess(problem)
-        )
-    opts = SolverOptions(tol=args.tol, constr_viol_tol=1e-3, max_iter=args.max_iter)
-    res = solve(problem.prog, "ipopt-mumps", initial_guess=z0, options=opts, progress=True)
+    initial = None if args.init in ("data", "random") else Result.load(args.init)
+    job = JobSettings(
+        init=args.init if initial is None else "random",
+        seed=args.seed,
+        tol=args.tol,
+        max_iter=args.max_iter,
+    )
+    result, res = solve_problem(problem, job, initial_result=initial)
     print(
         f"{res.status}: {res.iterations} iterations, {res.wall_time_s:.1f} s, "
         f"constraint violation {res.constraint_violation:.2e}"
     )
-
-    traj = problem.traj
     z = res.x
-    T = traj.duration_value(z)
-    hist = (
-        {
-            k: np.array([getattr(r, k) for r in res.history], dtype=float)
-            for k in ("objective", "inf_pr", "inf_du", "elapsed_s")
-        }
-        if res.history
-        else {}
-    )
-    info = SolverInfo(
-        status=str(res.status),
-        success=bool(res.success),
-        iterations=int(res.iterations),
-        wall_time=float(res.wall_time_s),
-        constraint_violation=float(res.constraint_violation),
-        objective=float(res.objective),
-        objective_terms=problem.objective_terms(z),
-        solver=res.solver,
-    )
-    result = Result(
-        time=np.linspace(0.0, T, traj.n_nodes),
-        x=z[traj.var_index(traj.x)],
-        u=z[traj.var_index(traj.u)],
-        duration=T,
-        speed=float(np.hypot(*problem.speed)),
-        problem={
-            "name": problem.name,
-            "n_intervals": traj.n_intervals,
-            "mode": args.mode,
-            "radius": str(problem.radius) if math.isinf(problem.radius) else problem.radius,
-            "turn": args.turn,
-            "speed_xz": list(problem.speed),
-            "clearance": bool(args.clearance),
-            "clearance_m": args.clearance_m,
-            "theta": problem.theta(T),
-        },
-        solver=info,
-        history=hist,
-        periodic=False,  # the last node is the first one rotated by theta
-    )
-    args.out.mkdir(parents=True, exist_ok=True)
-    result.save(args.out / "result.npz", protect_success=False)
+    write_outputs(result, model, problem.dynamics, args.out, tracking=problem.data)
     report = curve_report(problem, z)
     (args.out / "curve_report.json").write_text(json.dumps(_jsonable(report), indent=1))
     print(json.dumps(_jsonable(report), indent=1))

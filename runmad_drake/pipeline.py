@@ -225,7 +225,8 @@ def package_result(problem, sr, knee: str = "spline") -> Result:
         model_hash=model_hash(knee),
         solver=info,
         history=hist,
-        periodic=traj.n_intervals > 0,
+        # a curved cycle ends rotated by θ, not shifted: not periodic in the Result's sense
+        periodic=traj.n_intervals > 0 and not problem.name.startswith("curved"),
         package_version=__version__,
     )
 

@@ -71,6 +71,7 @@ from runmad_drake.transcription import clearance as clearance_mod
 from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
+from runmad_drake.transcription.initial_guess import guess_from_coordinates
 
 MODES = ("predict", "track")
 #: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
@@ -477,21 +478,7 @@ def data_guess(problem: CurvedProblem, excitation: float = 0.05) -> np.ndarray:
         q[:, I_TZ] = problem.radius * np.sin(a)
     psi = problem.heading(q[:, I_TX], q[:, I_TZ])[0]
     q[:, I_ROT] = psi + rel
-    h = T / N
-    qd = np.gradient(q, h, axis=0)
-    x = np.zeros((N + 1, layout.N_STATES))
-    x[:, layout.Q] = q
-    x[:, layout.QDOT] = qd
-    x[:, layout.S] = 1.0
-    x[:, layout.A] = excitation
-    u = np.zeros((N + 1, layout.N_CONTROLS))
-    u[:, layout.E] = excitation
-    z = np.zeros(traj.prog.num_vars())
-    z[traj.var_index(traj.x)] = x
-    z[traj.var_index(traj.u)] = u
-    if traj.duration is not None:
-        z[traj.prog.FindDecisionVariableIndex(traj.duration)] = T
-    return z
+    return guess_from_coordinates(traj, q, T, excitation)
 
 
 # ------------------------------------------------------------------------ evaluation

@@ -28,6 +28,7 @@ from runmad_drake.problems.base import Problem, muscle_effort_coefficients
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
+from runmad_drake.transcription.initial_guess import guess_from_coordinates
 from runmad_drake.transcription.tracking import (
     add_angle_tracking,
     add_grf_tracking,
@@ -234,17 +235,4 @@ def data_guess(problem, excitation: float = 0.05) -> np.ndarray:
     vx, vz = problem.speed
     q[:, names.index("pelvis_tx")] = vx * T * phase
     q[:, names.index("pelvis_tz")] = vz * T * phase
-    qd = np.gradient(q, T / N, axis=0)
-    x = np.zeros((N + 1, layout.N_STATES))
-    x[:, layout.Q] = q
-    x[:, layout.QDOT] = qd
-    x[:, layout.S] = 1.0
-    x[:, layout.A] = excitation
-    u = np.zeros((N + 1, layout.N_CONTROLS))
-    u[:, layout.E] = excitation
-    z = np.zeros(traj.prog.num_vars())
-    z[traj.var_index(traj.x)] = x
-    z[traj.var_index(traj.u)] = u
-    if traj.duration is not None:
-        z[traj.prog.FindDecisionVariableIndex(traj.duration)] = T
-    return z
+    return guess_from_coordinates(traj, q, T, excitation)

@@ -92,3 +92,42 @@ def guess_from_trajectory(
     if traj.duration is not None and duration is not None:
         z[prog.FindDecisionVariableIndex(traj.duration)] = duration
     return z
+
+
+def guess_from_coordinates(
+    traj, q: np.ndarray, duration: float, excitation: float = 0.05
+) -> np.ndarray:
+    """Decision vector from coordinates on the nodes (e.g. measured kinematics).
+
+    Rates by finite differences (``numpy.gradient`` with ``h = T / N``), contraction states
+    ``s = 1`` (optimal fibre length), ``a = e = excitation``, arm controls 0, the duration
+    variable (if free) ``duration``.
+
+    Args:
+        traj: the trajectory (``N ≥ 1``).
+        q: ``(N + 1, 33)`` coordinates [rad, m].
+        duration: ``T`` [s].
+        excitation: initial activation and excitation [-].
+
+    Returns:
+        ``(num_vars,)``.
+    """
+    from runmad_drake.dynamics import layout
+
+    n = traj.n_nodes
+    q = np.asarray(q, dtype=float)
+    if q.shape != (n, layout.N_DOF):
+        raise ValueError(f"q must have shape ({n}, {layout.N_DOF}), got {q.shape}")
+    x = np.zeros((n, layout.N_STATES))
+    x[:, layout.Q] = q
+    x[:, layout.QDOT] = np.gradient(q, duration / traj.n_intervals, axis=0)
+    x[:, layout.S] = 1.0
+    x[:, layout.A] = excitation
+    u = np.zeros((n, layout.N_CONTROLS))
+    u[:, layout.E] = excitation
+    z = np.zeros(traj.prog.num_vars())
+    z[traj.var_index(traj.x)] = x
+    z[traj.var_index(traj.u)] = u
+    if traj.duration is not None:
+        z[traj.prog.FindDecisionVariableIndex(traj.duration)] = duration
+    return z

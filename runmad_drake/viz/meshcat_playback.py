@@ -23,15 +23,11 @@ display rate and evaluates the forward kinematics and arrow poses; :func:`play` 
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import tempfile
 import time as _time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,6 +47,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
+from runmad_drake.io.atomic import atomic_open
 from runmad_drake.model.runmad import N_FULL, RunmadModel, add_runmad_to_builder
 
 __all__ = [
@@ -479,23 +476,6 @@ def play(
     return meshcat
 
 
-@contextlib.contextmanager
-def _atomic_text(path: Path) -> Iterator[IO[str]]:
-    """Temporary text file next to ``path``, moved onto it (os.replace) on success."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def export_html(
     model: RunmadModel,
     time: ArrayLike,
@@ -559,6 +539,6 @@ def export_html(
     anim.set_autoplay(True)
     mc.PublishRecording()
     html = mc.StaticHtml()
-    with _atomic_text(target) as f:
+    with atomic_open(target, "w") as f:
         f.write(html)
     return target

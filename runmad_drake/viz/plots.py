@@ -17,13 +17,11 @@ black; data are shaded bands (± 1 SD) with a dashed mean in the same colour.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -32,6 +30,7 @@ from matplotlib.lines import Line2D
 from numpy.typing import ArrayLike, NDArray
 
 from runmad_drake.data.names import DOF_NAMES, GRF_NAMES
+from runmad_drake.io.atomic import atomic_open
 
 __all__ = [
     "COLOR_CENTRAL",
@@ -672,23 +671,6 @@ def plot_static_pose(
 
 
 # ------------------------------------------------------------------------- saving
-@contextlib.contextmanager
-def _atomic_binary(path: Path) -> Iterator[IO[bytes]]:
-    """Temporary file next to ``path``, moved onto it (os.replace) on success only."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def save_figure(
     fig: Figure,
     path_without_suffix: PathLike,
@@ -713,7 +695,7 @@ def save_figure(
     out = []
     for fmt in formats:
         target = base.with_name(f"{base.name}.{fmt}")
-        with _atomic_binary(target) as f:
+        with atomic_open(target, "wb") as f:
             fig.savefig(f, format=fmt, dpi=dpi)
         out.append(target)
     return out
