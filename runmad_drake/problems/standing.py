@@ -23,7 +23,7 @@ from runmad_drake.transcription.static import build_static
 
 #: Seed of the default random initial guess; chosen to end on flat feet (see the README's
 #: seed study: some seeds end on the toes, a local optimum the toolbox also warns about).
-DEFAULT_SEED = 2
+DEFAULT_SEED = 4
 
 
 @dataclass
