@@ -75,3 +75,39 @@ def test_reduced_running_converges_and_is_physical(model, dyn):
         stance = gr[:, col] > 0.05
         assert 0.1 <= stance.mean() <= 0.6, (side, stance.mean())
         assert stance.any() and (~stance).any()
+
+
+def test_tracking_quality_of_the_data_itself(model, dyn):
+    """A trajectory made of the measured means tracks them exactly: RMS 0, all angle
+    samples within ±1 SD (independent of any solve)."""
+    from runmad_drake.pipeline import package_result, tracking_quality
+    from runmad_drake.problems.running import data_guess
+    from runmad_drake.solvers.result import SolveResult
+
+    data = load_bundled("straight")
+    pb = build_running(model, dyn, data, RunningSettings(n_intervals=8))
+    z = data_guess(pb)
+    sr = SolveResult(
+        x=z,
+        success=False,
+        status="none",
+        iterations=0,
+        wall_time_s=0.0,
+        objective=0.0,
+        constraint_violation=0.0,
+        history=[],
+        solver="none",
+        options=None,
+        solver_options={},
+    )
+    tq = tracking_quality(package_result(pb, sr), model, dyn, data)
+    assert max(tq["angles_rms_deg"].values()) < 1e-9
+    assert tq["angles_within_1sd"] == 1.0
+    assert set(tq["grf_rms_percent_bw"]) == {
+        "GRF_x_r",
+        "GRF_y_r",
+        "GRF_z_r",
+        "GRF_x_l",
+        "GRF_y_l",
+        "GRF_z_l",
+    }
