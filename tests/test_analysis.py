@@ -8,12 +8,6 @@ import pytest
 from runmad_drake import constants
 from runmad_drake.dynamics import analysis, layout, muscles, systems
 from runmad_drake.dynamics.residual import RunmadDynamics
-from runmad_drake.model import load_runmad
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
 
 
 def random_state(model, rng, penetration=0.004):

@@ -6,18 +6,12 @@ import numpy as np
 import pytest
 
 from runmad_drake.data.tracking import load_bundled
-from runmad_drake.model.runmad import load_runmad
 from runmad_drake.transcription import clearance as C
 
 FD_STEP = 1e-6
 #: g is a smooth polynomial of sines/cosines of q with |∂g/∂q| ≲ 1 m²: central FD error
 #: ≲ 1e-10 (measured 2e-10); tolerance 1e-8.
 FD_TOL = 1e-8
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
 
 
 @pytest.fixture(scope="module")

@@ -14,20 +14,6 @@ from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_rep
 WARM_START = Path(__file__).parent / "data" / "curved_predict_N8.npz"
 
 
-@pytest.fixture(scope="module")
-def model():
-    from runmad_drake.model.runmad import load_runmad
-
-    return load_runmad()
-
-
-@pytest.fixture(scope="module")
-def dynamics(model):
-    from runmad_drake.dynamics.residual import RunmadDynamics
-
-    return RunmadDynamics(model)
-
-
 @pytest.mark.parametrize(
     "kwargs, field",
     [

@@ -11,8 +11,7 @@ from scipy.optimize import brentq
 
 from runmad_drake import constants
 from runmad_drake.dynamics import contact, layout, muscles
-from runmad_drake.dynamics.residual import ROW_ACT, ROW_CON, ROW_MB, RunmadDynamics
-from runmad_drake.model import load_runmad
+from runmad_drake.dynamics.residual import ROW_ACT, ROW_CON, ROW_MB
 
 FD_STEP = 1e-6
 #: Per-entry tolerance of the Jacobian: |J - J_fd| <= REL_TOL * max(1, |J_fd|).
@@ -20,16 +19,6 @@ REL_TOL = 1e-5
 #: Largest central difference allowed outside the declared pattern, relative to
 #: max(1, |f_i|) of the row (rounding only, 50× the expected eps/h).
 ROUNDOFF = 1e-8
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
-
-
-@pytest.fixture(scope="module")
-def dyn(model):
-    return RunmadDynamics(model)
 
 
 def random_node(model, rng):

@@ -28,11 +28,6 @@ FD_STEP = 1e-6
 FD_TOL = 1e-7  # central differences with h = 1e-6: truncation O(h²·f''') + round-off O(eps/h)
 
 
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
-
-
 def _osim_coordinates():
     """(name, default, lo, hi, locked) of every coordinate, read directly from the XML."""
     root = ET.parse(OSIM_COPY_PATH).getroot()

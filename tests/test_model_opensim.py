@@ -39,11 +39,6 @@ def run_opensim(inp: dict, tmp: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def model():
-    return load_runmad()
-
-
-@pytest.fixture(scope="module")
 def poses(model):
     """20 random (q, q̇, q̈) inside the paper's running bounds (Table S2; pelvis
     translations: the .osim range)."""

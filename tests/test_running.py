@@ -11,24 +11,12 @@ import pytest
 
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics import layout
-from runmad_drake.dynamics.residual import RunmadDynamics
 from runmad_drake.io.export import ground_reactions
 from runmad_drake.io.results import Result
-from runmad_drake.model import load_runmad
 from runmad_drake.pipeline import JobSettings, physical_checks, solve_problem
 from runmad_drake.problems.running import RunningSettings, build_running, tracking_weights
 
 WARM_START = Path(__file__).parent / "data" / "straight_N10.npz"
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
-
-
-@pytest.fixture(scope="module")
-def dyn(model):
-    return RunmadDynamics(model)
 
 
 def test_tracking_weight_split():

@@ -8,23 +8,11 @@ import pytest
 
 from runmad_drake import constants
 from runmad_drake.dynamics import layout
-from runmad_drake.dynamics.residual import RunmadDynamics
-from runmad_drake.model import load_runmad
 from runmad_drake.pipeline import JobSettings, physical_checks, solve_problem
 from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 from runmad_drake.solvers import SolverOptions, solve
 from runmad_drake.solvers.result import parse_ipopt_output
 from runmad_drake.transcription.initial_guess import random_guess, variable_bounds
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
-
-
-@pytest.fixture(scope="module")
-def dyn(model):
-    return RunmadDynamics(model)
 
 
 @pytest.fixture(scope="module")

@@ -16,14 +16,8 @@ import pytest
 from runmad_drake import constants
 from runmad_drake.dynamics import contact, joint_torques, layout, systems
 from runmad_drake.dynamics.residual import ROW_ACT, ROW_CON, ROW_MB, RunmadDynamics
-from runmad_drake.model import load_runmad
 
 PELVIS_TY = "pelvis_ty"
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
 
 
 def drop_pose(model, clearance: float) -> np.ndarray:

@@ -24,11 +24,6 @@ T = 0.8
 
 
 # ----------------------------------------------------------------------------- synthetic gait
-@pytest.fixture(scope="module")
-def model():
-    return load_runmad()
-
-
 def synthetic_gait(n: int = N, duration: float = T, speed: float = 3.0):
     """Sinusoidal 'gait' around the default pose: knees flexing in antiphase, hips
     swinging, pelvis_tx advancing at ``speed``; q (n, 33) [rad | m]."""
