@@ -341,6 +341,8 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     saved = result.save(out / "result.npz")
     export_opensim(result, model, dynamics, out)
+    q = result.x[:, layout.Q]
+    grf_bw = ground_reactions(dynamics, q, result.x[:, layout.QDOT])["grf_bw"]
     summary = {
         "problem": result.problem.get("name"),
         "status": result.solver.status,
@@ -363,13 +365,12 @@ def write_outputs(
         from runmad_drake.dynamics.analysis import joint_moments
         from runmad_drake.viz.plots import figures_for_result, save_figure
 
-        gr = ground_reactions(dynamics, result.x[:, layout.Q], result.x[:, layout.QDOT])
         moments = joint_moments(model, result.x, result.u).total if result.n_nodes > 1 else None
         figs = figures_for_result(
             result,
             tracking=tracking,
             muscle_names=model.muscle_names,
-            grf=gr["grf_bw"],
+            grf=grf_bw,
             moments=moments,
         )
         (out / "figures").mkdir(exist_ok=True)
@@ -378,12 +379,10 @@ def write_outputs(
     if animation:
         from runmad_drake.viz.meshcat_playback import export_html
 
-        q = result.x[:, layout.Q]
-        gr = ground_reactions(dynamics, q, result.x[:, layout.QDOT])["grf_bw"]
-        t = result.time
+        t, qa, gr = result.time, q, grf_bw
         if result.n_nodes == 1:  # a static pose: show it for one second
-            t, q, gr = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(gr, 2, 0)
-        export_html(model, t, q, out / "animation.html", grf=gr)
+            t, qa, gr = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(gr, 2, 0)
+        export_html(model, t, qa, out / "animation.html", grf=gr)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
     return out
 

@@ -52,7 +52,10 @@ def contact_trajectory(dynamics, q: np.ndarray, qdot: np.ndarray):
 
 
 def ground_reactions(dynamics, q: np.ndarray, qdot: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-foot force [N], centre of pressure [m] and free moment [N·m] over nodes.
+    """Per-foot force [N], centre of pressure [m] and free moment [N·m] over nodes, in
+    OpenSim's ExternalLoads convention (CoP = 0 and the moment about the origin in swing,
+    so every row is finite; :func:`runmad_drake.dynamics.analysis.ground_reactions` gives
+    NaN CoPs in swing for analysis instead).
 
     Returns a dict with ``force_r, point_r, torque_r, force_l, point_l, torque_l``,
     each ``(n, 3)``, plus ``grf_bw`` ``(n, 6)`` (right then left force in BW).
