@@ -215,6 +215,9 @@ def package_result(problem, sr, knee: str = "spline") -> Result:
     problem_dict = {"name": problem.name, "n_intervals": traj.n_intervals, "scheme": traj.scheme}
     problem_dict["settings"] = _jsonable_settings(settings)
     problem_dict["speed_xz"] = list(speed)
+    radius = getattr(problem, "radius", None)  # curved problems: circle about the origin
+    if radius is not None and math.isfinite(radius):
+        problem_dict["radius"] = float(radius)
     return Result(
         time=t,
         x=x,
@@ -372,6 +375,7 @@ def write_outputs(
             muscle_names=model.muscle_names,
             grf=grf_bw,
             moments=moments,
+            circle=(result.problem["radius"], (0.0, 0.0)) if "radius" in result.problem else None,
         )
         (out / "figures").mkdir(exist_ok=True)
         for name, fig in figs.items():
