@@ -101,16 +101,15 @@ def _reduced_problem(model, dynamics):
     return build_curved(model, dynamics, None, CurvedSettings(n_intervals=8))
 
 
-@pytest.mark.slow
 def test_reduced_solve_curve_geometry(model, dynamics):
-    """N = 8, warm start from the checked-in iterate (tests/data/make_curved_warm_start.py):
-    converges, end-to-start rotation = θ (1e-6), pelvis on the circle, clearance held.
+    """N = 8, warm start from the checked-in solution: converges, end-to-start rotation =
+    θ (1e-6), pelvis on the circle, clearance held.
 
-    Marked slow because it does not converge yet: the checked-in warm start is the last
-    iterate of 3000 IPOPT iterations from the data guess (objective 143.8, inf_pr
-    oscillating 4e-3 … 4e-2, Maximum_Iterations_Exceeded). Regenerate it with
-    ``make_curved_warm_start.py --init tests/data/curved_predict_N8.npz`` once the
-    running problems converge, then drop the marker.
+    The warm start ``tests/data/curved_predict_N8.npz`` is the N = 8 solution
+    (Solve_Succeeded, objective 50.20) obtained from the converged N = 50 prediction
+    (``benchmarks/results/curved_N50.md``) resampled to N = 8 and solved with the
+    warm-start barrier options; ``make_curved_warm_start.py --init <result>`` regenerates
+    it from any result.
     """
     from runmad_drake.io.results import Result
     from runmad_drake.solvers import SolverOptions, solve
@@ -119,7 +118,15 @@ def test_reduced_solve_curve_geometry(model, dynamics):
     pb = _reduced_problem(model, dynamics)
     r0 = Result.load(WARM_START)
     z0 = guess_from_trajectory(pb.traj, r0.x, r0.u, duration=r0.duration)
-    opts = SolverOptions(tol=1e-3, constr_viol_tol=1e-4, max_iter=300, max_wall_time_s=80.0)
+    from runmad_drake.pipeline import WARM_START_IPOPT_OPTIONS
+
+    opts = SolverOptions(
+        tol=1e-3,
+        constr_viol_tol=1e-4,
+        max_iter=300,
+        max_wall_time_s=120.0,
+        extra=dict(WARM_START_IPOPT_OPTIONS),
+    )
     res = solve(pb.prog, "ipopt-mumps", initial_guess=z0, options=opts)
     assert res.success, (res.status, res.iterations, res.constraint_violation)
     rep = curve_report(pb, res.x)
