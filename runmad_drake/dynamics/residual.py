@@ -144,8 +144,6 @@ class ContactKinematics:
         p: ``(16, 3)`` positions [m]; ``pdot``: ``(16, 3)`` velocities [m/s].
         dp: ``(16, 3, 66)`` and ``dpdot``: ``(16, 3, 66)`` derivatives with respect to
             ``[q (33), qdot (33)]`` (``None`` when not requested).
-        p_rel_world: AutoDiff ``(16,)`` list of 3-vectors ``p_BQ`` expressed in world
-            (lever arms for applying forces); internal.
     """
 
     p: np.ndarray

@@ -213,7 +213,12 @@ class IntervalDynamicsEvaluator:
 
 
 class StaticDynamicsEvaluator:
-    """Static equilibrium ``f(x, 0, u) = 0`` of one node; input ``z = [x, u]``."""
+    """Static equilibrium ``f(x, 0, u) = 0`` of one node; input ``z = [x, u]``.
+
+    Generic (any implicit model, all rows, velocities as unknowns). For runMaD standing
+    use :func:`runmad_drake.transcription.static.build_static`, which fixes the velocities
+    and drops the kinematic rows.
+    """
 
     def __init__(self, dynamics: ImplicitDynamics) -> None:
         self.dynamics = dynamics
