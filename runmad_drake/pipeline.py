@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -259,8 +258,7 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     fy = gr["grf_bw"][:, [1, 4]]
     if result.n_nodes == 1:
         out["vertical_grf_bw"] = float(fy.sum())
-        pts, forces = _per_body_loads(dynamics, q[0], qd[0])
-        out["load_split_bw"] = forces
+        out["load_split_bw"] = _per_body_loads(dynamics, q[0], qd[0])
         names = model.dof_names
         pairs = [(n, n[:-2] + "_l") for n in names if n.endswith("_r")]
         out["max_left_right_difference_deg"] = float(
@@ -314,12 +312,13 @@ def tracking_quality(result: Result, model, dynamics, data) -> dict[str, Any]:
     return out
 
 
-def _per_body_loads(dynamics, q, qd):
+def _per_body_loads(dynamics, q, qd) -> dict[str, float]:
+    """Vertical contact force [BW] carried by each contact body of one static pose."""
     F = dynamics.contact_forces(q, qd)
-    out = {}
-    for body, _, _, idx in dynamics.contact_bodies:
-        out[body.name()] = float(F[idx, 1].sum() / constants.BODY_WEIGHT)
-    return None, out
+    return {
+        body.name(): float(F[idx, 1].sum() / constants.BODY_WEIGHT)
+        for body, _, _, idx in dynamics.contact_bodies
+    }
 
 
 def write_outputs(
@@ -389,10 +388,3 @@ def write_outputs(
         export_html(model, t, qa, out / "animation.html", grf=gr)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
     return out
-
-
-def timed(fn, *args, **kwargs):
-    """``(fn(*args, **kwargs), wall seconds)``."""
-    t0 = time.perf_counter()
-    out = fn(*args, **kwargs)
-    return out, time.perf_counter() - t0

@@ -49,13 +49,6 @@ def _nodes(x: ArrayLike, width: int) -> NDArray[np.float64]:
     return x
 
 
-def _foot_points(model: RunmadModel) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    b = model.contact_points.bodies
-    right = np.array([i for i, n in enumerate(b) if n.endswith("_r")], dtype=np.intp)
-    left = np.array([i for i, n in enumerate(b) if n.endswith("_l")], dtype=np.intp)
-    return right, left
-
-
 def contact_kinematics(
     model: RunmadModel, x: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -148,7 +141,8 @@ def ground_reactions(
     """
     p, pd = contact_kinematics(model, x)
     F = contact_model.contact_forces(p, pd, constants.BODY_WEIGHT)
-    right, left = _foot_points(model)
+    cp = model.contact_points
+    right, left = cp.foot_indices("r"), cp.foot_indices("l")
     force = np.stack([F[:, right].sum(1), F[:, left].sum(1)], axis=1)
     cops, frees = [], []
     for idx in (right, left):

@@ -221,8 +221,8 @@ class RunmadDynamics:
             self._point_offsets[idx] = p_BQ
             self._body_sum[j, idx] = 1.0
         #: Indices of the contact points of the right and left foot.
-        self.right_points = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_r")])
-        self.left_points = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_l")])
+        self.right_points = cp.foot_indices("r")
+        self.left_points = cp.foot_indices("l")
         # Reused buffers and constant seeds of the Drake passes.
         nf, nd = self.nq_full, 2 * N_Q
         self._forces = MultibodyForces_[float](plant)

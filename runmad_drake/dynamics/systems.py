@@ -405,8 +405,8 @@ class ContactSystem(LeafSystem):
         cp = model.contact_points
         self._p_B = cp.positions
         self._body_index = [self.plant.GetBodyByName(b).index() for b in cp.bodies]
-        self.right = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_r")])
-        self.left = np.array([i for i, b in enumerate(cp.bodies) if b.endswith("_l")])
+        self.right = cp.foot_indices("r")
+        self.left = cp.foot_indices("l")
         self.state_port = self.DeclareVectorInputPort("plant_state", _N_STATE_FULL)
         self.spatial_force_port = self.DeclareAbstractOutputPort(
             "spatial_forces",

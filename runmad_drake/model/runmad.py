@@ -110,6 +110,15 @@ class ContactPoints:
     positions: NDArray[np.float64]
     frames: list[Frame] = field(repr=False)
 
+    def foot_indices(self, side: str) -> NDArray[np.intp]:
+        """Indices of the contact points on the ``side`` ("r" or "l") foot, from the body
+        names (``calcn_r``, ``toes_r``, ...)."""
+        if side not in ("r", "l"):
+            raise ValueError(f"side must be 'r' or 'l', got {side!r}")
+        return np.array(
+            [i for i, b in enumerate(self.bodies) if b.endswith("_" + side)], dtype=np.intp
+        )
+
 
 def _f(x: Any) -> float:
     return np.nan if x is None else float(x)
