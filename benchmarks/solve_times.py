@@ -1,30 +1,47 @@
-"""Solve times of the paper's three problems from random initial guesses.
+"""Solve times of the paper's three problems from random initial guesses, per backend.
 
 Usage::
 
-    python benchmarks/solve_times.py [--nodes 50] [--solvers ipopt-mumps,ipopt] \
-        [--problems standing,straight,curved] [--max-iter 5000] [--seed 0]
+    # the three problems from random guesses (fixed seeds) with each backend
+    python benchmarks/solve_times.py [--nodes 50] [--solvers ipopt-mumps,ipopt,snopt] \
+        [--problems standing,straight,curved] [--max-iter 5000] \
+        [--iteration-cap ipopt=30,snopt=30] [--tag solve_times]
+    # s/iteration of straight running versus N (first iterations from the data guess)
+    python benchmarks/solve_times.py --scaling 25,50,100 [--scaling-iterations 40]
 
-Writes ``benchmarks/results/solve_times.md`` (a Markdown table; atomic write) and
-``benchmarks/results/solve_times.json``: per problem and backend the wall time, iterations,
-s/iteration, the split of the time into function/Jacobian evaluations and the rest
-(IPOPT's linear algebra and Python overhead), final objective, constraint violation and
-peak memory (RSS) of the process.
+Every solve runs in a fresh subprocess (``--one``), so the peak memory (max RSS) is the
+solve's own. Per run: wall time, iterations, s/iteration, and the split of the time into
+
+* *linear solver*: IPOPT's ``StdAugSystemSolverMultiSolve`` (MUMPS or SPRAL
+  factorisations and back-solves, including the limited-memory low-rank updates);
+* *evaluations*: our numpy/Drake evaluation of objective, constraints and derivatives;
+* *overhead*: function-evaluation time seen by IPOPT minus our evaluation (casadi
+  callback plumbing, Python);
+* *IPOPT other*: the rest of IPOPT's algorithm (line search, updates, convergence tests),
+
+from IPOPT's ``print_timing_statistics`` (``ipopt-mumps`` and ``ipopt``; SNOPT reports no
+split). ``--iteration-cap`` limits the slow backends to a few iterations: their
+s/iteration at N = 50 is measured, their full solve time is extrapolated in the table
+(marked). Writes ``benchmarks/results/<tag>.md`` and ``.json`` (atomic writes).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 RESULTS = Path(__file__).resolve().parent / "results"
+#: Paper (Nitschke et al. 2020, MATLAB + IPOPT): all three problems, random guesses [min].
+PAPER_TOTAL_MIN = 77.0
+#: Default random seed per problem (standing: the package's default standing seed).
+SEEDS = {"standing": 4, "straight": 0, "curved": 0}
 
 
 def build(name: str, model, dyn, nodes: int):
@@ -45,58 +62,185 @@ def build(name: str, model, dyn, nodes: int):
         from runmad_drake.problems import curved
 
         settings = curved.CurvedSettings(n_intervals=nodes)
-        data = curved.tracking_data_for(settings)
-        return curved.build_curved(model, dyn, data, settings)
+        return curved.build_curved(model, dyn, None, settings)
     raise ValueError(f"unknown problem {name!r}")
 
 
-def run_one(name: str, solver: str, model, dyn, nodes: int, seed: int, max_iter: int) -> dict:
-    """Solve one problem with one backend and return the measurements."""
+def time_split(sr) -> dict:
+    """Linear solver / evaluations / overhead / IPOPT other [s] of one solve."""
+    timing = getattr(sr.ipopt_report, "timing", None) or {}
+    details = sr.details or {}
+    ours = details.get("eval_time_s")
+    out = {
+        "linear_solver_s": None,
+        "evaluations_s": ours,
+        "overhead_s": None,
+        "ipopt_other_s": None,
+    }
+    if not timing:
+        return out
+    total = timing.get("OverallAlgorithm")
+    linear = timing.get("StdAugSystemSolverMultiSolve")
+    fe = timing.get("Function Evaluations", timing.get("Function"))
+    out["linear_solver_s"] = linear
+    if ours is None:
+        out["evaluations_s"] = fe
+    elif fe is not None:
+        out["overhead_s"] = max(fe - ours, 0.0)
+    if total is not None and linear is not None and fe is not None:
+        out["ipopt_other_s"] = max(total - linear - fe, 0.0)
+    return out
+
+
+def run_one(
+    name: str, solver: str, nodes: int, seed: int, max_iter: int, init: str = "random"
+) -> dict:
+    """Solve one problem with one backend (in this process) and return the measurements."""
+    from runmad_drake.dynamics.residual import RunmadDynamics
+    from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, solve_problem
 
-    problem = build(name, model, dyn, nodes)
+    model = load_runmad()
+    dyn = RunmadDynamics(model)
     t0 = time.perf_counter()
-    result, sr = solve_problem(
-        problem, JobSettings(solver=solver, seed=seed, max_iter=max_iter, progress=False)
+    problem = build(name, model, dyn, nodes)
+    build_s = time.perf_counter() - t0
+    opts = {"print_timing_statistics": True} if solver != "snopt" else {}
+    job = JobSettings(
+        solver=solver,
+        init=init,
+        seed=seed,
+        max_iter=max_iter,
+        progress=False,
+        restart_when_stalled=False,
+        options=opts,
     )
+    t0 = time.perf_counter()
+    _, sr = solve_problem(problem, job)
     wall = time.perf_counter() - t0
-    details = sr.details or {}
-    eval_time = details.get("evaluation_time_s", details.get("jacobian_time_s"))
-    return {
+    row = {
         "problem": name,
         "solver": solver,
+        "init": init,
+        "seed": seed,
         "nodes": 1 if name == "standing" else nodes,
         "status": sr.status,
         "success": bool(sr.success),
         "iterations": int(sr.iterations),
+        "max_iter": max_iter,
+        "build_s": build_s,
         "wall_time_s": wall,
         "s_per_iteration": wall / max(1, sr.iterations),
-        "evaluation_time_s": eval_time,
         "objective": float(sr.objective),
         "constraint_violation": float(sr.constraint_violation),
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
+    row.update(time_split(sr))
+    return row
+
+
+def run_subprocess(args: list[str]) -> dict:
+    """Run ``solve_times.py --one …`` in a fresh interpreter and return its JSON row."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--one", *args]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    for line in reversed(out.stdout.splitlines()):
+        if line.startswith("{"):
+            return json.loads(line)
+    raise RuntimeError(f"no result from {' '.join(cmd)}:\n{out.stdout}\n{out.stderr}")
+
+
+def _fmt(v, spec: str = ".1f") -> str:
+    return "" if v is None else format(v, spec)
 
 
 def markdown(rows: list[dict]) -> str:
-    """The table of ``rows`` as Markdown."""
+    """The solve-time table of ``rows`` as Markdown, with a per-backend total."""
     head = (
         "| problem | N | backend | status | iterations | wall time [s] | s/iteration | "
-        "evaluations [s] | objective | max violation | peak RSS [MiB] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "linear solver [s] | evaluations [s] | overhead [s] | IPOPT other [s] | "
+        "objective | max violation | peak RSS [MiB] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
-        ev = r["evaluation_time_s"]
+        capped = r["iterations"] >= r["max_iter"] and not r["success"]
         lines.append(
             f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r['status']} | "
-            f"{r['iterations']} | {r['wall_time_s']:.1f} | {r['s_per_iteration']:.3f} | "
-            f"{'' if ev is None else f'{ev:.1f}'} | {r['objective']:.6g} | "
+            f"{r['iterations']}{' (cap)' if capped else ''} | {r['wall_time_s']:.1f} | "
+            f"{r['s_per_iteration']:.3f} | {_fmt(r['linear_solver_s'])} | "
+            f"{_fmt(r['evaluations_s'])} | {_fmt(r['overhead_s'])} | "
+            f"{_fmt(r['ipopt_other_s'])} | {r['objective']:.6g} | "
             f"{r['constraint_violation']:.1e} | {r['peak_rss_MiB']:.0f} |"
         )
-    total = sum(r["wall_time_s"] for r in rows if r["solver"] == rows[0]["solver"])
-    foot = f"\nTotal ({rows[0]['solver']}): {total / 60:.1f} min. Paper: 77 min for all three.\n"
-    return head + "\n".join(lines) + "\n" + foot
+    foot = []
+    reference = {r["problem"]: r for r in rows if r["solver"] == rows[0]["solver"]}
+    for solver in dict.fromkeys(r["solver"] for r in rows):
+        mine = [r for r in rows if r["solver"] == solver]
+        total = sum(r["wall_time_s"] for r in mine)
+        capped = [r for r in mine if r["iterations"] >= r["max_iter"] and not r["success"]]
+        text = f"* {solver}: {total / 60:.1f} min for {len(mine)} problems"
+        if capped and solver != rows[0]["solver"]:
+            # extrapolate: the reference backend's iteration counts at this backend's s/it
+            est = sum(
+                r["s_per_iteration"] * reference[r["problem"]]["iterations"]
+                for r in mine
+                if r["problem"] in reference
+            )
+            text += (
+                f" (iteration-capped; at {rows[0]['solver']}'s iteration counts: "
+                f"~{est / 60:.0f} min)"
+            )
+        ok = all(r["success"] for r in mine)
+        foot.append(text + ("" if ok else "; not all converged"))
+    foot.append(f"* paper (MATLAB + IPOPT): {PAPER_TOTAL_MIN:.0f} min for all three")
+    return head + "\n".join(lines) + "\n\n" + "\n".join(foot) + "\n"
+
+
+def scaling_markdown(rows: list[dict]) -> str:
+    """The s/iteration-versus-N table."""
+    head = (
+        "| N | iterations | s/iteration | linear solver s/it | evaluations s/it | "
+        "peak RSS [MiB] |\n|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        it = max(1, r["iterations"])
+        ls = r["linear_solver_s"]
+        ev = r["evaluations_s"]
+        lines.append(
+            f"| {r['nodes']} | {r['iterations']} | {r['s_per_iteration']:.3f} | "
+            f"{'' if ls is None else f'{ls / it:.3f}'} | {'' if ev is None else f'{ev / it:.3f}'} "
+            f"| {r['peak_rss_MiB']:.0f} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def _meta() -> dict:
+    return {
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "load_average_at_end": [round(v, 2) for v in os.getloadavg()],
+    }
+
+
+def _write(tag: str, title: str, rows: list[dict], table: str) -> None:
+    from runmad_drake.io.atomic import atomic_write_text
+
+    RESULTS.mkdir(exist_ok=True)
+    meta = _meta()
+    atomic_write_text(RESULTS / f"{tag}.json", json.dumps({"meta": meta, "rows": rows}, indent=1))
+    atomic_write_text(RESULTS / f"{tag}.md", f"# {title}\n\n{json.dumps(meta)}\n\n{table}")
+    print(table)
+
+
+def _caps(text: str) -> dict[str, int]:
+    out = {}
+    for part in filter(None, text.split(",")):
+        k, v = part.split("=")
+        out[k.strip()] = int(v)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,35 +250,53 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solvers", default="ipopt-mumps")
     ap.add_argument("--problems", default="standing,straight,curved")
     ap.add_argument("--max-iter", type=int, default=5000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--tag", default="solve_times")
+    ap.add_argument(
+        "--iteration-cap",
+        default="ipopt=30,snopt=30",
+        help="per-backend iteration limit for the slow backends (s/iteration only)",
+    )
+    ap.add_argument("--seed", type=int, default=None, help="default: per problem")
+    ap.add_argument("--tag", default=None)
+    ap.add_argument("--scaling", default=None, help="comma-separated N for the scaling study")
+    ap.add_argument("--scaling-iterations", type=int, default=40)
+    ap.add_argument("--one", nargs=5, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    from runmad_drake.dynamics.residual import RunmadDynamics
-    from runmad_drake.io.atomic import atomic_write_text
-    from runmad_drake.model import load_runmad
 
-    model = load_runmad()
-    dyn = RunmadDynamics(model)
+    if args.one is not None:  # child process: one solve, one JSON line
+        name, solver, nodes, seed, max_iter = args.one
+        init = "data" if name.endswith("@data") else "random"
+        row = run_one(name.split("@")[0], solver, int(nodes), int(seed), int(max_iter), init)
+        print(json.dumps(row), flush=True)
+        return 0
+
+    if args.scaling:
+        rows = []
+        for n in (int(v) for v in args.scaling.split(",")):
+            row = run_subprocess(
+                ["straight@data", "ipopt-mumps", str(n), "0", str(args.scaling_iterations)]
+            )
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+        tag = args.tag or "scaling"
+        _write(
+            tag,
+            "Straight running: s/iteration versus N (ipopt-mumps, data guess)",
+            rows,
+            scaling_markdown(rows),
+        )
+        return 0
+
+    caps = _caps(args.iteration_cap)
     rows = []
     for solver in args.solvers.split(","):
         for name in args.problems.split(","):
-            row = run_one(name, solver, model, dyn, args.nodes, args.seed, args.max_iter)
+            seed = SEEDS.get(name, 0) if args.seed is None else args.seed
+            max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
+            row = run_subprocess([name, solver, str(args.nodes), str(seed), str(max_iter)])
             rows.append(row)
             print(json.dumps(row), flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    meta = {
-        "python": sys.version.split()[0],
-        "machine": platform.machine(),
-        "cpus": __import__("os").cpu_count(),
-        "date": time.strftime("%Y-%m-%d %H:%M"),
-        "load_average_at_end": list(np.round(__import__("os").getloadavg(), 2)),
-    }
-    atomic_write_text(
-        RESULTS / f"{args.tag}.json", json.dumps({"meta": meta, "rows": rows}, indent=1)
-    )
-    md = f"# {args.tag}\n\n{json.dumps(meta)}\n\n" + markdown(rows)
-    atomic_write_text(RESULTS / f"{args.tag}.md", md)
-    print(md)
+    tag = args.tag or "solve_times"
+    _write(tag, f"Solve times from random initial guesses, N = {args.nodes}", rows, markdown(rows))
     return 0
 
 

@@ -65,7 +65,9 @@ class JobSettings:
             ``bound_push = bound_frac = 1e-6``, see :data:`WARM_START_IPOPT_OPTIONS`). With
             IPOPT's default ``mu_init = 0.1`` an interior-point solve first walks away from
             a good start; measured at N = 10 straight running: default 1500 iterations
-            without convergence, warm barrier 302 iterations to Solve_Succeeded.
+            without convergence, warm barrier 302 iterations to Solve_Succeeded. Not for
+            a standing result starting a running problem (that start is far from the
+            solution; IPOPT's default barrier is used, see :func:`guess_from_static_pose`).
         restart_when_stalled: if IPOPT stops at ``max_iter`` at a feasible point, restart
             once from that iterate with the warm-start barrier options (measured at N = 10:
             a run stalled at objective 10.93 after 3000 iterations converged in 302 more).
@@ -106,6 +108,13 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
         if settings.ground_feet:
             ground_random_guess(problem, z0)
         return z0
+    if getattr(problem, "curve", None) is not None:
+        # curved running: resample by phase and re-place the pelvis on this circle
+        from runmad_drake.problems.curved import guess_from_result
+
+        return guess_from_result(problem, initial_result, base=z0)
+    if is_static_start(problem, initial_result):
+        return guess_from_static_pose(problem, initial_result, base=z0)
     return guess_from_trajectory(
         traj,
         initial_result.x,
@@ -113,6 +122,46 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
         duration=initial_result.duration or None,
         base=z0,
     )
+
+
+def is_static_start(problem, initial_result: Result | None) -> bool:
+    """True when a one-node result (standing) starts a running trajectory."""
+    return (
+        initial_result is not None
+        and initial_result.n_nodes == 1
+        and problem.traj.n_nodes > 1
+        and problem.speed is not None
+    )
+
+
+def guess_from_static_pose(problem, initial_result: Result, base: np.ndarray) -> np.ndarray:
+    """Running initial guess from a static pose (the standing result).
+
+    Every node takes the pose, muscle states and controls of the static result, with the
+    pelvis advancing at the prescribed speed (``tx, tz = v · t``, ``ṫx, ṫz = v``) so that
+    the kinematic rows and the shifted periodicity hold from the start; the duration is the
+    tracking data's (or the fixed one, or the middle of its bounds). Other variables keep
+    ``base``.
+
+    Returns:
+        ``(num_vars,)``.
+    """
+    traj = problem.traj
+    names = problem.dynamics.dof_names
+    T = traj.fixed_duration
+    if T is None:
+        data_T = getattr(problem.data, "duration", None)
+        lo, hi = problem.settings.duration_bounds
+        T = float(np.clip(data_T, lo, hi)) if data_T else 0.5 * (lo + hi)
+    n = traj.n_nodes
+    phase = np.arange(n) / (n - 1)
+    x = np.repeat(initial_result.x[:1], n, axis=0)
+    u = np.repeat(initial_result.u[:1], n, axis=0)
+    for name, v in zip(("pelvis_tx", "pelvis_tz"), problem.speed, strict=True):
+        j = names.index(name)
+        x[:, layout.Q_OFFSET + j] = v * T * phase
+        x[:, layout.QDOT_OFFSET + j] = v
+    return guess_from_trajectory(traj, x, u, duration=T, base=base)
 
 
 def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> None:
@@ -150,7 +199,7 @@ def solve_problem(
     if settings.tol is not None:
         defaults["tol"] = float(settings.tol)
     if settings.warm_barrier and settings.solver != "snopt":
-        if initial_result is not None:
+        if initial_result is not None and not is_static_start(problem, initial_result):
             defaults["extra"] = {**WARM_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
         elif settings.init == "data":
             defaults["extra"] = {**DATA_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
@@ -361,13 +410,33 @@ def write_outputs(
     }
     if tracking is not None and result.n_nodes > 1 and result.problem.get("name") == "running":
         summary["tracking"] = tracking_quality(result, model, dynamics, tracking)
+    moments = None
+    comparison = None
+    if result.n_nodes > 1:
+        from runmad_drake.dynamics.analysis import joint_moments
+        from runmad_drake.transcription.clearance import min_leg_distance
+
+        moments = joint_moments(model, result.x, result.u).total
+        legs = min_leg_distance(model, q[:-1])
+        summary["min_leg_distance_m"] = {
+            "min": legs["min"],
+            "node": legs["node"],
+            "pair": list(legs["pair"]),
+        }
+        if str(result.problem.get("name", "")).startswith("curved"):
+            # the paper's Fig. S2: against the *measured curved* running (moments, pelvis)
+            from runmad_drake.data.tracking import load_bundled
+            from runmad_drake.dynamics.comparison import comparison_series, summarize_comparison
+
+            measured = load_bundled("curved")
+            series = comparison_series(result, model, measured, moments=moments)
+            comparison = (series, measured, summarize_comparison(series))
+            summary["measured_curved_comparison"] = comparison[2]
     if extra_summary:
         summary.update(extra_summary)
     if figures:
-        from runmad_drake.dynamics.analysis import joint_moments
         from runmad_drake.viz.plots import figures_for_result, save_figure
 
-        moments = joint_moments(model, result.x, result.u).total if result.n_nodes > 1 else None
         figs = figures_for_result(
             result,
             tracking=tracking,
@@ -376,6 +445,21 @@ def write_outputs(
             moments=moments,
             circle=(result.problem["radius"], (0.0, 0.0)) if "radius" in result.problem else None,
         )
+        if result.n_nodes > 1:
+            from runmad_drake.viz.clearance import worst_frame_figure
+
+            figs["leg_clearance_worst_frame"] = worst_frame_figure(model, result)
+        if comparison is not None:
+            from runmad_drake.viz.comparison import comparison_figures
+
+            figs.update(
+                comparison_figures(
+                    comparison[0],
+                    comparison[1],
+                    comparison[2],
+                    circle=(result.problem["radius"], (0.0, 0.0)),
+                )
+            )
         (out / "figures").mkdir(exist_ok=True)
         for name, fig in figs.items():
             save_figure(fig, out / "figures" / name)

@@ -196,6 +196,41 @@ def test_grf_jacobian_matches_central_differences(dyn, model):
     assert np.max(np.abs(J - Jfd) / np.maximum(1, np.abs(Jfd))) < REL_TOL
 
 
+def test_foot_forces_remembered_by_residual_passes_match_a_fresh_computation(model):
+    """The foot forces a residual pass remembers (for GRF tracking at the same point) equal
+    an independent evaluation: the contact model on contact kinematics from a separate
+    dynamics object, and its AutoDiff Jacobian from a cold call."""
+    from runmad_drake.dynamics.residual import RunmadDynamics
+
+    warm, cold = RunmadDynamics(model), RunmadDynamics(model)
+    rng = np.random.default_rng(3)
+    nodes = [random_node(model, rng) for _ in range(3)]
+    X, Xd, U = (np.array([nd[i] for nd in nodes]) for i in range(3))
+    for k in range(3):  # put every foot on the ground so that contact forces are nonzero
+        q = X[k, layout.Q]
+        q[model.dof_names.index("pelvis_ty")] -= cold.contact_kinematics(q, 0 * q).p[:, 1].min()
+    warm.residual_and_jacobian(X, Xd, U)
+    for k in range(3):
+        q, qd = X[k, layout.Q], X[k, layout.QDOT]
+        assert warm._grf_key(q, qd) in warm._grf_cache
+        g_warm, J_warm = warm.grf_and_jacobian(q, qd)
+        g_cold, J_cold = cold.grf_and_jacobian(q, qd)
+        ck = cold.contact_kinematics(q, qd)
+        F = contact.contact_forces(ck.p, ck.pdot) / constants.BODY_WEIGHT
+        expected = np.concatenate([F[cold.right_points].sum(0), F[cold.left_points].sum(0)])
+        assert np.max(np.abs(expected)) > 0.01
+        np.testing.assert_allclose(g_warm, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J_warm, J_cold, rtol=0, atol=1e-12)
+    # the values-only pass remembers values; the float GRF agrees with them
+    warm2 = RunmadDynamics(model)
+    warm2.residual(X, Xd, U)
+    for k in range(3):
+        q, qd = X[k, layout.Q], X[k, layout.QDOT]
+        np.testing.assert_allclose(
+            warm2.grf(q, qd), cold.grf_and_jacobian(q, qd)[0], rtol=0, atol=1e-12
+        )
+
+
 def test_bad_shapes_are_reported(dyn):
     with pytest.raises(ValueError, match="shape"):
         dyn.residual(np.zeros((1, 249)), np.zeros((1, 249)), np.zeros((1, 102)))

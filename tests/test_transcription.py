@@ -152,8 +152,8 @@ def test_cost_gradients_match_finite_differences():
     np.testing.assert_allclose(ev.value(z)[0], 0.3 * np.mean(((z[4:8] - z[:4]) / h) ** 2))
     A = rng.normal(size=(3, 6))
 
-    def signal(zz):
-        return np.sin(A @ zz), np.cos(A @ zz)[:, None] * A
+    def signal(zz, derivatives=True):
+        return np.sin(A @ zz), (np.cos(A @ zz)[:, None] * A if derivatives else None)
 
     ev = TrackingCost(signal, 6, rng.normal(size=3), rng.random(3) + 0.1, 2.0)
     assert_fd(ev, rng.normal(size=6))

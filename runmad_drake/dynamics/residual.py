@@ -45,6 +45,7 @@ two agree) and the toolbox's C code for the muscle (see
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -73,6 +74,8 @@ ROW_CON = 2 * N_Q + layout.N_MUSCLES
 MULTIBODY_ROW_SCALE = 1.0 / constants.BODY_WEIGHT
 #: Scale of the activation rows [s].
 ACTIVATION_ROW_SCALE = constants.ACTIVATION_TIME
+#: Number of (q, qdot) points whose foot forces :class:`RunmadDynamics` remembers.
+GRF_CACHE_SIZE = 4096
 
 
 def _knee_evaluate(fun, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -223,6 +226,13 @@ class RunmadDynamics:
         #: Indices of the contact points of the right and left foot.
         self.right_points = cp.foot_indices("r")
         self.left_points = cp.foot_indices("l")
+        #: (2, 16) sums of the points' forces into the right and left foot.
+        self._foot_sum = np.zeros((2, self.n_contacts))
+        self._foot_sum[0, self.right_points] = 1.0
+        self._foot_sum[1, self.left_points] = 1.0
+        #: Foot forces [BW] (and d/d[q, qdot]) computed by the residual passes, keyed by
+        #: the exact bytes of (q, qdot): GRF tracking costs at the same points reuse them.
+        self._grf_cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray | None]] = OrderedDict()
         # Reused buffers and constant seeds of the Drake passes.
         nf, nd = self.nq_full, 2 * N_Q
         self._forces = MultibodyForces_[float](plant)
@@ -455,6 +465,39 @@ class RunmadDynamics:
         dpd = grad[b, 15:18] + dwxr
         return ContactKinematics(p, pd, dp, dpd), lever, dlever
 
+    @staticmethod
+    def _grf_key(q: np.ndarray, qdot: np.ndarray) -> bytes:
+        return (
+            np.ascontiguousarray(q, float).tobytes() + np.ascontiguousarray(qdot, float).tobytes()
+        )
+
+    def _remember_grf(self, key: bytes, F: np.ndarray, dF: np.ndarray | None) -> None:
+        """Store the foot forces [BW] ``(6,)`` (and ``(6, 66)``) from the point forces
+        ``F`` ``(16, 3)`` [N] and ``dF`` ``(16, 3, 66)`` of one node."""
+        grf = (self._foot_sum @ F).reshape(-1) / constants.BODY_WEIGHT
+        dgrf = None
+        if dF is not None:
+            dgrf = (self._foot_sum @ dF.reshape(self.n_contacts, -1)).reshape(6, -1)
+            dgrf /= constants.BODY_WEIGHT
+        elif key in self._grf_cache and self._grf_cache[key][1] is not None:
+            return
+        self._grf_cache[key] = (grf, dgrf)
+        self._grf_cache.move_to_end(key)
+        while len(self._grf_cache) > GRF_CACHE_SIZE:
+            self._grf_cache.popitem(last=False)
+
+    def grf(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """Ground reaction force of each foot [BW], ``(6,)`` = ``[Fx, Fy, Fz]`` right then
+        left foot in the world frame, for ``q, qdot`` ``(33,)`` (float path; reused when a
+        residual pass already computed it at exactly this point)."""
+        key = self._grf_key(q, qdot)
+        hit = self._grf_cache.get(key)
+        if hit is not None:
+            return hit[0].copy()
+        F = self.contact_forces(q, qdot)
+        self._remember_grf(key, F, None)
+        return self._grf_cache[key][0].copy()
+
     def grf_and_jacobian(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ground reaction force of each foot [BW] and its exact Jacobian.
 
@@ -464,13 +507,24 @@ class RunmadDynamics:
         Returns:
             ``grf`` ``(6,)`` = ``[Fx, Fy, Fz]`` right then left foot in the world frame
             [BW], and ``d grf / d[q, qdot]`` ``(6, 66)`` [BW/rad, BW s/rad, ...].
+
+        A :meth:`residual_and_jacobian` pass computes the same quantities for each of its
+        nodes and remembers them (keyed by the exact bytes of ``(q, qdot)``, the last
+        :data:`GRF_CACHE_SIZE` points), so tracking costs evaluated after the constraints
+        at the same point cost nothing extra; otherwise one AutoDiffXd kinematics pass.
         """
-        ck = self.contact_kinematics(np.asarray(q, float), np.asarray(qdot, float), True)
+        q = np.asarray(q, float)
+        qdot = np.asarray(qdot, float)
+        key = self._grf_key(q, qdot)
+        hit = self._grf_cache.get(key)
+        if hit is not None and hit[1] is not None:
+            return hit[0].copy(), hit[1].copy()
+        ck = self.contact_kinematics(q, qdot, True)
         F, dF_dp, dF_dpd = contact_model.contact_forces_and_derivatives(ck.p, ck.pdot)
         dF = np.einsum("kij,kjn->kin", dF_dp, ck.dp) + np.einsum("kij,kjn->kin", dF_dpd, ck.dpdot)
-        grf = np.concatenate([F[self.right_points].sum(0), F[self.left_points].sum(0)])
-        dgrf = np.concatenate([dF[self.right_points].sum(0), dF[self.left_points].sum(0)])
-        return grf / constants.BODY_WEIGHT, dgrf / constants.BODY_WEIGHT
+        self._remember_grf(key, F, dF)
+        grf, dgrf = self._grf_cache[key]
+        return grf.copy(), dgrf.copy()
 
     def contact_forces(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Contact forces on the 16 points in the world frame [N], shape ``(16, 3)``."""
@@ -479,12 +533,18 @@ class RunmadDynamics:
 
     # ------------------------------------------------------------------ multibody rows
     def _multibody_float_batch(
-        self, qf: np.ndarray, vf: np.ndarray, af: np.ndarray, kn: list[_KneeTerm]
+        self,
+        qf: np.ndarray,
+        vf: np.ndarray,
+        af: np.ndarray,
+        kn: list[_KneeTerm],
+        grf_keys: list[bytes] | None = None,
     ) -> np.ndarray:
         """Multibody generalized-force imbalance ``Gᵀ ID(q, v, v̇; gravity, contact)``
         [N·m, N] ``(n, 33)`` for a batch (``(n, 37)`` full states), without muscles,
         passive and arm torques. The 16 contact forces enter as one spatial force per
-        contact body at its origin (force ``Σ F_i``, moment ``Σ r_i × F_i``)."""
+        contact body at its origin (force ``Σ F_i``, moment ``Σ r_i × F_i``). With
+        ``grf_keys`` (one per node) the foot forces are remembered for :meth:`grf`."""
         plant, ctx, forces = self.plant, self.context, self._forces
         world = plant.world_frame()
         tau_full = np.empty_like(qf)
@@ -494,6 +554,8 @@ class RunmadDynamics:
             plant.CalcForceElementsContribution(ctx, forces)
             p, pd, lever = self._contact_kinematics_float()
             F = contact_model.contact_forces(p, pd)
+            if grf_keys is not None:
+                self._remember_grf(grf_keys[k], F, None)
             moment = np.cross(lever, F)
             for body, _, _, idx in self.contact_bodies:
                 body.AddInForce(
@@ -515,6 +577,7 @@ class RunmadDynamics:
         qddot: np.ndarray,
         kn: list[_KneeTerm],
         k: int,
+        grf_key: bytes | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Multibody imbalance of node ``k`` and its derivatives.
 
@@ -527,6 +590,8 @@ class RunmadDynamics:
             qf, vf, af: ``(n, 37)`` full positions, velocities, accelerations.
             qdot, qddot: ``(n, 33)`` minimal rates and accelerations.
             kn: the batch's knee terms (with third derivatives); k: node index.
+            grf_key: if given, the foot forces and their derivatives are remembered
+                under this key for :meth:`grf_and_jacobian`.
 
         Returns:
             ``tau`` ``(33,)`` [N·m, N], ``d tau/d[q, qdot]`` ``(33, 66)`` and
@@ -539,6 +604,8 @@ class RunmadDynamics:
         ck, lever, dlever = self._contact_kinematics_ad()
         F, dF_dp, dF_dpd = contact_model.contact_forces_and_derivatives(ck.p, ck.pdot)
         dF = np.einsum("kij,kjn->kin", dF_dp, ck.dp) + np.einsum("kij,kjn->kin", dF_dpd, ck.dpdot)
+        if grf_key is not None:
+            self._remember_grf(grf_key, F, dF)
         moment, dmoment = _cross_ad(lever, dlever, F, dF)
         # one spatial force per contact body at its origin: [Σ r × F, Σ F] (nb, 6)
         S = self._body_sum  # (nb, 16)
@@ -649,7 +716,8 @@ class RunmadDynamics:
         out[:, ROW_KIN:ROW_MB] = qd - xdot[:, layout.Q]
         kn = self._knee_terms(q)
         qf, vf, af = self._full_state_batch(q, qd, qdd, kn)
-        tau_mb = self._multibody_float_batch(qf, vf, af, kn)
+        keys = [self._grf_key(q[k], qd[k]) for k in range(n)]
+        tau_mb = self._multibody_float_batch(qf, vf, af, kn, keys)
         mus = self._muscle_terms(q, s, xdot[:, layout.S], a, derivatives=False)
         tau_pas = self.passive.moments(q, qd)
         tau_arm = self.arms.torques(m)
@@ -799,7 +867,7 @@ class RunmadDynamics:
         tau_mb = np.empty((n, N_Q))
         for k in range(n):
             tau_mb[k], D[k, :, : 2 * N_Q], D[k, :, 2 * N_Q :] = self._multibody_ad_node(
-                qf, vf, af, qd, qdd, kn, k
+                qf, vf, af, qd, qdd, kn, k, self._grf_key(q[k], qd[k])
             )
         mus = self._muscle_terms(q, s, sdot, a, derivatives=True)
         tau_pas, dpas_dq, dpas_dqd = self.passive.moments_and_derivatives(q, qd)

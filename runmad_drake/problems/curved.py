@@ -397,20 +397,29 @@ def _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, ra
     base = np.zeros((idx.size, nq))
     base[np.arange(idx.size), idx] = 1.0
 
-    def angle_signal(q):
+    def angle_signal(q, derivatives=True):
         y = q[idx].copy()
         psi, dtx, dtz = heading(q[I_TX], q[I_TZ])
         y[j_rot] -= float(psi)
+        if not derivatives:
+            return y, None
         dy = base.copy()
         dy[j_rot, I_TX] -= float(dtx)
         dy[j_rot, I_TZ] -= float(dtz)
         return y, dy
 
-    def grf_signal(z):
-        F, dF = dynamics.grf_and_jacobian(z[:nq], z[nq:])
+    def grf_signal(z, derivatives=True):
         psi, dtx, dtz = heading(z[I_TX], z[I_TZ])
         psi = float(psi)
         c, s = math.cos(psi), math.sin(psi)
+        if not derivatives:
+            F = dynamics.grf(z[:nq], z[nq:])
+            y = F.copy()
+            for o in (0, 3):
+                y[o] = c * F[o] - s * F[o + 2]
+                y[o + 2] = s * F[o] + c * F[o + 2]
+            return y, None
+        F, dF = dynamics.grf_and_jacobian(z[:nq], z[nq:])
         dpsi = np.zeros(2 * nq)
         dpsi[I_TX], dpsi[I_TZ] = float(dtx), float(dtz)
         y = F.copy()
@@ -466,19 +475,89 @@ def data_guess(problem: CurvedProblem, excitation: float = 0.05) -> np.ndarray:
         data_heading(data, N),
         data_heading(data, N)[0] + float(data.cycle_shifts.get("pelvis_rotation", 0.0)),
     )
-    rel = q[:, I_ROT] - psi_d
-    phase = np.arange(N + 1) / N
+    _place_on_path(problem, q, q[:, I_ROT] - psi_d, th, T)
+    return guess_from_coordinates(traj, q, T, excitation)
+
+
+def _place_on_path(
+    problem: CurvedProblem, q: np.ndarray, relative_rotation: np.ndarray, theta: float, T: float
+) -> None:
+    """Put the pelvis of ``q`` ``(N + 1, 33)`` (in place) on the problem's path: ``(tx,
+    tz)`` on the circle at the polar angle ``θ k / N`` (straight: ``v t``) and
+    pelvis_rotation = the path's heading + ``relative_rotation`` ``(N + 1,)`` [rad]."""
+    n = q.shape[0]
+    phase = np.arange(n) / (n - 1)
     if math.isinf(problem.radius):
         v = np.asarray(problem.speed)
         q[:, I_TX] = v[0] * T * phase
         q[:, I_TZ] = v[1] * T * phase
     else:
-        a = th * phase
+        a = theta * phase
         q[:, I_TX] = -problem.radius * np.cos(a)
         q[:, I_TZ] = problem.radius * np.sin(a)
     psi = problem.heading(q[:, I_TX], q[:, I_TZ])[0]
-    q[:, I_ROT] = psi + rel
-    return guess_from_coordinates(traj, q, T, excitation)
+    q[:, I_ROT] = psi + relative_rotation
+
+
+def _result_heading(result) -> np.ndarray:
+    """Heading of a result's path per node [rad] (a pelvis_rotation angle, ``ψ = 0`` along
+    +x): the tangent of its circle for a curved result (radius and turn in
+    ``result.problem``, centre at the origin), else the direction of its displacement
+    over the cycle (constant); zeros for a single node."""
+    x = np.asarray(result.x, float)
+    tx, tz = x[:, I_TX], x[:, I_TZ]
+    radius = result.problem.get("radius")
+    if radius is not None and math.isfinite(float(radius)) and x.shape[0] > 1:
+        turn = (result.problem.get("settings") or {}).get("turn", "left")
+        mid = float(np.arctan2(tz[x.shape[0] // 2], -tx[x.shape[0] // 2]))
+        return np.asarray(curve_mod.circle_heading(tx, tz, turn, mid)[0], float)
+    if x.shape[0] < 2:
+        return np.zeros(x.shape[0])
+    return np.full(x.shape[0], math.atan2(-(tz[-1] - tz[0]), tx[-1] - tx[0]))
+
+
+def guess_from_result(problem: CurvedProblem, result, base: np.ndarray | None = None) -> np.ndarray:
+    """Warm start from a previous running result (straight or curved, any N, radius, speed).
+
+    The result's joint angles, pelvis height/tilt/obliquity, muscle states ``s``, ``a``
+    and controls are resampled by cycle phase onto this problem's ``N + 1`` nodes; the
+    pelvis is re-placed on this problem's path (:func:`_place_on_path`) keeping the
+    result's pelvis rotation relative to its own heading (its rotation from the first
+    node's direction of travel); rates are the result's, scaled to this problem's nominal
+    duration ``T`` (also the duration guess), with the pelvis moving along the path.
+    Used for curved-from-straight warm starts (the paper's third problem) and for chains
+    over radii.
+
+    Returns:
+        ``(num_vars,)``.
+    """
+    from runmad_drake.transcription.initial_guess import guess_from_trajectory, resample_nodes
+
+    traj = problem.traj
+    N = traj.n_intervals
+    T = problem.nominal_duration
+    x = resample_nodes(np.asarray(result.x, float), N + 1)
+    u = resample_nodes(np.asarray(result.u, float), N + 1)
+    q = x[:, layout.Q].copy()
+    own = _result_heading(result)
+    rel = q[:, I_ROT] - resample_nodes(own[:, None], N + 1)[:, 0]
+    th = problem.theta(T)
+    _place_on_path(problem, q, rel, th, T)
+    x[:, layout.Q] = q
+    # rates: the result's, time-scaled to this duration; the pelvis moves along the path
+    T_res = float(result.duration) if result.n_nodes > 1 and result.duration else T
+    qd = x[:, layout.QDOT] * (T_res / T)
+    phase = np.arange(N + 1) / N
+    if math.isinf(problem.radius):
+        qd[:, I_TX], qd[:, I_TZ] = problem.speed
+    else:
+        a, w = th * phase, th / T
+        qd[:, I_TX] = problem.radius * np.sin(a) * w
+        qd[:, I_TZ] = problem.radius * np.cos(a) * w
+    own_rate = (own[-1] - own[0]) / T_res if own.size > 1 else 0.0
+    qd[:, I_ROT] += (0.0 if math.isinf(problem.radius) else th / T) - own_rate * (T_res / T)
+    x[:, layout.QDOT] = qd
+    return guess_from_trajectory(traj, x, u, duration=T, base=base)
 
 
 # ------------------------------------------------------------------------ evaluation

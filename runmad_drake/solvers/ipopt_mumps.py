@@ -482,8 +482,9 @@ class AssembledNLP:
         if self._vcache_x is not None and np.array_equal(x, self._vcache_x):
             return self._vcache  # type: ignore[return-value]
         t0 = time.perf_counter()
-        f, _ = self._objective(x, gradient=False)
+        # constraints first: costs may reuse what they computed at x (e.g. foot forces)
         g, _ = self._constraints(x, jacobian=False)
+        f, _ = self._objective(x, gradient=False)
         self._vcache_x = x.copy()
         self._vcache = (f, g)
         self.num_evaluations += 1
@@ -496,8 +497,8 @@ class AssembledNLP:
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
             return self._cache  # type: ignore[return-value]
         t0 = time.perf_counter()
-        f, grad = self._objective(x, gradient=True)
         g, d = self._constraints(x, jacobian=True)
+        f, grad = self._objective(x, gradient=True)
         jac = np.bincount(self.jac_pos, weights=d, minlength=self.nnz) if self.nnz else d
         if self._vcache_x is None or not np.array_equal(x, self._vcache_x):
             self.num_evaluations += 1  # a point not seen by evaluate_values
@@ -554,6 +555,15 @@ def expected_ipopt_counts(prog: MathematicalProgram) -> dict[str, int]:
     return AssembledNLP(prog).expected_ipopt_counts()
 
 
+def _write(buffer: Any, values: np.ndarray) -> None:
+    """Copy ``values`` into a casadi output buffer (skipped when casadi passes none)."""
+    if buffer is None:
+        return
+    out = np.frombuffer(buffer, dtype=np.float64)
+    if out.size:
+        out[:] = values
+
+
 def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
     """A casadi.Callback x (n) -> (f (1), g (m)) with a sparse Jacobian callback."""
     n, m = nlp.n, nlp.m
@@ -581,6 +591,17 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
             _, grad, _, jac = nlp.evaluate(np.asarray(arg[0]).ravel())
             return [ca.DM(grad.reshape(1, -1)), ca.DM(sp_j, jac)]
 
+        def has_eval_buffer(self) -> bool:
+            return True
+
+        def eval_buffer(self, arg: tuple, res: tuple) -> int:
+            # copy-free: write straight into casadi's nonzero buffers (a DM of the
+            # Jacobian costs ~12 ms per call at N = 50)
+            _, grad, _, jac = nlp.evaluate(np.frombuffer(arg[0], dtype=np.float64))
+            _write(res[0], grad)
+            _write(res[1], jac)
+            return 0
+
     class NlpCallback(ca.Callback):
         def __init__(self) -> None:
             ca.Callback.__init__(self)
@@ -601,6 +622,15 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
         def eval(self, arg: list) -> list:
             f, g = nlp.evaluate_values(np.asarray(arg[0]).ravel())
             return [ca.DM(f), ca.DM(g)]
+
+        def has_eval_buffer(self) -> bool:
+            return True
+
+        def eval_buffer(self, arg: tuple, res: tuple) -> int:
+            f, g = nlp.evaluate_values(np.frombuffer(arg[0], dtype=np.float64))
+            _write(res[0], np.array([f]))
+            _write(res[1], g)
+            return 0
 
         def has_jacobian(self) -> bool:
             return True

@@ -131,7 +131,9 @@ def parse_ipopt_output(text: str) -> IpoptReport:
     if m:
         r.version, r.linear_solver = m.group(1).rstrip(","), m.group(2).strip()
     for mm in re.finditer(
-        r"^\s*(\w+)\.*:\s*[\d.eE+-]+\s*\(sys:\s*[\d.eE+-]+\s*wall:\s*([\d.eE+-]+)\)", text, re.M
+        r"^\s*(\w[\w ]*?)\.*:\s*[\d.eE+-]+\s*\(sys:\s*[\d.eE+-]+\s*wall:\s*([\d.eE+-]+)\)",
+        text,
+        re.M,
     ):
         r.timing[mm.group(1)] = float(mm.group(2))
     return r

@@ -110,7 +110,8 @@ class TrackingCost:
     """``scale · mean_j (y_j(z) − target_j)² / variance_j`` of one node.
 
     Args:
-        signal: ``z ↦ (y (k,), dy/dz (k, num_inputs) dense)``.
+        signal: ``(z, derivatives) ↦ (y (k,), dy/dz (k, num_inputs) dense or None)``;
+            called with ``derivatives=False`` for values only.
         num_inputs: length of ``z``.
         target: ``(k,)`` measured means.
         variance: ``(k,)`` measured variances (> 0).
@@ -121,7 +122,7 @@ class TrackingCost:
 
     def __init__(
         self,
-        signal: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+        signal: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]],
         num_inputs: int,
         target: np.ndarray,
         variance: np.ndarray,
@@ -143,13 +144,13 @@ class TrackingCost:
 
     def value(self, z: np.ndarray) -> np.ndarray:
         """Cost value as a ``(1,)`` array."""
-        y, _ = self.signal(z)
+        y, _ = self.signal(z, False)
         r = (y - self.target) ** 2 / self.variance
         return np.array([self.scale * np.mean(r)])
 
     def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Value ``(1,)`` and gradient ``(num_inputs,)``."""
-        y, dy = self.signal(z)
+        y, dy = self.signal(z, True)
         e = y - self.target
         k = e.size
         val = self.scale * np.mean(e * e / self.variance)

@@ -54,7 +54,7 @@ def add_angle_tracking(
     k = idx.size
     eye = np.eye(k)
 
-    def signal(z):
+    def signal(z, derivatives=True):
         return z, eye
 
     out = []
@@ -78,7 +78,7 @@ def add_grf_tracking(
     Args:
         traj: the trajectory.
         dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (provides
-            ``grf_and_jacobian(q, qdot)``).
+            ``grf(q, qdot)`` and ``grf_and_jacobian(q, qdot)``).
         mean, var: ``(len(nodes), 6)`` [BW], [BW²].
         weight: term weight.
     """
@@ -87,9 +87,10 @@ def add_grf_tracking(
     _check_table(description, mean, var, len(nodes), 6)
     nq = layout.N_DOF
 
-    def signal(z):
-        grf, dgrf = dynamics.grf_and_jacobian(z[:nq], z[nq:])
-        return grf, dgrf
+    def signal(z, derivatives=True):
+        if not derivatives:
+            return dynamics.grf(z[:nq], z[nq:]), None
+        return dynamics.grf_and_jacobian(z[:nq], z[nq:])
 
     out = []
     for row, i in enumerate(nodes):

@@ -1,0 +1,122 @@
+"""Initial guesses built from earlier results: standing → running, straight → curved, and
+curved → another circle. Each guess must satisfy the constraints that are linear or
+purely geometric at the start (periodicity with the shifted/rotated pelvis, the curve
+constraint, the backward-Euler kinematic rows of the pelvis), checked against the
+program's own constraint values — an independent path from how the guess was built."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics import layout
+from runmad_drake.io.results import Result
+from runmad_drake.pipeline import (
+    WARM_START_IPOPT_OPTIONS,
+    JobSettings,
+    initial_guess,
+    is_static_start,
+)
+from runmad_drake.problems.curved import CurvedSettings, build_curved
+from runmad_drake.problems.running import RunningSettings, build_running
+from runmad_drake.solvers.result import constraint_violations
+
+DATA = Path(__file__).parent / "data"
+
+
+def _violation(prog, z, prefix: str) -> float:
+    """Largest violation of the constraints whose description starts with ``prefix``."""
+    v = [val for name, val in constraint_violations(prog, z) if name.startswith(prefix)]
+    return max(v) if v else 0.0
+
+
+def _standing_like(model) -> Result:
+    """A one-node result: the straight-running N = 10 solution's first pose, at rest."""
+    straight = Result.load(DATA / "straight_N10.npz")
+    x = straight.x[:1].copy()
+    x[:, layout.QDOT] = 0.0
+    return Result(time=np.zeros(1), x=x, u=straight.u[:1], duration=0.0, periodic=False)
+
+
+def test_standing_start_advances_the_pelvis_at_the_running_speed(model, dynamics):
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(6))
+    standing = _standing_like(model)
+    assert is_static_start(problem, standing)
+    z = initial_guess(problem, JobSettings(), standing)
+    traj = problem.traj
+    X = z[traj.var_index(traj.x)]
+    T = z[traj.var_index(np.array([traj.duration]))][0]
+    np.testing.assert_allclose(T, load_bundled("straight").duration)
+    i_tx = model.dof_names.index("pelvis_tx")
+    vx = problem.speed[0]
+    # the pelvis moves at v: positions v t, rates v; all other coordinates = the pose
+    np.testing.assert_allclose(X[:, i_tx], vx * T * np.arange(7) / 6, atol=1e-12)
+    np.testing.assert_allclose(X[:, layout.QDOT_OFFSET + i_tx], vx, atol=1e-12)
+    others = [j for j in range(layout.N_DOF) if j not in (i_tx, i_tx + 2)]
+    np.testing.assert_allclose(X[:, others], np.repeat(standing.x[:1, others], 7, 0))
+    # every linear equality (periodicity with the shift v T, tx(0) = 0) holds
+    assert _violation(problem.prog, z, "LinearEquality") < 1e-9
+
+
+def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
+    """A standing pose is far from a running solution: no warm-start barrier options."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = {}
+
+    def fake_solve(prog, solver, initial_guess, options, progress):
+        seen["extra"] = dict(options.extra)
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(pipeline, "solve", fake_solve)
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    with pytest.raises(RuntimeError, match="stop"):
+        pipeline.solve_problem(problem, JobSettings(progress=False), _standing_like(model))
+    assert not set(WARM_START_IPOPT_OPTIONS) & set(seen["extra"])
+    straight = Result.load(DATA / "straight_N10.npz")
+    with pytest.raises(RuntimeError, match="stop"):
+        pipeline.solve_problem(problem, JobSettings(progress=False), straight)
+    assert seen["extra"]["mu_init"] == WARM_START_IPOPT_OPTIONS["mu_init"]
+
+
+@pytest.mark.parametrize("radius", [3.734, 10.0])
+def test_curved_from_straight_puts_the_pelvis_on_the_circle(model, dynamics, radius):
+    settings = CurvedSettings(n_intervals=8, radius=radius, clearance=False)
+    problem = build_curved(model, dynamics, None, settings)
+    straight = Result.load(DATA / "straight_N10.npz")
+    z = initial_guess(problem, JobSettings(), straight)
+    traj = problem.traj
+    X = z[traj.var_index(traj.x)]
+    i_tx, i_tz = model.dof_names.index("pelvis_tx"), model.dof_names.index("pelvis_tz")
+    np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]), radius, rtol=1e-12)
+    # the pelvis velocity is tangent to the circle; its magnitude is the arc speed r θ / T,
+    # with θ = 2 asin(‖v‖ T / 2r) from the prescribed (chord) speed ‖v‖
+    v = X[:, [layout.QDOT_OFFSET + i_tx, layout.QDOT_OFFSET + i_tz]]
+    p = X[:, [i_tx, i_tz]]
+    np.testing.assert_allclose(np.sum(v * p, axis=1), 0.0, atol=1e-9)
+    T = problem.nominal_duration
+    arc = 2 * radius * math.asin(math.hypot(*problem.speed) * T / (2 * radius)) / T
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), arc, rtol=1e-9)
+    # the curve constraint (rotated end state) and the remaining periodicity hold
+    assert _violation(problem.prog, z, "curve") < 1e-9
+    assert _violation(problem.prog, z, "LinearEquality") < 1e-9
+    # the joint angles are the straight result's, resampled by phase
+    i_knee = model.dof_names.index("knee_angle_r")
+    np.testing.assert_allclose(X[[0, -1], i_knee], straight.x[[0, -1], i_knee], atol=1e-12)
+
+
+def test_curved_result_moves_to_another_circle(model, dynamics):
+    """A chain over radii: the N = 8 curved solution (r = 3.734 m) re-placed on r = 5 m."""
+    curved = Result.load(DATA / "curved_predict_N8.npz")
+    problem = build_curved(
+        model, dynamics, None, CurvedSettings(n_intervals=8, radius=5.0, clearance=False)
+    )
+    z = initial_guess(problem, JobSettings(), curved)
+    X = z[problem.traj.var_index(problem.traj.x)]
+    i_tx, i_tz = model.dof_names.index("pelvis_tx"), model.dof_names.index("pelvis_tz")
+    np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]), 5.0, rtol=1e-12)
+    assert _violation(problem.prog, z, "curve") < 1e-9
