@@ -6,7 +6,6 @@ program's own constraint values — an independent path from how the guess was b
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +82,13 @@ def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
     assert seen["extra"]["mu_init"] == WARM_START_IPOPT_OPTIONS["mu_init"]
 
 
+def _kinematic_rows(dynamics, X, T, N) -> float:
+    """Largest backward-Euler kinematic residual ``q̇_{k+1} − (q_{k+1} − q_k)/h``."""
+    h = T / N
+    f = dynamics.residual(X[1:], (X[1:] - X[:-1]) / h, np.zeros((N, layout.N_CONTROLS)))
+    return float(np.max(np.abs(f[:, : layout.N_DOF])))
+
+
 @pytest.mark.parametrize("radius", [3.734, 10.0])
 def test_curved_from_straight_puts_the_pelvis_on_the_circle(model, dynamics, radius):
     settings = CurvedSettings(n_intervals=8, radius=radius, clearance=False)
@@ -92,21 +98,28 @@ def test_curved_from_straight_puts_the_pelvis_on_the_circle(model, dynamics, rad
     traj = problem.traj
     X = z[traj.var_index(traj.x)]
     i_tx, i_tz = model.dof_names.index("pelvis_tx"), model.dof_names.index("pelvis_tz")
-    np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]), radius, rtol=1e-12)
-    # the pelvis velocity is tangent to the circle; its magnitude is the arc speed r θ / T,
-    # with θ = 2 asin(‖v‖ T / 2r) from the prescribed (chord) speed ‖v‖
-    v = X[:, [layout.QDOT_OFFSET + i_tx, layout.QDOT_OFFSET + i_tz]]
-    p = X[:, [i_tx, i_tz]]
-    np.testing.assert_allclose(np.sum(v * p, axis=1), 0.0, atol=1e-9)
-    T = problem.nominal_duration
-    arc = 2 * radius * math.asin(math.hypot(*problem.speed) * T / (2 * radius)) / T
-    np.testing.assert_allclose(np.linalg.norm(v, axis=1), arc, rtol=1e-9)
-    # the curve constraint (rotated end state) and the remaining periodicity hold
+    # on the circle up to the straight run's lateral sway (outward = right, left turn)
+    sway = straight.x[:, i_tz]
+    rho = np.hypot(X[:, i_tx], X[:, i_tz])
+    assert np.all(rho - radius >= sway.min() - 1e-9) and np.all(rho - radius <= sway.max() + 1e-9)
+    np.testing.assert_allclose(rho[[0, -1]], radius + sway[0], atol=1e-12)
+    # the curve constraint (rotated end state), the remaining periodicity and the
+    # kinematic rows hold
     assert _violation(problem.prog, z, "curve") < 1e-9
     assert _violation(problem.prog, z, "LinearEquality") < 1e-9
+    assert _kinematic_rows(dynamics, X, problem.nominal_duration, 8) < 1e-9
     # the joint angles are the straight result's, resampled by phase
     i_knee = model.dof_names.index("knee_angle_r")
     np.testing.assert_allclose(X[[0, -1], i_knee], straight.x[[0, -1], i_knee], atol=1e-12)
+
+
+def test_a_result_of_the_same_problem_comes_back_unchanged(model, dynamics):
+    curved = Result.load(DATA / "curved_predict_N8.npz")
+    problem = build_curved(model, dynamics, None, CurvedSettings(n_intervals=8))
+    z = initial_guess(problem, JobSettings(), curved)
+    traj = problem.traj
+    np.testing.assert_allclose(z[traj.var_index(traj.x)], curved.x, atol=1e-8)
+    np.testing.assert_allclose(z[traj.var_index(traj.u)], curved.u, atol=1e-12)
 
 
 def test_curved_result_moves_to_another_circle(model, dynamics):
@@ -118,5 +131,29 @@ def test_curved_result_moves_to_another_circle(model, dynamics):
     z = initial_guess(problem, JobSettings(), curved)
     X = z[problem.traj.var_index(problem.traj.x)]
     i_tx, i_tz = model.dof_names.index("pelvis_tx"), model.dof_names.index("pelvis_tz")
-    np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]), 5.0, rtol=1e-12)
+    # the radial sway of the old solution is kept
+    old = np.hypot(curved.x[:, i_tx], curved.x[:, i_tz]) - curved.problem["radius"]
+    np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]) - 5.0, old, atol=1e-9)
     assert _violation(problem.prog, z, "curve") < 1e-9
+    assert _kinematic_rows(dynamics, X, problem.nominal_duration, 8) < 1e-9
+
+
+def test_random_guess_starts_tendons_at_slack(model, dynamics):
+    """``slack_tendons``: every unclipped tendon of the random guess is exactly at slack
+    (tendon length from the path polynomials minus the fibre projection), the pose random."""
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    z_raw = initial_guess(problem, JobSettings(seed=1, slack_tendons=False))
+    z = initial_guess(problem, JobSettings(seed=1))
+    traj = problem.traj
+    xi = traj.var_index(traj.x)
+    np.testing.assert_array_equal(z[xi[:, layout.Q]], z_raw[xi[:, layout.Q]])
+    p = dynamics.muscle_params
+    s = z[xi[:, layout.S]]
+    lo, hi = -1.0, 3.0  # Table S2 bounds of s
+    inside = (s > lo + 1e-12) & (s < hi - 1e-12)
+    assert inside.mean() > 0.5
+    for k in range(traj.n_nodes):
+        l_mtu = dynamics.paths.lengths(z[xi[k, layout.Q]])
+        stretch = l_mtu - s[k] * p.lopt - p.lslack
+        np.testing.assert_allclose(stretch[inside[k]], 0.0, atol=1e-12)
+        assert np.all(stretch[s[k] >= hi - 1e-12] > 0)  # could not reach slack: clipped

@@ -516,17 +516,42 @@ def _result_heading(result) -> np.ndarray:
     return np.full(x.shape[0], math.atan2(-(tz[-1] - tz[0]), tx[-1] - tx[0]))
 
 
+def _path_coordinates(result) -> tuple[np.ndarray, np.ndarray]:
+    """A result's pelvis path as (progress along the cycle ``u`` (n,) from 0 to 1, lateral
+    offset to the runner's right ``d`` (n,) [m]) relative to its nominal path: the polar
+    angle / cycle angle and the radial offset (outward = right for a left turn) on a
+    circle, the forward fraction and ``tz`` for straight running; zeros for one node."""
+    x = np.asarray(result.x, float)
+    n = x.shape[0]
+    if n < 2:
+        return np.zeros(n), np.zeros(n)
+    tx, tz = x[:, I_TX], x[:, I_TZ]
+    radius = result.problem.get("radius")
+    if radius is not None and math.isfinite(float(radius)):
+        turn = (result.problem.get("settings") or {}).get("turn", "left")
+        sign = curve_mod.turn_sign(turn)
+        alpha = np.unwrap(np.arctan2(tz, -tx))
+        u = (alpha - alpha[0]) / (alpha[-1] - alpha[0])
+        return u, sign * (np.hypot(tx, tz) - float(radius))
+    u = (tx - tx[0]) / (tx[-1] - tx[0])
+    return u, tz - tz[0] - (tz[-1] - tz[0]) * u
+
+
 def guess_from_result(problem: CurvedProblem, result, base: np.ndarray | None = None) -> np.ndarray:
     """Warm start from a previous running result (straight or curved, any N, radius, speed).
 
-    The result's joint angles, pelvis height/tilt/obliquity, muscle states ``s``, ``a``
-    and controls are resampled by cycle phase onto this problem's ``N + 1`` nodes; the
-    pelvis is re-placed on this problem's path (:func:`_place_on_path`) keeping the
-    result's pelvis rotation relative to its own heading (its rotation from the first
-    node's direction of travel); rates are the result's, scaled to this problem's nominal
-    duration ``T`` (also the duration guess), with the pelvis moving along the path.
-    Used for curved-from-straight warm starts (the paper's third problem) and for chains
-    over radii.
+    The result's states and controls are resampled by cycle phase onto this problem's
+    ``N + 1`` nodes. Its pelvis path is mapped onto this problem's path, keeping the
+    progress along the cycle and the lateral sway: a point at cycle progress ``u`` and
+    ``d`` to the runner's right of the result's nominal path (its circle, or its straight
+    line) goes to polar angle ``θ u`` and radius ``r + d`` (left turn; ``r − d`` right
+    turn) on this circle (straight: ``v T u`` forward, ``d`` to the right). The pelvis
+    rotation keeps its offset from the path heading. All rates are then the backward-Euler
+    differences of the coordinates at this problem's nominal duration ``T`` (also the
+    duration guess), with node 0's from the periodicity / curve constraint, so that the
+    kinematic rows, the periodicity and the curve constraint hold from the start; a result
+    of this same problem comes back unchanged. Used for curved-from-straight warm starts
+    (the paper's third problem), chains over radii, and standing starts.
 
     Returns:
         ``(num_vars,)``.
@@ -536,26 +561,34 @@ def guess_from_result(problem: CurvedProblem, result, base: np.ndarray | None = 
     traj = problem.traj
     N = traj.n_intervals
     T = problem.nominal_duration
+    th = problem.theta(T)
     x = resample_nodes(np.asarray(result.x, float), N + 1)
     u = resample_nodes(np.asarray(result.u, float), N + 1)
     q = x[:, layout.Q].copy()
-    own = _result_heading(result)
-    rel = q[:, I_ROT] - resample_nodes(own[:, None], N + 1)[:, 0]
-    th = problem.theta(T)
-    _place_on_path(problem, q, rel, th, T)
-    x[:, layout.Q] = q
-    # rates: the result's, time-scaled to this duration; the pelvis moves along the path
-    T_res = float(result.duration) if result.n_nodes > 1 and result.duration else T
-    qd = x[:, layout.QDOT] * (T_res / T)
-    phase = np.arange(N + 1) / N
+    rel = q[:, I_ROT] - resample_nodes(_result_heading(result)[:, None], N + 1)[:, 0]
+    prog_u, right = (resample_nodes(c[:, None], N + 1)[:, 0] for c in _path_coordinates(result))
+    if result.n_nodes < 2:
+        prog_u = np.arange(N + 1) / N
     if math.isinf(problem.radius):
-        qd[:, I_TX], qd[:, I_TZ] = problem.speed
+        v = np.asarray(problem.speed)
+        q[:, I_TX] = v[0] * T * prog_u
+        q[:, I_TZ] = v[1] * T * prog_u + right
     else:
-        a, w = th * phase, th / T
-        qd[:, I_TX] = problem.radius * np.sin(a) * w
-        qd[:, I_TZ] = problem.radius * np.cos(a) * w
-    own_rate = (own[-1] - own[0]) / T_res if own.size > 1 else 0.0
-    qd[:, I_ROT] += (0.0 if math.isinf(problem.radius) else th / T) - own_rate * (T_res / T)
+        sign = curve_mod.turn_sign(problem.settings.turn)
+        rho = problem.radius + sign * right
+        q[:, I_TX] = -rho * np.cos(th * prog_u)
+        q[:, I_TZ] = rho * np.sin(th * prog_u)
+    psi = problem.heading(q[:, I_TX], q[:, I_TZ])[0]
+    q[:, I_ROT] = psi + rel
+    x[:, layout.Q] = q
+    # backward-Euler rates: qdot_k = (q_k − q_{k−1}) / h; node 0 from node N
+    qd = np.empty_like(q)
+    qd[1:] = np.diff(q, axis=0) / (T / N)
+    qd[0] = qd[-1]
+    pd = qd[-1, [I_TX, I_TZ]]
+    if not math.isinf(problem.radius):
+        pd = curve_mod.rotation_xz(th).T @ pd
+    qd[0, [I_TX, I_TZ]] = pd
     x[:, layout.QDOT] = qd
     return guess_from_trajectory(traj, x, u, duration=T, base=base)
 
