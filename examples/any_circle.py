@@ -117,7 +117,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Parse and validate the arguments; errors exit with status 2 and a message naming the
     option and the field (e.g. ``--radii: radius must be a number > 0 m``)."""
     from runmad_drake.data.tracking import load_bundled
-    from runmad_drake.problems.curved import CurvedSettings
     from runmad_drake.transcription.curve import check_radius
 
     ap = build_parser()
@@ -131,14 +130,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.tol is not None and not args.tol > 0:
         ap.error(f"--tol: must be > 0, got {args.tol}")
     for r in args.radii:
-        s = CurvedSettings(
-            mode="predict",
-            radius=r,
-            turn=args.turn,
-            speed=(args.speed, 0.0),
-            n_intervals=args.nodes,
-            clearance=True,
-        )
+        s = curved_settings(args, r)
         try:
             s.validate()
         except ValueError as exc:
@@ -454,6 +446,20 @@ def _write(result, model, dynamics, out_dir: Path, tracking, label: str) -> None
     write_outputs(result, model, dynamics, out_dir, animation=False, tracking=tracking)
 
 
+def curved_settings(args: argparse.Namespace, radius: float):
+    """The prediction settings of one radius of the chain."""
+    from runmad_drake.problems.curved import CurvedSettings
+
+    return CurvedSettings(
+        mode="predict",
+        radius=radius,
+        turn=args.turn,
+        speed=(args.speed, 0.0),
+        n_intervals=args.nodes,
+        clearance=True,
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the chain; returns 0 when every radius converged, else 1 (2: bad arguments)."""
     args = parse_args(argv)
@@ -462,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     from runmad_drake.io.results import Result
     from runmad_drake.model.runmad import load_runmad
     from runmad_drake.pipeline import JobSettings, solve_problem
-    from runmad_drake.problems.curved import CurvedSettings, build_curved
+    from runmad_drake.problems.curved import build_curved
 
     model = load_runmad()
     dynamics = RunmadDynamics(model)
@@ -499,14 +505,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"r = {label} m: reusing {existing}", flush=True)
                 result = old
         if result is None:
-            settings = CurvedSettings(
-                mode="predict",
-                radius=r,
-                turn=args.turn,
-                speed=(args.speed, 0.0),
-                n_intervals=args.nodes,
-                clearance=True,
-            )
+            settings = curved_settings(args, r)
             t0 = time.perf_counter()
             problem = build_curved(model, dynamics, None, settings)
             print(

@@ -57,9 +57,6 @@ class JobSettings:
             contact point touches the ground (all other variables stay random). Without it,
             a random pelvis height puts the feet up to a metre into the ground, where the
             contact model's forces are thousands of body weights.
-        slack_tendons: in a random guess, start every muscle with its tendon at slack
-            length for the node's pose (:func:`slacken_random_tendons`) instead of a
-            random contraction state.
         max_iter: iteration limit (``None``: the problem's default).
         tol: IPOPT tolerance (``None``: the problem's default).
         progress: print one line per iteration.
@@ -84,7 +81,6 @@ class JobSettings:
     tol: float | None = None
     progress: bool = True
     ground_feet: bool = True
-    slack_tendons: bool = True
     warm_barrier: bool = True
     restart_when_stalled: bool = True
     options: dict[str, Any] = field(default_factory=dict)
@@ -111,8 +107,6 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
         z0[traj.var_index(traj.u)] = 0.0
         if settings.ground_feet:
             ground_random_guess(problem, z0)
-        if settings.slack_tendons:
-            slacken_random_tendons(problem, z0)
         return z0
     if getattr(problem, "curve", None) is not None:
         # curved running: resample by phase and re-place the pelvis on this circle
@@ -168,28 +162,6 @@ def guess_from_static_pose(problem, initial_result: Result, base: np.ndarray) ->
         x[:, layout.Q_OFFSET + j] = v * T * phase
         x[:, layout.QDOT_OFFSET + j] = v
     return guess_from_trajectory(traj, x, u, duration=T, base=base)
-
-
-def slacken_random_tendons(problem, z: np.ndarray) -> None:
-    """Set the contraction states ``s`` of every node in ``z`` (in place) so that each
-    tendon is at its slack length for the node's (random) pose:
-    ``s = (l_MTU(q) − l_slack) / l_CE,opt``, clipped to the bounds of ``s``.
-
-    With uniformly random ``s`` a tendon is typically stretched far past slack, where its
-    quadratic force is 10⁴–10⁵ F_max (the contraction rows of a random guess then reach
-    1.7·10⁵ at N = 50); at slack the rows start at O(1) and the pose stays random.
-    """
-    from runmad_drake.transcription.initial_guess import variable_bounds
-
-    traj, dyn = problem.traj, problem.dynamics
-    p = dyn.muscle_params
-    lo, hi = variable_bounds(problem.prog)
-    xi = traj.var_index(traj.x)
-    for k in range(traj.n_nodes):
-        q = z[xi[k, layout.Q]]
-        s = (dyn.paths.lengths(q) - p.lslack) / p.lopt
-        idx = xi[k, layout.S]
-        z[idx] = np.clip(s, lo[idx], hi[idx])
 
 
 def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> None:

@@ -136,24 +136,3 @@ def test_curved_result_moves_to_another_circle(model, dynamics):
     np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]) - 5.0, old, atol=1e-9)
     assert _violation(problem.prog, z, "curve") < 1e-9
     assert _kinematic_rows(dynamics, X, problem.nominal_duration, 8) < 1e-9
-
-
-def test_random_guess_starts_tendons_at_slack(model, dynamics):
-    """``slack_tendons``: every unclipped tendon of the random guess is exactly at slack
-    (tendon length from the path polynomials minus the fibre projection), the pose random."""
-    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
-    z_raw = initial_guess(problem, JobSettings(seed=1, slack_tendons=False))
-    z = initial_guess(problem, JobSettings(seed=1))
-    traj = problem.traj
-    xi = traj.var_index(traj.x)
-    np.testing.assert_array_equal(z[xi[:, layout.Q]], z_raw[xi[:, layout.Q]])
-    p = dynamics.muscle_params
-    s = z[xi[:, layout.S]]
-    lo, hi = -1.0, 3.0  # Table S2 bounds of s
-    inside = (s > lo + 1e-12) & (s < hi - 1e-12)
-    assert inside.mean() > 0.5
-    for k in range(traj.n_nodes):
-        l_mtu = dynamics.paths.lengths(z[xi[k, layout.Q]])
-        stretch = l_mtu - s[k] * p.lopt - p.lslack
-        np.testing.assert_allclose(stretch[inside[k]], 0.0, atol=1e-12)
-        assert np.all(stretch[s[k] >= hi - 1e-12] > 0)  # could not reach slack: clipped

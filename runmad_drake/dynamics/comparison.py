@@ -64,6 +64,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from runmad_drake import constants
+from runmad_drake.data.names import DOF_NAMES
 from runmad_drake.dynamics import layout
 from runmad_drake.dynamics.analysis import joint_moments
 from runmad_drake.model.runmad import RunmadModel
@@ -95,14 +96,7 @@ MOMENT_UNIT_FACTORS: dict[str, float] = {
 }
 
 #: The six pelvis DOFs (their moments are residuals, not joint moments).
-PELVIS_DOFS = (
-    "pelvis_rotation",
-    "pelvis_obliquity",
-    "pelvis_tilt",
-    "pelvis_tx",
-    "pelvis_ty",
-    "pelvis_tz",
-)
+PELVIS_DOFS = DOF_NAMES[:6]
 #: The pelvis translations in DOF order.
 TRANSLATION_NAMES = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 
