@@ -98,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solve_options(p, "out/running")
     p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50, help="N intervals")
     p.add_argument(
+        "--coarse-nodes",
+        type=_positive_int("--coarse-nodes", 2),
+        default=None,
+        help="solve at this N first, then warm-start --nodes from it",
+    )
+    p.add_argument(
         "--init",
         default="random",
         help="initial guess: random, data (the tracked data), standing (solve standing "
@@ -134,6 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--turn", choices=["left", "right"], default="left")
     p.add_argument("--mode", choices=["predict", "track"], default="predict")
     p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50)
+    p.add_argument(
+        "--coarse-nodes",
+        type=_positive_int("--coarse-nodes", 2),
+        default=None,
+        help="solve at this N first, then warm-start --nodes from it",
+    )
     p.add_argument("--init", default="random", help="random, data or a result .npz")
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
@@ -173,6 +185,7 @@ def _job(args):
         seed=0 if args.seed is None else args.seed,
         max_iter=args.max_iter,
         progress=not args.quiet,
+        coarse_nodes=getattr(args, "coarse_nodes", None),
     )
 
 

@@ -71,6 +71,10 @@ class JobSettings:
         restart_when_stalled: if IPOPT stops at ``max_iter`` at a feasible point, restart
             once from that iterate with the warm-start barrier options (measured at N = 10:
             a run stalled at objective 10.93 after 3000 iterations converged in 302 more).
+        coarse_nodes: solve the problem at this many intervals first (from the requested
+            start), then warm-start the full problem from that solution (phase-resampled;
+            warm-start barrier options). Needs a problem with ``rebuild``; ignored when
+            the problem has no more intervals than this.
         options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
     """
 
@@ -83,6 +87,7 @@ class JobSettings:
     ground_feet: bool = True
     warm_barrier: bool = True
     restart_when_stalled: bool = True
+    coarse_nodes: int | None = None
     options: dict[str, Any] = field(default_factory=dict)
 
 
@@ -193,6 +198,29 @@ def solve_problem(
         ``(result, solve_result)``.
     """
     settings = settings or JobSettings()
+    coarse = settings.coarse_nodes
+    if coarse is not None and problem.rebuild is not None and problem.traj.n_intervals > coarse:
+        from dataclasses import replace
+
+        if coarse < 2:
+            raise ValueError(f"JobSettings.coarse_nodes must be >= 2, got {coarse}")
+        first, sr1 = solve_problem(
+            problem.rebuild(int(coarse)), replace(settings, coarse_nodes=None), initial_result, knee
+        )
+        result, sr = solve_problem(problem, replace(settings, coarse_nodes=None), first, knee)
+        sr.details = {
+            **(sr.details or {}),
+            "coarse": {
+                "n_intervals": int(coarse),
+                "status": sr1.status,
+                "iterations": int(sr1.iterations),
+                "wall_time_s": float(sr1.wall_time_s),
+            },
+        }
+        sr.iterations += sr1.iterations
+        sr.wall_time_s += sr1.wall_time_s
+        sr.history = list(sr1.history) + list(sr.history)
+        return package_result(problem, sr, knee=knee), sr
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:
         defaults["max_iter"] = int(settings.max_iter)

@@ -136,3 +136,21 @@ def test_curved_result_moves_to_another_circle(model, dynamics):
     np.testing.assert_allclose(np.hypot(X[:, i_tx], X[:, i_tz]) - 5.0, old, atol=1e-9)
     assert _violation(problem.prog, z, "curve") < 1e-9
     assert _kinematic_rows(dynamics, X, problem.nominal_duration, 8) < 1e-9
+
+
+def test_coarse_to_fine_solves_the_coarse_problem_first(model, dynamics):
+    """``coarse_nodes``: a solve at 3 intervals, then the 6-interval problem warm-started
+    from it; iterations and time are the sum, the coarse run is recorded."""
+    from runmad_drake.pipeline import solve_problem
+
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(6))
+    job = JobSettings(
+        init="data", max_iter=3, progress=False, restart_when_stalled=False, coarse_nodes=3
+    )
+    result, sr = solve_problem(problem, job)
+    coarse = sr.details["coarse"]
+    assert coarse["n_intervals"] == 3 and coarse["iterations"] == 3
+    assert sr.iterations == 6 and result.n_nodes == 7
+    assert sr.wall_time_s >= coarse["wall_time_s"]
+    with pytest.raises(ValueError, match="coarse_nodes"):
+        solve_problem(problem, JobSettings(coarse_nodes=1, progress=False))

@@ -25,6 +25,8 @@ class Problem:
         speed: prescribed pelvis speed ``(v_x, v_z)`` [m/s] (running problems).
         data: the tracking data (running problems).
         data_guess: ``problem ↦ z0`` initial guess from the tracking data, or ``None``.
+        rebuild: ``n_intervals ↦`` the same problem at another number of intervals (for
+            coarse-to-fine solves, see ``JobSettings.coarse_nodes``), or ``None``.
     """
 
     name: str
@@ -37,6 +39,7 @@ class Problem:
     speed: tuple[float, float] | None = None
     data: object | None = None
     data_guess: object | None = None
+    rebuild: object | None = None
 
     @property
     def prog(self):

@@ -51,7 +51,7 @@ effort 10, regularisation 0.01, tracking 1, clearance constraints on with 1 cm.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -382,6 +382,9 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         clearance=clr,
         heading=heading,
         nominal_duration=nominal_T,
+        rebuild=lambda n: build_curved(
+            model, dynamics, data, replace(settings, n_intervals=n), curved_data
+        ),
     )
 
 

@@ -19,7 +19,7 @@ Objective (toolbox weights; every term is a mean over the ``N`` distinct nodes):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -149,6 +149,7 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
         speed,
         data,
         data_guess,
+        rebuild=lambda n: build_running(model, dynamics, data, replace(settings, n_intervals=n)),
     )
 
 
