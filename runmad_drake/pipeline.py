@@ -20,7 +20,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,10 @@ def model_hash(knee: str = "spline") -> str:
         h.update(Path(p).read_bytes())
     h.update(knee.encode())
     return h.hexdigest()[:16]
+
+
+#: Penalty weight of the soft-dynamics first stage of random starts [1 / BW²].
+SOFT_START_WEIGHT = 10.0
 
 
 @dataclass
@@ -75,6 +79,13 @@ class JobSettings:
             start), then warm-start the full problem from that solution (phase-resampled;
             warm-start barrier options). Needs a problem with ``rebuild``; ignored when
             the problem has no more intervals than this.
+        soft_start_weight: for a *random* start of a trajectory problem (one with
+            ``rebuild``), first solve a copy whose multibody rows are a quadratic penalty of
+            this weight instead of equalities
+            (:func:`~runmad_drake.transcription.soft_dynamics.soften_multibody_rows`, at
+            most ``soft_start_max_iter`` iterations), then the problem itself from that
+            solution (warm-start barrier). ``None`` switches it off.
+        soft_start_max_iter: iteration limit of that first stage (at most ``max_iter``).
         options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
     """
 
@@ -88,6 +99,8 @@ class JobSettings:
     warm_barrier: bool = True
     restart_when_stalled: bool = True
     coarse_nodes: int | None = None
+    soft_start_weight: float | None = SOFT_START_WEIGHT
+    soft_start_max_iter: int = 1500
     options: dict[str, Any] = field(default_factory=dict)
 
 
@@ -200,27 +213,29 @@ def solve_problem(
     settings = settings or JobSettings()
     coarse = settings.coarse_nodes
     if coarse is not None and problem.rebuild is not None and problem.traj.n_intervals > coarse:
-        from dataclasses import replace
-
         if coarse < 2:
             raise ValueError(f"JobSettings.coarse_nodes must be >= 2, got {coarse}")
-        first, sr1 = solve_problem(
-            problem.rebuild(int(coarse)), replace(settings, coarse_nodes=None), initial_result, knee
-        )
-        result, sr = solve_problem(problem, replace(settings, coarse_nodes=None), first, knee)
-        sr.details = {
-            **(sr.details or {}),
-            "coarse": {
-                "n_intervals": int(coarse),
-                "status": sr1.status,
-                "iterations": int(sr1.iterations),
-                "wall_time_s": float(sr1.wall_time_s),
-            },
-        }
-        sr.iterations += sr1.iterations
-        sr.wall_time_s += sr1.wall_time_s
-        sr.history = list(sr1.history) + list(sr.history)
-        return package_result(problem, sr, knee=knee), sr
+        rest = replace(settings, coarse_nodes=None)
+        return _two_stages(
+            problem, problem.rebuild(int(coarse)), rest, rest, initial_result, knee,
+            "coarse", {"n_intervals": int(coarse)},
+        )  # fmt: skip
+    soft = settings.soft_start_weight
+    if (
+        soft is not None
+        and initial_result is None
+        and settings.init == "random"
+        and problem.rebuild is not None
+    ):
+        from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
+
+        relaxed = problem.rebuild(problem.traj.n_intervals)
+        soften_multibody_rows(relaxed, soft)
+        rest = replace(settings, soft_start_weight=None)
+        return _two_stages(
+            problem, relaxed, replace(rest, max_iter=_stage_limit(settings)), rest,
+            None, knee, "soft_start", {"weight": float(soft)},
+        )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:
         defaults["max_iter"] = int(settings.max_iter)
@@ -260,6 +275,39 @@ def solve_problem(
         sr2.history = list(sr.history) + list(sr2.history)
         sr2.details = {**(sr2.details or {}), "restarts": 1, "first_status": sr.status}
         sr = sr2
+    return package_result(problem, sr, knee=knee), sr
+
+
+def _stage_limit(settings: JobSettings) -> int:
+    """Iteration limit of the soft first stage: ``soft_start_max_iter``, at most the
+    job's ``max_iter``."""
+    if settings.max_iter is None:
+        return int(settings.soft_start_max_iter)
+    return int(min(settings.soft_start_max_iter, settings.max_iter))
+
+
+def _two_stages(
+    problem, first_problem, first_settings, settings, initial_result, knee, label, info
+) -> tuple[Result, Any]:
+    """Solve ``first_problem`` (same variables or another N), then ``problem`` warm-started
+    from its solution; iterations, time and history are summed and the first stage is
+    recorded under ``details[label]``."""
+    _, sr1 = solve_problem(first_problem, first_settings, initial_result, knee)
+    first = package_result(first_problem, sr1, knee=knee)
+    result, sr = solve_problem(problem, settings, first, knee)
+    sr.details = {
+        **(sr.details or {}),
+        label: {
+            **info,
+            "status": sr1.status,
+            "iterations": int(sr1.iterations),
+            "wall_time_s": float(sr1.wall_time_s),
+            "objective": float(sr1.objective),
+        },
+    }
+    sr.iterations += sr1.iterations
+    sr.wall_time_s += sr1.wall_time_s
+    sr.history = list(sr1.history) + list(sr.history)
     return package_result(problem, sr, knee=knee), sr
 
 

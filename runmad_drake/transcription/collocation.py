@@ -171,18 +171,36 @@ class IntervalDynamicsEvaluator:
         xdot = (xn - xp) / h[:, None]
         return x, xdot, u, h, T
 
+    def _remember(self, z: np.ndarray, f: np.ndarray, jac: np.ndarray | None) -> None:
+        """Keep the rows of the last batch (keyed by the exact bytes of each ``z`` row) so
+        that costs built on these residuals at the same points reuse them."""
+        self._memo = {
+            np.ascontiguousarray(z[k]).tobytes(): (f[k], None if jac is None else jac[k])
+            for k in range(z.shape[0])
+        }
+
     def value(self, z: np.ndarray) -> np.ndarray:
         """Residual rows ``(n_x,)`` at ``z`` ``(num_inputs,)``."""
+        hit = getattr(self, "_memo", {}).get(np.ascontiguousarray(z, dtype=float).tobytes())
+        if hit is not None:
+            return hit[0].copy()
         return self.batch_value(np.atleast_2d(z))[0]
 
     def batch_value(self, z: np.ndarray) -> np.ndarray:
         """Residuals ``(n, n_x)`` of ``n`` intervals, ``z`` ``(n, num_inputs)`` (values only;
         the ``ipopt-mumps`` backend calls this once for all intervals at a trial point)."""
+        z = np.atleast_2d(np.asarray(z, dtype=float))
         x, xdot, u, _, _ = self.split(z)
-        return self.dynamics.residual(x, xdot, u)
+        f = self.dynamics.residual(x, xdot, u)
+        self._remember(z, f, None)
+        return f
 
     def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residual ``(n_x,)`` and Jacobian values ``(nnz,)`` in ``sparsity`` order."""
+        """Residual ``(n_x,)`` and Jacobian values ``(nnz,)`` in ``sparsity`` order (taken
+        from the last batch if it contained exactly this ``z``)."""
+        hit = getattr(self, "_memo", {}).get(np.ascontiguousarray(z, dtype=float).tobytes())
+        if hit is not None and hit[1] is not None:
+            return hit[0].copy(), hit[1].copy()
         f, jac = self.batch_value_and_jacobian(np.atleast_2d(z))
         return f[0], jac[0]
 
@@ -209,6 +227,7 @@ class IntervalDynamicsEvaluator:
             t_vals = np.asarray(self._t_sum.T @ contrib.T).T
             raw = np.concatenate([raw, t_vals[:, self._t_rows]], axis=1)
         out = np.asarray(self._gather.T @ raw.T).T
+        self._remember(np.atleast_2d(np.asarray(z, dtype=float)), f, out)
         return f, out
 
 

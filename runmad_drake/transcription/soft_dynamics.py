@@ -1,0 +1,110 @@
+"""Soft multibody dynamics: the first stage of a cold start (a residual-actuator homotopy).
+
+From a random initial guess, IPOPT must make the multibody rows (S1, generalized-force
+balance in body weights) hold while the contact forces, muscle forces and the kinematics
+are all far from consistent; measured on straight running it takes tiny steps there and
+does not converge (N = 25 and 50, 1000–3000 iterations, objective stuck at 400–1500).
+Softening those rows first — their equality replaced by a quadratic penalty, as if every
+DOF had a residual actuator whose squared output is penalised — lets the first stage
+find a gait that tracks the data while the remaining dynamics (kinematic, activation
+and contraction rows) hold exactly; the full problem is then warm-started from it.
+
+* :class:`MultibodyPenalty`: ``scale · Σ_rows f_mb(z)²`` of one interval (rows 33–65 of
+  :mod:`runmad_drake.dynamics.residual`, in BW and BW·m), exact gradient.
+* :func:`soften_multibody_rows`: frees the multibody rows of every ``dynamics[i->i+1]``
+  constraint of a problem and adds the penalty, ``weight / N`` per interval (so the term
+  is ``weight`` × the mean over intervals of the summed squared residuals).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
+from runmad_drake.solvers import add_sparse_cost
+from runmad_drake.solvers.sparse import registered_evaluator
+
+#: Rows of an interval's residual that are softened: the multibody rows.
+SOFT_ROWS = slice(ROW_MB, ROW_ACT)
+
+
+class MultibodyPenalty:
+    """``scale · Σ_{i ∈ multibody rows} f_i(z)²`` of one interval (a sparse evaluator).
+
+    Args:
+        interval: the interval's
+            :class:`~runmad_drake.transcription.collocation.IntervalDynamicsEvaluator`
+            (its last batch is reused when evaluated at the same point).
+        scale: weight per interval [1 / BW²].
+    """
+
+    num_outputs = 1
+
+    def __init__(self, interval, scale: float) -> None:
+        if not scale > 0:
+            raise ValueError(f"MultibodyPenalty scale must be > 0, got {scale}")
+        self.interval = interval
+        self.scale = float(scale)
+        self.num_inputs = int(interval.num_inputs)
+        rows, cols = interval.sparsity
+        self._mask = (rows >= SOFT_ROWS.start) & (rows < SOFT_ROWS.stop)
+        self._rows, self._cols = rows[self._mask], cols[self._mask]
+        self.sparsity = (
+            np.zeros(self.num_inputs, dtype=np.int64),
+            np.arange(self.num_inputs, dtype=np.int64),
+        )
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        """Penalty ``(1,)``."""
+        f = self.interval.value(z)[SOFT_ROWS]
+        return np.array([self.scale * float(f @ f)])
+
+    def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Penalty ``(1,)`` and its gradient ``(num_inputs,)``: ``2 scale Σ f_i ∇f_i``."""
+        f, jac = self.interval.value_and_jacobian(z)
+        grad = np.zeros(self.num_inputs)
+        np.add.at(grad, self._cols, 2.0 * self.scale * f[self._rows] * jac[self._mask])
+        fm = f[SOFT_ROWS]
+        return np.array([self.scale * float(fm @ fm)]), grad
+
+
+def soften_multibody_rows(problem, weight: float) -> list:
+    """Replace the multibody equalities of ``problem``'s dynamics constraints by a penalty.
+
+    Modifies ``problem`` in place: the multibody rows of every ``dynamics[i->i+1]``
+    binding get bounds ``(−∞, ∞)`` and one :class:`MultibodyPenalty` per interval (scale
+    ``weight / N``) is added to the objective and to ``problem.costs["multibody_penalty"]``.
+
+    Args:
+        problem: a trajectory problem (:class:`~runmad_drake.problems.base.Problem`).
+        weight: penalty weight [1 / BW²] (e.g. 10: a residual of 0.1 BW on every row of
+            every interval costs 0.1 · 33 = 3.3).
+
+    Returns:
+        The penalty cost bindings.
+    """
+    if not weight > 0:
+        raise ValueError(f"soft-dynamics weight must be > 0, got {weight}")
+    prog = problem.prog
+    N = problem.traj.n_intervals
+    out = []
+    for b in prog.GetAllConstraints():
+        if not b.evaluator().get_description().startswith("dynamics["):
+            continue
+        ev = registered_evaluator(prog, b)
+        if ev is None:
+            raise ValueError("soften_multibody_rows needs sparse dynamics constraints")
+        lb = np.array(b.evaluator().lower_bound(), dtype=float)
+        ub = np.array(b.evaluator().upper_bound(), dtype=float)
+        lb[SOFT_ROWS], ub[SOFT_ROWS] = -np.inf, np.inf
+        b.evaluator().UpdateLowerBound(lb)
+        b.evaluator().UpdateUpperBound(ub)
+        out.append(
+            add_sparse_cost(
+                prog, MultibodyPenalty(ev, weight / N), b.variables(), "multibody_penalty"
+            )
+        )
+    if not out:
+        raise ValueError("the problem has no dynamics[i->i+1] constraints to soften")
+    problem.costs["multibody_penalty"] = out
+    return out

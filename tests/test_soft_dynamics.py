@@ -1,0 +1,95 @@
+"""Soft multibody dynamics (the first stage of random starts): the penalty's value against
+the residual computed directly, its gradient against central differences (step 1e-6),
+the relaxed bounds, and the two-stage solve in the pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
+from runmad_drake.pipeline import JobSettings, solve_problem
+from runmad_drake.problems.running import RunningSettings, build_running
+from runmad_drake.solvers.sparse import registered_evaluator
+from runmad_drake.transcription.soft_dynamics import MultibodyPenalty, soften_multibody_rows
+
+FD_STEP = 1e-6
+#: |g − g_fd| <= REL_TOL · max(1, |g_fd|)
+REL_TOL = 1e-5
+
+
+def _dynamics_bindings(problem):
+    return [
+        b
+        for b in problem.prog.GetAllConstraints()
+        if b.evaluator().get_description().startswith("dynamics[")
+    ]
+
+
+def test_penalty_value_and_gradient(model, dynamics):
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
+    z_all = problem.data_guess(problem)
+    b = _dynamics_bindings(problem)[1]
+    ev = registered_evaluator(problem.prog, b)
+    z = z_all[problem.prog.FindDecisionVariableIndices(b.variables())]
+    pen = MultibodyPenalty(ev, 0.7)
+    # value: 0.7 Σ f_mb² from the residual evaluated directly by the dynamics
+    x, xdot, u, _, _ = ev.split(z)
+    f = dynamics.residual(x, xdot, u)[0, ROW_MB:ROW_ACT]
+    assert f @ f > 1e-6
+    np.testing.assert_allclose(pen.value(z)[0], 0.7 * f @ f, rtol=1e-12)
+    val, grad = pen.value_and_jacobian(z)
+    np.testing.assert_allclose(val[0], 0.7 * f @ f, rtol=1e-12)
+    rng = np.random.default_rng(0)
+    for j in rng.choice(z.size, 40, replace=False):
+        zp, zm = z.copy(), z.copy()
+        zp[j] += FD_STEP
+        zm[j] -= FD_STEP
+        fd = (pen.value(zp)[0] - pen.value(zm)[0]) / (2 * FD_STEP)
+        assert abs(grad[j] - fd) <= REL_TOL * max(1.0, abs(fd)), j
+    with pytest.raises(ValueError, match="scale"):
+        MultibodyPenalty(ev, 0.0)
+
+
+def test_soften_frees_only_the_multibody_rows(model, dynamics):
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
+    n_costs = len(problem.prog.GetAllCosts())
+    soften_multibody_rows(problem, 10.0)
+    assert len(problem.prog.GetAllCosts()) == n_costs + 3
+    assert len(problem.costs["multibody_penalty"]) == 3
+    for b in _dynamics_bindings(problem):
+        lb, ub = b.evaluator().lower_bound(), b.evaluator().upper_bound()
+        assert np.all(np.isinf(lb[ROW_MB:ROW_ACT])) and np.all(np.isinf(ub[ROW_MB:ROW_ACT]))
+        np.testing.assert_array_equal(lb[:ROW_MB], 0.0)
+        np.testing.assert_array_equal(ub[ROW_ACT:], 0.0)
+    # the penalty term of the objective split equals weight / N Σ_intervals Σ_rows f²
+    z = problem.data_guess(problem)
+    expected = 0.0
+    for b in _dynamics_bindings(problem):
+        zb = z[problem.prog.FindDecisionVariableIndices(b.variables())]
+        f = b.evaluator().Eval(zb)[ROW_MB:ROW_ACT]
+        expected += 10.0 / 3 * float(f @ f)
+    np.testing.assert_allclose(problem.objective_terms(z)["multibody_penalty"], expected)
+    with pytest.raises(ValueError, match="weight"):
+        soften_multibody_rows(problem, -1.0)
+
+
+def test_random_start_solves_the_soft_problem_first(model, dynamics):
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
+    job = JobSettings(
+        seed=2, max_iter=4, soft_start_max_iter=3, progress=False, restart_when_stalled=False
+    )
+    result, sr = solve_problem(problem, job)
+    first = sr.details["soft_start"]
+    assert first["weight"] == 10.0 and first["iterations"] == 3
+    assert sr.iterations == 3 + 4
+    assert result.n_nodes == 4
+    # switched off: one stage from the same random guess
+    _, sr_off = solve_problem(
+        problem,
+        JobSettings(
+            seed=2, max_iter=4, soft_start_weight=None, progress=False, restart_when_stalled=False
+        ),
+    )
+    assert "soft_start" not in (sr_off.details or {}) and sr_off.iterations == 4
