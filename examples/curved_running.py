@@ -70,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         "--init", default="data", help="'data', 'random' or a result .npz to warm-start from"
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--coarse-nodes", type=int, default=None, help="solve at this N first, then --nodes"
+    )
     ap.add_argument("--max-iter", type=int, default=5000)
     ap.add_argument("--tol", type=float, default=5e-4)
     ap.add_argument("--out", type=Path, default=Path("out/curved"))
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         tol=args.tol,
         max_iter=args.max_iter,
+        coarse_nodes=args.coarse_nodes,
     )
     result, res = solve_problem(problem, job, initial_result=initial)
     print(

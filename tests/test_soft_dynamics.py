@@ -12,7 +12,11 @@ from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems.running import RunningSettings, build_running
 from runmad_drake.solvers.sparse import registered_evaluator
-from runmad_drake.transcription.soft_dynamics import MultibodyPenalty, soften_multibody_rows
+from runmad_drake.transcription.soft_dynamics import (
+    SOFT_ROWS,
+    MultibodyPenalty,
+    soften_multibody_rows,
+)
 
 FD_STEP = 1e-6
 #: |g − g_fd| <= REL_TOL · max(1, |g_fd|)
@@ -36,7 +40,7 @@ def test_penalty_value_and_gradient(model, dynamics):
     pen = MultibodyPenalty(ev, 0.7)
     # value: 0.7 Σ f_mb² from the residual evaluated directly by the dynamics
     x, xdot, u, _, _ = ev.split(z)
-    f = dynamics.residual(x, xdot, u)[0, ROW_MB:ROW_ACT]
+    f = dynamics.residual(x, xdot, u)[0, ROW_MB + 6 : ROW_ACT]
     assert f @ f > 1e-6
     np.testing.assert_allclose(pen.value(z)[0], 0.7 * f @ f, rtol=1e-12)
     val, grad = pen.value_and_jacobian(z)
@@ -60,15 +64,18 @@ def test_soften_frees_only_the_multibody_rows(model, dynamics):
     assert len(problem.costs["multibody_penalty"]) == 3
     for b in _dynamics_bindings(problem):
         lb, ub = b.evaluator().lower_bound(), b.evaluator().upper_bound()
-        assert np.all(np.isinf(lb[ROW_MB:ROW_ACT])) and np.all(np.isinf(ub[ROW_MB:ROW_ACT]))
-        np.testing.assert_array_equal(lb[:ROW_MB], 0.0)
+        assert np.all(np.isinf(lb[ROW_MB + 6 : ROW_ACT]))
+        assert np.all(np.isinf(ub[ROW_MB + 6 : ROW_ACT]))
+        # the pelvis rows (whole-body momentum balance) and all other rows stay exact
+        np.testing.assert_array_equal(lb[: ROW_MB + 6], 0.0)
+        np.testing.assert_array_equal(ub[: ROW_MB + 6], 0.0)
         np.testing.assert_array_equal(ub[ROW_ACT:], 0.0)
     # the penalty term of the objective split equals weight / N Σ_intervals Σ_rows f²
     z = problem.data_guess(problem)
     expected = 0.0
     for b in _dynamics_bindings(problem):
         zb = z[problem.prog.FindDecisionVariableIndices(b.variables())]
-        f = b.evaluator().Eval(zb)[ROW_MB:ROW_ACT]
+        f = b.evaluator().Eval(zb)[SOFT_ROWS]
         expected += 10.0 / 3 * float(f @ f)
     np.testing.assert_allclose(problem.objective_terms(z)["multibody_penalty"], expected)
     with pytest.raises(ValueError, match="weight"):

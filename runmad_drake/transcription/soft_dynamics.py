@@ -4,14 +4,16 @@ From a random initial guess, IPOPT must make the multibody rows (S1, generalized
 balance in body weights) hold while the contact forces, muscle forces and the kinematics
 are all far from consistent; measured on straight running it takes tiny steps there and
 does not converge (N = 25 and 50, 1000–3000 iterations, objective stuck at 400–1500).
-Softening those rows first — their equality replaced by a quadratic penalty, as if every
-DOF had a residual actuator whose squared output is penalised — lets the first stage
-find a gait that tracks the data while the remaining dynamics (kinematic, activation
-and contraction rows) hold exactly; the full problem is then warm-started from it.
+Softening the joint rows first — their equality replaced by a quadratic penalty, as if
+every joint had an ideal actuator whose squared output is penalised — lets the first
+stage find a gait that tracks the data while the rest of the dynamics (the pelvis rows,
+i.e. the whole-body momentum balance with the ground forces, and the kinematic,
+activation and contraction rows) hold exactly; the full problem is then warm-started
+from it.
 
-* :class:`MultibodyPenalty`: ``scale · Σ_rows f_mb(z)²`` of one interval (rows 33–65 of
-  :mod:`runmad_drake.dynamics.residual`, in BW and BW·m), exact gradient.
-* :func:`soften_multibody_rows`: frees the multibody rows of every ``dynamics[i->i+1]``
+* :class:`MultibodyPenalty`: ``scale · Σ_rows f(z)²`` of one interval over the joint
+  rows (39–65 of :mod:`runmad_drake.dynamics.residual`, in BW·m), exact gradient.
+* :func:`soften_multibody_rows`: frees those rows of every ``dynamics[i->i+1]``
   constraint of a problem and adds the penalty, ``weight / N`` per interval (so the term
   is ``weight`` × the mean over intervals of the summed squared residuals).
 """
@@ -24,12 +26,17 @@ from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
 from runmad_drake.solvers import add_sparse_cost
 from runmad_drake.solvers.sparse import registered_evaluator
 
-#: Rows of an interval's residual that are softened: the multibody rows.
-SOFT_ROWS = slice(ROW_MB, ROW_ACT)
+#: Number of pelvis (root) DOFs, the first coordinates of ``q``: their rows stay exact.
+N_ROOT_DOFS = 6
+#: Rows of an interval's residual that are softened: the multibody rows of the 27 joint
+#: DOFs. The six pelvis rows (the whole body's momentum balance) stay exact, so the body
+#: must still be carried by the ground: the first stage is a model with penalised ideal
+#: joint actuators added, not one that can float.
+SOFT_ROWS = slice(ROW_MB + N_ROOT_DOFS, ROW_ACT)
 
 
 class MultibodyPenalty:
-    """``scale · Σ_{i ∈ multibody rows} f_i(z)²`` of one interval (a sparse evaluator).
+    """``scale · Σ_{i ∈ SOFT_ROWS} f_i(z)²`` of one interval (a sparse evaluator).
 
     Args:
         interval: the interval's
@@ -69,16 +76,16 @@ class MultibodyPenalty:
 
 
 def soften_multibody_rows(problem, weight: float) -> list:
-    """Replace the multibody equalities of ``problem``'s dynamics constraints by a penalty.
+    """Replace the joint-row equalities of ``problem``'s dynamics constraints by a penalty.
 
-    Modifies ``problem`` in place: the multibody rows of every ``dynamics[i->i+1]``
+    Modifies ``problem`` in place: the :data:`SOFT_ROWS` of every ``dynamics[i->i+1]``
     binding get bounds ``(−∞, ∞)`` and one :class:`MultibodyPenalty` per interval (scale
     ``weight / N``) is added to the objective and to ``problem.costs["multibody_penalty"]``.
 
     Args:
         problem: a trajectory problem (:class:`~runmad_drake.problems.base.Problem`).
-        weight: penalty weight [1 / BW²] (e.g. 10: a residual of 0.1 BW on every row of
-            every interval costs 0.1 · 33 = 3.3).
+        weight: penalty weight [1 / (BW·m)²] (e.g. 10: a residual of 0.1 BW·m on every
+            joint row of every interval costs 10 · 0.01 · 27 = 2.7).
 
     Returns:
         The penalty cost bindings.
