@@ -73,6 +73,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--coarse-nodes", type=int, default=None, help="solve at this N first, then --nodes"
     )
+    ap.add_argument(
+        "--soft-rows",
+        choices=("joints", "all"),
+        default="joints",
+        help="multibody rows softened in the first stage of a random start",
+    )
     ap.add_argument("--max-iter", type=int, default=5000)
     ap.add_argument("--tol", type=float, default=5e-4)
     ap.add_argument("--out", type=Path, default=Path("out/curved"))
@@ -104,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         tol=args.tol,
         max_iter=args.max_iter,
         coarse_nodes=args.coarse_nodes,
+        soft_start_rows=args.soft_rows,
     )
     result, res = solve_problem(problem, job, initial_result=initial)
     print(

@@ -86,6 +86,8 @@ class JobSettings:
             most ``soft_start_max_iter`` iterations), then the problem itself from that
             solution (warm-start barrier). ``None`` switches it off.
         soft_start_max_iter: iteration limit of that first stage (at most ``max_iter``).
+        soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
+            ``"all"`` (all 33 multibody rows) are softened.
         options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
     """
 
@@ -101,6 +103,7 @@ class JobSettings:
     coarse_nodes: int | None = None
     soft_start_weight: float | None = SOFT_START_WEIGHT
     soft_start_max_iter: int = 1500
+    soft_start_rows: str = "joints"
     options: dict[str, Any] = field(default_factory=dict)
 
 
@@ -230,11 +233,11 @@ def solve_problem(
         from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
 
         relaxed = problem.rebuild(problem.traj.n_intervals)
-        soften_multibody_rows(relaxed, soft)
+        soften_multibody_rows(relaxed, soft, settings.soft_start_rows)
         rest = replace(settings, soft_start_weight=None)
         return _two_stages(
             problem, relaxed, replace(rest, max_iter=_stage_limit(settings)), rest,
-            None, knee, "soft_start", {"weight": float(soft)},
+            None, knee, "soft_start", {"weight": float(soft), "rows": settings.soft_start_rows},
         )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:

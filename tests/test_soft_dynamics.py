@@ -80,6 +80,21 @@ def test_soften_frees_only_the_multibody_rows(model, dynamics):
     np.testing.assert_allclose(problem.objective_terms(z)["multibody_penalty"], expected)
     with pytest.raises(ValueError, match="weight"):
         soften_multibody_rows(problem, -1.0)
+    with pytest.raises(ValueError, match="rows"):
+        soften_multibody_rows(problem, 1.0, rows="pelvis")
+
+
+def test_soften_all_rows(model, dynamics):
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(2))
+    soften_multibody_rows(problem, 5.0, rows="all")
+    z = problem.data_guess(problem)
+    expected = 0.0
+    for b in _dynamics_bindings(problem):
+        assert np.all(np.isinf(b.evaluator().lower_bound()[ROW_MB:ROW_ACT]))
+        zb = z[problem.prog.FindDecisionVariableIndices(b.variables())]
+        f = b.evaluator().Eval(zb)[ROW_MB:ROW_ACT]
+        expected += 5.0 / 2 * float(f @ f)
+    np.testing.assert_allclose(problem.objective_terms(z)["multibody_penalty"], expected)
 
 
 def test_random_start_solves_the_soft_problem_first(model, dynamics):

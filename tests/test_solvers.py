@@ -260,9 +260,10 @@ def test_interrupt_via_sigint(backend):
         if rec.iter == 3:
             os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C
 
+    before = signal.getsignal(signal.SIGINT)  # default, or SIG_IGN in a background job
     r = solve(prog, backend, progress=progress)
     assert r.status == "interrupted"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # the caller's handler is restored
 
 
 def test_unsupported_binding_names_type():

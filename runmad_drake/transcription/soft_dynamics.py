@@ -33,6 +33,10 @@ N_ROOT_DOFS = 6
 #: must still be carried by the ground: the first stage is a model with penalised ideal
 #: joint actuators added, not one that can float.
 SOFT_ROWS = slice(ROW_MB + N_ROOT_DOFS, ROW_ACT)
+#: The row sets :func:`soften_multibody_rows` offers: the joint rows (default) or all 33
+#: multibody rows (the pelvis rows too: then the body may also be held up by penalised
+#: residual forces).
+ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 
 
 class MultibodyPenalty:
@@ -43,19 +47,21 @@ class MultibodyPenalty:
             :class:`~runmad_drake.transcription.collocation.IntervalDynamicsEvaluator`
             (its last batch is reused when evaluated at the same point).
         scale: weight per interval [1 / BW²].
+        rows: the residual rows penalised (default :data:`SOFT_ROWS`).
     """
 
     num_outputs = 1
 
-    def __init__(self, interval, scale: float) -> None:
+    def __init__(self, interval, scale: float, rows: slice = SOFT_ROWS) -> None:
         if not scale > 0:
             raise ValueError(f"MultibodyPenalty scale must be > 0, got {scale}")
         self.interval = interval
         self.scale = float(scale)
+        self.rows = rows
         self.num_inputs = int(interval.num_inputs)
-        rows, cols = interval.sparsity
-        self._mask = (rows >= SOFT_ROWS.start) & (rows < SOFT_ROWS.stop)
-        self._rows, self._cols = rows[self._mask], cols[self._mask]
+        r, c = interval.sparsity
+        self._mask = (r >= rows.start) & (r < rows.stop)
+        self._rows, self._cols = r[self._mask], c[self._mask]
         self.sparsity = (
             np.zeros(self.num_inputs, dtype=np.int64),
             np.arange(self.num_inputs, dtype=np.int64),
@@ -63,7 +69,7 @@ class MultibodyPenalty:
 
     def value(self, z: np.ndarray) -> np.ndarray:
         """Penalty ``(1,)``."""
-        f = self.interval.value(z)[SOFT_ROWS]
+        f = self.interval.value(z)[self.rows]
         return np.array([self.scale * float(f @ f)])
 
     def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -71,11 +77,11 @@ class MultibodyPenalty:
         f, jac = self.interval.value_and_jacobian(z)
         grad = np.zeros(self.num_inputs)
         np.add.at(grad, self._cols, 2.0 * self.scale * f[self._rows] * jac[self._mask])
-        fm = f[SOFT_ROWS]
+        fm = f[self.rows]
         return np.array([self.scale * float(fm @ fm)]), grad
 
 
-def soften_multibody_rows(problem, weight: float) -> list:
+def soften_multibody_rows(problem, weight: float, rows: str = "joints") -> list:
     """Replace the joint-row equalities of ``problem``'s dynamics constraints by a penalty.
 
     Modifies ``problem`` in place: the :data:`SOFT_ROWS` of every ``dynamics[i->i+1]``
@@ -86,12 +92,16 @@ def soften_multibody_rows(problem, weight: float) -> list:
         problem: a trajectory problem (:class:`~runmad_drake.problems.base.Problem`).
         weight: penalty weight [1 / (BW·m)²] (e.g. 10: a residual of 0.1 BW·m on every
             joint row of every interval costs 10 · 0.01 · 27 = 2.7).
+        rows: ``"joints"`` (:data:`SOFT_ROWS`) or ``"all"`` (the pelvis rows too).
 
     Returns:
         The penalty cost bindings.
     """
     if not weight > 0:
         raise ValueError(f"soft-dynamics weight must be > 0, got {weight}")
+    if rows not in ROW_SETS:
+        raise ValueError(f"soft-dynamics rows must be one of {sorted(ROW_SETS)}, got {rows!r}")
+    soft = ROW_SETS[rows]
     prog = problem.prog
     N = problem.traj.n_intervals
     out = []
@@ -103,12 +113,12 @@ def soften_multibody_rows(problem, weight: float) -> list:
             raise ValueError("soften_multibody_rows needs sparse dynamics constraints")
         lb = np.array(b.evaluator().lower_bound(), dtype=float)
         ub = np.array(b.evaluator().upper_bound(), dtype=float)
-        lb[SOFT_ROWS], ub[SOFT_ROWS] = -np.inf, np.inf
+        lb[soft], ub[soft] = -np.inf, np.inf
         b.evaluator().UpdateLowerBound(lb)
         b.evaluator().UpdateUpperBound(ub)
         out.append(
             add_sparse_cost(
-                prog, MultibodyPenalty(ev, weight / N), b.variables(), "multibody_penalty"
+                prog, MultibodyPenalty(ev, weight / N, soft), b.variables(), "multibody_penalty"
             )
         )
     if not out:
