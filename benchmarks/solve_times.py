@@ -81,7 +81,7 @@ def time_split(sr) -> dict:
         return out
     total = timing.get("OverallAlgorithm")
     linear = timing.get("StdAugSystemSolverMultiSolve")
-    fe = timing.get("Function Evaluations", timing.get("Function"))
+    fe = timing.get("Function Evaluations")
     out["linear_solver_s"] = linear
     if ours is None:
         out["evaluations_s"] = fe

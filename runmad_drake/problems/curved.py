@@ -414,23 +414,17 @@ def _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, ra
     def grf_signal(z, derivatives=True):
         psi, dtx, dtz = heading(z[I_TX], z[I_TZ])
         psi = float(psi)
-        c, s = math.cos(psi), math.sin(psi)
         if not derivatives:
             F = dynamics.grf(z[:nq], z[nq:])
-            y = F.copy()
-            for o in (0, 3):
-                y[o] = c * F[o] - s * F[o + 2]
-                y[o + 2] = s * F[o] + c * F[o + 2]
-            return y, None
+            return _rotate_grf(F[None], np.array([psi]))[0], None
         F, dF = dynamics.grf_and_jacobian(z[:nq], z[nq:])
+        y = _rotate_grf(F[None], np.array([psi]))[0]
+        c, s = math.cos(psi), math.sin(psi)
         dpsi = np.zeros(2 * nq)
         dpsi[I_TX], dpsi[I_TZ] = float(dtx), float(dtz)
-        y = F.copy()
         dy = dF.copy()
         for o in (0, 3):
             fx, fz = F[o], F[o + 2]
-            y[o] = c * fx - s * fz
-            y[o + 2] = s * fx + c * fz
             dy[o] = c * dF[o] - s * dF[o + 2] + (-s * fx - c * fz) * dpsi
             dy[o + 2] = s * dF[o] + c * dF[o + 2] + (c * fx - s * fz) * dpsi
         return y, dy
@@ -502,6 +496,15 @@ def _place_on_path(
     q[:, I_ROT] = psi + relative_rotation
 
 
+def _result_circle(result) -> tuple[float | None, str]:
+    """``(radius [m] or None for straight, turn)`` of a saved running result."""
+    radius = result.problem.get("radius")
+    turn = (result.problem.get("settings") or {}).get("turn", "left")
+    if radius is None or not math.isfinite(float(radius)):
+        return None, turn
+    return float(radius), turn
+
+
 def _result_heading(result) -> np.ndarray:
     """Heading of a result's path per node [rad] (a pelvis_rotation angle, ``ψ = 0`` along
     +x): the tangent of its circle for a curved result (radius and turn in
@@ -509,9 +512,8 @@ def _result_heading(result) -> np.ndarray:
     over the cycle (constant); zeros for a single node."""
     x = np.asarray(result.x, float)
     tx, tz = x[:, I_TX], x[:, I_TZ]
-    radius = result.problem.get("radius")
-    if radius is not None and math.isfinite(float(radius)) and x.shape[0] > 1:
-        turn = (result.problem.get("settings") or {}).get("turn", "left")
+    radius, turn = _result_circle(result)
+    if radius is not None and x.shape[0] > 1:
         mid = float(np.arctan2(tz[x.shape[0] // 2], -tx[x.shape[0] // 2]))
         return np.asarray(curve_mod.circle_heading(tx, tz, turn, mid)[0], float)
     if x.shape[0] < 2:
@@ -529,13 +531,11 @@ def _path_coordinates(result) -> tuple[np.ndarray, np.ndarray]:
     if n < 2:
         return np.zeros(n), np.zeros(n)
     tx, tz = x[:, I_TX], x[:, I_TZ]
-    radius = result.problem.get("radius")
-    if radius is not None and math.isfinite(float(radius)):
-        turn = (result.problem.get("settings") or {}).get("turn", "left")
-        sign = curve_mod.turn_sign(turn)
+    radius, turn = _result_circle(result)
+    if radius is not None:
         alpha = np.unwrap(np.arctan2(tz, -tx))
         u = (alpha - alpha[0]) / (alpha[-1] - alpha[0])
-        return u, sign * (np.hypot(tx, tz) - float(radius))
+        return u, curve_mod.turn_sign(turn) * (np.hypot(tx, tz) - radius)
     u = (tx - tx[0]) / (tx[-1] - tx[0])
     return u, tz - tz[0] - (tz[-1] - tz[0]) * u
 

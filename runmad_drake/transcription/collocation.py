@@ -136,6 +136,8 @@ class IntervalDynamicsEvaluator:
         n_raw = r.size
         self.sparsity_rows, self.sparsity_cols, slot = _merge_pattern(r, c, self.num_inputs)
         self.nnz = self.sparsity_rows.size
+        #: Rows of the last batch, see :meth:`_remember`.
+        self._memo: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
         # raw entries (n, n_raw) @ gather (n_raw, nnz) sums duplicates into unique slots.
         self._gather = sp.csr_matrix(
             (np.ones(n_raw), (np.arange(n_raw), slot)), shape=(n_raw, self.nnz)
@@ -181,7 +183,7 @@ class IntervalDynamicsEvaluator:
 
     def value(self, z: np.ndarray) -> np.ndarray:
         """Residual rows ``(n_x,)`` at ``z`` ``(num_inputs,)``."""
-        hit = getattr(self, "_memo", {}).get(np.ascontiguousarray(z, dtype=float).tobytes())
+        hit = self._memo.get(np.ascontiguousarray(z, dtype=float).tobytes())
         if hit is not None:
             return hit[0].copy()
         return self.batch_value(np.atleast_2d(z))[0]
@@ -198,7 +200,7 @@ class IntervalDynamicsEvaluator:
     def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residual ``(n_x,)`` and Jacobian values ``(nnz,)`` in ``sparsity`` order (taken
         from the last batch if it contained exactly this ``z``)."""
-        hit = getattr(self, "_memo", {}).get(np.ascontiguousarray(z, dtype=float).tobytes())
+        hit = self._memo.get(np.ascontiguousarray(z, dtype=float).tobytes())
         if hit is not None and hit[1] is not None:
             return hit[0].copy(), hit[1].copy()
         f, jac = self.batch_value_and_jacobian(np.atleast_2d(z))
