@@ -93,9 +93,21 @@ def time_split(sr) -> dict:
 
 
 def run_one(
-    name: str, solver: str, nodes: int, seed: int, max_iter: int, init: str = "random"
+    name: str,
+    solver: str,
+    nodes: int,
+    seed: int,
+    max_iter: int,
+    init: str = "random",
+    coarse_nodes: int | None = None,
+    staged: bool = True,
 ) -> dict:
-    """Solve one problem with one backend (in this process) and return the measurements."""
+    """Solve one problem with one backend (in this process) and return the measurements.
+
+    ``staged``: the package's default pipeline for a random start (soft-dynamics first
+    stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled),
+    as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call on the problem itself
+    (for iteration-capped s/iteration measurements and the scaling study)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, solve_problem
@@ -112,7 +124,9 @@ def run_one(
         seed=seed,
         max_iter=max_iter,
         progress=False,
-        restart_when_stalled=False,
+        restart_when_stalled=staged,
+        coarse_nodes=coarse_nodes if staged else None,
+        soft_start_weight=JobSettings.soft_start_weight if staged else None,
         options=opts,
     )
     t0 = time.perf_counter()
@@ -128,6 +142,11 @@ def run_one(
         "success": bool(sr.success),
         "iterations": int(sr.iterations),
         "max_iter": max_iter,
+        "staged": staged,
+        "coarse_nodes": coarse_nodes if staged else None,
+        "stages": {
+            k: v for k, v in (sr.details or {}).items() if k in ("soft_start", "coarse", "restarts")
+        },
         "build_s": build_s,
         "wall_time_s": wall,
         "s_per_iteration": wall / max(1, sr.iterations),
@@ -139,10 +158,29 @@ def run_one(
     return row
 
 
-def run_subprocess(args: list[str]) -> dict:
-    """Run ``solve_times.py --one …`` in a fresh interpreter and return its JSON row."""
+def timeout_row(args: list[str], timeout_s: float) -> dict:
+    """The row of a ``--one`` run stopped after ``timeout_s`` without finishing."""
+    name, solver, nodes, seed, max_iter, coarse, staged = args
+    keys = ("linear_solver_s", "evaluations_s", "overhead_s", "ipopt_other_s")
+    return {
+        "problem": name.split("@")[0], "solver": solver, "init": "random", "seed": int(seed),
+        "nodes": 1 if name == "standing" else int(nodes),
+        "status": f"stopped after {timeout_s:.0f} s",
+        "success": False, "iterations": None, "max_iter": int(max_iter), "staged": staged == "1",
+        "coarse_nodes": int(coarse) or None, "stages": {}, "build_s": None,
+        "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
+        "constraint_violation": None, "peak_rss_MiB": None, **dict.fromkeys(keys),
+    }  # fmt: skip
+
+
+def run_subprocess(args: list[str], timeout_s: float | None = None) -> dict:
+    """Run ``solve_times.py --one …`` in a fresh interpreter and return its JSON row (a
+    :func:`timeout_row` if it runs longer than ``timeout_s``)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--one", *args]
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    try:
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return timeout_row(args, float(timeout_s))
     for line in reversed(out.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
@@ -153,42 +191,78 @@ def _fmt(v, spec: str = ".1f") -> str:
     return "" if v is None else format(v, spec)
 
 
+def stages_text(row: dict) -> str:
+    """The stages of a staged run, e.g. ``soft N=25: 1500 → N=25: 3843 → N=50: 1690``."""
+    st = row.get("stages") or {}
+    if not st:
+        return "one stage"
+    coarse, soft = st.get("coarse"), st.get("soft_start")
+    # coarse wraps soft: soft is a stage of the coarse problem when both are present
+    parts = []
+    n_coarse = coarse["n_intervals"] if coarse else row["nodes"]
+    rest = row["iterations"]
+    if soft:
+        parts.append(f"soft N={n_coarse}: {soft['iterations']}")
+    if coarse:
+        parts.append(f"N={n_coarse}: {coarse['iterations'] - (soft or {}).get('iterations', 0)}")
+        rest -= coarse["iterations"]
+    elif soft:
+        rest -= soft["iterations"]
+    parts.append(f"N={row['nodes']}: {rest}")
+    return " → ".join(parts)
+
+
+def final_stage_s_per_iteration(row: dict) -> float | None:
+    """s/iteration of the last stage (the problem at its own N): total minus the coarse
+    (or soft) stage. ``None`` if unknown."""
+    if row["iterations"] is None:
+        return None
+    st = row.get("stages") or {}
+    first = st.get("coarse") or st.get("soft_start")
+    if not first:
+        return row["s_per_iteration"]
+    its = row["iterations"] - first["iterations"]
+    return (row["wall_time_s"] - first["wall_time_s"]) / its if its > 0 else None
+
+
+def _capped(r: dict) -> bool:
+    return not r["success"] and (r["iterations"] is None or r["iterations"] >= r["max_iter"])
+
+
 def markdown(rows: list[dict]) -> str:
     """The solve-time table of ``rows`` as Markdown, with a per-backend total."""
     head = (
-        "| problem | N | backend | status | iterations | wall time [s] | s/iteration | "
-        "linear solver [s] | evaluations [s] | overhead [s] | IPOPT other [s] | "
-        "objective | max violation | peak RSS [MiB] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "| problem | N | backend | status | iterations | stages | wall time [s] | s/iteration "
+        "| s/iteration at N | linear solver [s] | evaluations [s] | overhead [s] | "
+        "IPOPT other [s] | objective | max violation | peak RSS [MiB] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
-        capped = r["iterations"] >= r["max_iter"] and not r["success"]
+        its = "" if r["iterations"] is None else str(r["iterations"])
         lines.append(
             f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r['status']} | "
-            f"{r['iterations']}{' (cap)' if capped else ''} | {r['wall_time_s']:.1f} | "
-            f"{r['s_per_iteration']:.3f} | {_fmt(r['linear_solver_s'])} | "
+            f"{its}{' (cap)' if _capped(r) and its else ''} | {stages_text(r) if its else ''} | "
+            f"{r['wall_time_s']:.1f} | {_fmt(r['s_per_iteration'], '.3f')} | "
+            f"{_fmt(final_stage_s_per_iteration(r), '.3f')} | {_fmt(r['linear_solver_s'])} | "
             f"{_fmt(r['evaluations_s'])} | {_fmt(r['overhead_s'])} | "
-            f"{_fmt(r['ipopt_other_s'])} | {r['objective']:.6g} | "
-            f"{r['constraint_violation']:.1e} | {r['peak_rss_MiB']:.0f} |"
+            f"{_fmt(r['ipopt_other_s'])} | {_fmt(r['objective'], '.6g')} | "
+            f"{_fmt(r['constraint_violation'], '.1e')} | {_fmt(r['peak_rss_MiB'], '.0f')} |"
         )
     foot = []
     reference = {r["problem"]: r for r in rows if r["solver"] == rows[0]["solver"]}
     for solver in dict.fromkeys(r["solver"] for r in rows):
         mine = [r for r in rows if r["solver"] == solver]
         total = sum(r["wall_time_s"] for r in mine)
-        capped = [r for r in mine if r["iterations"] >= r["max_iter"] and not r["success"]]
+        capped = [r for r in mine if _capped(r)]
         text = f"* {solver}: {total / 60:.1f} min for {len(mine)} problems"
         if capped and solver != rows[0]["solver"]:
             # extrapolate: the reference backend's iteration counts at this backend's s/it
-            est = sum(
-                r["s_per_iteration"] * reference[r["problem"]]["iterations"]
-                for r in mine
-                if r["problem"] in reference
-            )
+            known = [r for r in mine if r["problem"] in reference and r["s_per_iteration"]]
+            est = sum(r["s_per_iteration"] * reference[r["problem"]]["iterations"] for r in known)
             text += (
                 f" (iteration-capped; at {rows[0]['solver']}'s iteration counts: "
-                f"~{est / 60:.0f} min)"
+                f"~{est / 60:.0f} min for {', '.join(r['problem'] for r in known) or 'none'})"
             )
         ok = all(r["success"] for r in mine)
         foot.append(text + ("" if ok else "; not all converged"))
@@ -259,13 +333,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tag", default=None)
     ap.add_argument("--scaling", default=None, help="comma-separated N for the scaling study")
     ap.add_argument("--scaling-iterations", type=int, default=40)
-    ap.add_argument("--one", nargs=5, default=None, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--coarse-nodes",
+        type=int,
+        default=25,
+        help="uncapped runs: solve at this N first (0: off), as `runmad run --coarse-nodes`",
+    )
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="stop a capped (slow-backend) run after this many seconds and record that",
+    )
+    ap.add_argument("--one", nargs=7, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.one is not None:  # child process: one solve, one JSON line
-        name, solver, nodes, seed, max_iter = args.one
+        name, solver, nodes, seed, max_iter, coarse, staged = args.one
         init = "data" if name.endswith("@data") else "random"
-        row = run_one(name.split("@")[0], solver, int(nodes), int(seed), int(max_iter), init)
+        row = run_one(
+            name.split("@")[0], solver, int(nodes), int(seed), int(max_iter), init,
+            int(coarse) or None, staged == "1",
+        )  # fmt: skip
         print(json.dumps(row), flush=True)
         return 0
 
@@ -274,6 +363,7 @@ def main(argv: list[str] | None = None) -> int:
         for n in (int(v) for v in args.scaling.split(",")):
             row = run_subprocess(
                 ["straight@data", "ipopt-mumps", str(n), "0", str(args.scaling_iterations)]
+                + ["0", "0"]
             )
             rows.append(row)
             print(json.dumps(row), flush=True)
@@ -291,8 +381,14 @@ def main(argv: list[str] | None = None) -> int:
     for solver in args.solvers.split(","):
         for name in args.problems.split(","):
             seed = SEEDS.get(name, 0) if args.seed is None else args.seed
+            capped = solver in caps
             max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
-            row = run_subprocess([name, solver, str(args.nodes), str(seed), str(max_iter)])
+            staged = "0" if capped else "1"
+            coarse = "0" if capped else str(args.coarse_nodes)
+            row = run_subprocess(
+                [name, solver, str(args.nodes), str(seed), str(max_iter), coarse, staged],
+                timeout_s=args.timeout if capped else None,
+            )
             rows.append(row)
             print(json.dumps(row), flush=True)
     tag = args.tag or "solve_times"

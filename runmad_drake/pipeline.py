@@ -79,9 +79,10 @@ class JobSettings:
             start), then warm-start the full problem from that solution (phase-resampled;
             warm-start barrier options). Needs a problem with ``rebuild``; ignored when
             the problem has no more intervals than this.
-        soft_start_weight: for a *random* start of a trajectory problem (one with
-            ``rebuild``), first solve a copy whose multibody rows are a quadratic penalty of
-            this weight instead of equalities
+        soft_start_weight: for a start far from any solution -- a *random* start, or a
+            static (standing) result starting a running problem -- of a trajectory problem
+            (one with ``rebuild``), first solve a copy whose multibody rows are a quadratic
+            penalty of this weight instead of equalities
             (:func:`~runmad_drake.transcription.soft_dynamics.soften_multibody_rows`, at
             most ``soft_start_max_iter`` iterations), then the problem itself from that
             solution (warm-start barrier). ``None`` switches it off.
@@ -224,12 +225,10 @@ def solve_problem(
             "coarse", {"n_intervals": int(coarse)},
         )  # fmt: skip
     soft = settings.soft_start_weight
-    if (
-        soft is not None
-        and initial_result is None
-        and settings.init == "random"
-        and problem.rebuild is not None
-    ):
+    far_start = (initial_result is None and settings.init == "random") or is_static_start(
+        problem, initial_result
+    )
+    if soft is not None and far_start and problem.rebuild is not None:
         from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
 
         relaxed = problem.rebuild(problem.traj.n_intervals)
@@ -237,7 +236,8 @@ def solve_problem(
         rest = replace(settings, soft_start_weight=None)
         return _two_stages(
             problem, relaxed, replace(rest, max_iter=_stage_limit(settings)), rest,
-            None, knee, "soft_start", {"weight": float(soft), "rows": settings.soft_start_rows},
+            initial_result, knee, "soft_start",
+            {"weight": float(soft), "rows": settings.soft_start_rows},
         )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:
@@ -273,10 +273,8 @@ def solve_problem(
             options=options.replace(extra=extra),
             progress=progress,
         )
-        sr2.iterations += sr.iterations
-        sr2.wall_time_s += sr.wall_time_s
-        sr2.history = list(sr.history) + list(sr2.history)
-        sr2.details = {**(sr2.details or {}), "restarts": 1, "first_status": sr.status}
+        add_earlier_stage(sr2, sr)
+        sr2.details = {**sr2.details, "restarts": 1, "first_status": sr.status}
         sr = sr2
     return package_result(problem, sr, knee=knee), sr
 
@@ -308,10 +306,35 @@ def _two_stages(
             "objective": float(sr1.objective),
         },
     }
-    sr.iterations += sr1.iterations
-    sr.wall_time_s += sr1.wall_time_s
-    sr.history = list(sr1.history) + list(sr.history)
+    add_earlier_stage(sr, sr1)
     return package_result(problem, sr, knee=knee), sr
+
+
+#: ``SolveResult.details`` entries that are totals over a solve (summed over stages).
+_SUMMED_DETAILS = ("eval_time_s", "jacobian_time_s", "num_evaluations", "num_jacobian_evaluations")
+#: ``details`` keys under which :func:`_two_stages` records a first stage.
+_STAGE_LABELS = ("coarse", "soft_start")
+
+
+def add_earlier_stage(sr, earlier) -> None:
+    """Fold an earlier stage's solve into ``sr`` (in place): iterations, wall time, the
+    iteration history, our evaluation counters/times and IPOPT's timing statistics are
+    sums over both, so a staged solve reports the whole cost of getting its answer."""
+    sr.iterations += earlier.iterations
+    sr.wall_time_s += earlier.wall_time_s
+    sr.history = list(earlier.history) + list(sr.history)
+    details, before = dict(sr.details or {}), earlier.details or {}
+    for key in _SUMMED_DETAILS:
+        if key in details and key in before:
+            details[key] = details[key] + before[key]
+    for label in _STAGE_LABELS:  # records of stages before the earlier one
+        if label in before and label not in details:
+            details[label] = before[label]
+    sr.details = details
+    report, first = sr.ipopt_report, earlier.ipopt_report
+    if report is not None and first is not None and report.timing and first.timing:
+        keys = set(report.timing) | set(first.timing)
+        report.timing = {k: report.timing.get(k, 0.0) + first.timing.get(k, 0.0) for k in keys}
 
 
 def package_result(problem, sr, knee: str = "spline") -> Result:

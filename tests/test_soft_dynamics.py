@@ -100,8 +100,9 @@ def test_soften_all_rows(model, dynamics):
 def test_random_start_solves_the_soft_problem_first(model, dynamics):
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
     job = JobSettings(
-        seed=2, max_iter=4, soft_start_max_iter=3, progress=False, restart_when_stalled=False
-    )
+        seed=2, max_iter=4, soft_start_max_iter=3, progress=False, restart_when_stalled=False,
+        options={"print_timing_statistics": True},
+    )  # fmt: skip
     result, sr = solve_problem(problem, job)
     first = sr.details["soft_start"]
     assert first["weight"] == 10.0 and first["iterations"] == 3
@@ -115,3 +116,31 @@ def test_random_start_solves_the_soft_problem_first(model, dynamics):
         ),
     )
     assert "soft_start" not in (sr_off.details or {}) and sr_off.iterations == 4
+    # the staged solve's evaluation time covers both stages (each stage spends some)
+    assert sr.details["eval_time_s"] > sr_off.details["eval_time_s"] * 0.5
+    timing = sr.ipopt_report.timing
+    assert timing and timing["OverallAlgorithm"] >= timing["StdAugSystemSolverMultiSolve"]
+
+
+def test_add_earlier_stage_sums_counters_and_timing():
+    """Hand-made stage records: sums of iterations, time, evaluation counters and IPOPT
+    timing; the earlier stage's own stage records are kept; other details are not summed."""
+    from runmad_drake.pipeline import add_earlier_stage
+    from runmad_drake.solvers.result import IpoptReport, IterationRecord, SolveResult
+
+    def record(iters, wall, ev, timing, **details):
+        hist = [IterationRecord(k, 1.0, 0.0, 0.0, 0.0, False) for k in range(iters)]
+        return SolveResult(
+            x=np.zeros(1), success=True, status="s", iterations=iters, wall_time_s=wall,
+            objective=0.0, constraint_violation=0.0, history=hist, solver="ipopt-mumps",
+            options=None, solver_options={}, ipopt_report=IpoptReport(timing=timing),
+            details={"eval_time_s": ev, "setup_s": 1.0, **details},
+        )  # fmt: skip
+
+    first = record(3, 2.0, 0.5, {"OverallAlgorithm": 2.0, "A": 1.0}, coarse={"iterations": 9})
+    last = record(4, 5.0, 1.5, {"OverallAlgorithm": 5.0, "B": 2.0})
+    add_earlier_stage(last, first)
+    assert (last.iterations, last.wall_time_s, len(last.history)) == (7, 7.0, 7)
+    assert last.details["eval_time_s"] == 2.0 and last.details["setup_s"] == 1.0
+    assert last.details["coarse"] == {"iterations": 9}
+    assert last.ipopt_report.timing == {"OverallAlgorithm": 7.0, "A": 1.0, "B": 2.0}

@@ -69,6 +69,7 @@ def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
 
     def fake_solve(prog, solver, initial_guess, options, progress):
         seen["extra"] = dict(options.extra)
+        seen["prog"] = prog
         raise RuntimeError("stop")
 
     monkeypatch.setattr(pipeline, "solve", fake_solve)
@@ -80,6 +81,33 @@ def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
     with pytest.raises(RuntimeError, match="stop"):
         pipeline.solve_problem(problem, JobSettings(progress=False), straight)
     assert seen["extra"]["mu_init"] == WARM_START_IPOPT_OPTIONS["mu_init"]
+    assert seen["prog"] is problem.prog  # a trajectory result: no soft first stage
+
+
+def test_standing_start_solves_the_soft_problem_first(model, dynamics, monkeypatch):
+    """A standing pose is as far from running as a random guess: the soft-dynamics first
+    stage runs on a relaxed copy (its own program), unless it is switched off."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(prog, solver, initial_guess, options, progress):
+        seen.append(prog)
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(pipeline, "solve", fake_solve)
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    standing = _standing_like(model)
+    with pytest.raises(RuntimeError, match="stop"):
+        pipeline.solve_problem(problem, JobSettings(progress=False), standing)
+    assert seen[-1] is not problem.prog
+    costs = {b.evaluator().get_description() for b in seen[-1].GetAllCosts()}
+    assert any("multibody" in c for c in costs), costs
+    with pytest.raises(RuntimeError, match="stop"):
+        pipeline.solve_problem(
+            problem, JobSettings(progress=False, soft_start_weight=None), standing
+        )
+    assert seen[-1] is problem.prog
 
 
 def _kinematic_rows(dynamics, X, T, N) -> float:
