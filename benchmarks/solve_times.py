@@ -101,16 +101,18 @@ def run_one(
     init: str = "random",
     coarse_nodes: int | None = None,
     staged: bool = True,
+    processes: int | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
     ``staged``: the package's default pipeline for a random start (soft-dynamics first
     stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled),
     as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call on the problem itself
-    (for iteration-capped s/iteration measurements and the scaling study)."""
+    (for iteration-capped s/iteration measurements and the scaling study). ``processes``:
+    ``JobSettings.processes`` (None: the package default)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
-    from runmad_drake.pipeline import JobSettings, solve_problem
+    from runmad_drake.pipeline import JobSettings, processes_for, solve_problem
 
     model = load_runmad()
     dyn = RunmadDynamics(model)
@@ -127,6 +129,7 @@ def run_one(
         restart_when_stalled=staged,
         coarse_nodes=coarse_nodes if staged else None,
         soft_start_weight=JobSettings.soft_start_weight if staged else None,
+        processes=processes,
         options=opts,
     )
     t0 = time.perf_counter()
@@ -143,6 +146,7 @@ def run_one(
         "iterations": int(sr.iterations),
         "max_iter": max_iter,
         "staged": staged,
+        "processes": processes_for(problem, job),
         "coarse_nodes": coarse_nodes if staged else None,
         "stages": {
             k: v for k, v in (sr.details or {}).items() if k in ("soft_start", "coarse", "restarts")
@@ -160,7 +164,7 @@ def run_one(
 
 def timeout_row(args: list[str], timeout_s: float) -> dict:
     """The row of a ``--one`` run stopped after ``timeout_s`` without finishing."""
-    name, solver, nodes, seed, max_iter, coarse, staged = args
+    name, solver, nodes, seed, max_iter, coarse, staged, processes = args
     keys = ("linear_solver_s", "evaluations_s", "overhead_s", "ipopt_other_s")
     return {
         "problem": name.split("@")[0], "solver": solver, "init": "random", "seed": int(seed),
@@ -168,6 +172,7 @@ def timeout_row(args: list[str], timeout_s: float) -> dict:
         "status": f"stopped after {timeout_s:.0f} s",
         "success": False, "iterations": None, "max_iter": int(max_iter), "staged": staged == "1",
         "coarse_nodes": int(coarse) or None, "stages": {}, "build_s": None,
+        "processes": int(processes) or None,
         "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
         "constraint_violation": None, "peak_rss_MiB": None, **dict.fromkeys(keys),
     }  # fmt: skip
@@ -232,16 +237,18 @@ def _capped(r: dict) -> bool:
 def markdown(rows: list[dict]) -> str:
     """The solve-time table of ``rows`` as Markdown, with a per-backend total."""
     head = (
-        "| problem | N | backend | status | iterations | stages | wall time [s] | s/iteration "
+        "| problem | N | backend | processes | status | iterations | stages | wall time [s] | "
+        "s/iteration "
         "| s/iteration at N | linear solver [s] | evaluations [s] | overhead [s] | "
         "IPOPT other [s] | objective | max violation | peak RSS [MiB] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
         its = "" if r["iterations"] is None else str(r["iterations"])
         lines.append(
-            f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r['status']} | "
+            f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r.get('processes') or ''} | "
+            f"{r['status']} | "
             f"{its}{' (cap)' if _capped(r) and its else ''} | {stages_text(r) if its else ''} | "
             f"{r['wall_time_s']:.1f} | {_fmt(r['s_per_iteration'], '.3f')} | "
             f"{_fmt(final_stage_s_per_iteration(r), '.3f')} | {_fmt(r['linear_solver_s'])} | "
@@ -345,15 +352,21 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="stop a capped (slow-backend) run after this many seconds and record that",
     )
-    ap.add_argument("--one", nargs=7, default=None, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--processes",
+        type=int,
+        default=0,
+        help="JobSettings.processes of every solve (0: the package default)",
+    )
+    ap.add_argument("--one", nargs=8, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.one is not None:  # child process: one solve, one JSON line
-        name, solver, nodes, seed, max_iter, coarse, staged = args.one
+        name, solver, nodes, seed, max_iter, coarse, staged, processes = args.one
         init = "data" if name.endswith("@data") else "random"
         row = run_one(
             name.split("@")[0], solver, int(nodes), int(seed), int(max_iter), init,
-            int(coarse) or None, staged == "1",
+            int(coarse) or None, staged == "1", int(processes) or None,
         )  # fmt: skip
         print(json.dumps(row), flush=True)
         return 0
@@ -363,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
         for n in (int(v) for v in args.scaling.split(",")):
             row = run_subprocess(
                 ["straight@data", "ipopt-mumps", str(n), "0", str(args.scaling_iterations)]
-                + ["0", "0"]
+                + ["0", "0", str(args.processes)]
             )
             rows.append(row)
             print(json.dumps(row), flush=True)
@@ -386,7 +399,8 @@ def main(argv: list[str] | None = None) -> int:
             staged = "0" if capped else "1"
             coarse = "0" if capped else str(args.coarse_nodes)
             row = run_subprocess(
-                [name, solver, str(args.nodes), str(seed), str(max_iter), coarse, staged],
+                [name, solver, str(args.nodes), str(seed), str(max_iter), coarse, staged]
+                + [str(args.processes)],
                 timeout_s=args.timeout if capped else None,
             )
             rows.append(row)

@@ -80,6 +80,12 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
+    p.add_argument(
+        "--processes",
+        type=_positive_int("--processes", 1),
+        default=None,
+        help="processes evaluating the dynamics (default: 2 on a machine with >= 2 CPUs)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -186,6 +192,7 @@ def _job(args):
         max_iter=args.max_iter,
         progress=not args.quiet,
         coarse_nodes=getattr(args, "coarse_nodes", None),
+        processes=args.processes,
     )
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -89,6 +90,15 @@ class JobSettings:
         soft_start_max_iter: iteration limit of that first stage (at most ``max_iter``).
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened.
+        processes: processes evaluating the dynamics' AutoDiff node passes (this one and
+            ``processes - 1`` workers, see
+            :meth:`~runmad_drake.dynamics.residual.RunmadDynamics.set_processes`); same
+            result as serial. ``None``: :func:`default_processes` for problems with at
+            least :data:`MIN_PARALLEL_NODES` nodes, else 1.
+        first_stage_options: :class:`~runmad_drake.solvers.SolverOptions` fields for the
+            first stages (coarse N, soft dynamics; default
+            :data:`FIRST_STAGE_IPOPT_OPTIONS`); ``options`` given by the user win.
+            Empty: first stages use the job's options.
         options: further :class:`~runmad_drake.solvers.SolverOptions` fields.
     """
 
@@ -105,8 +115,27 @@ class JobSettings:
     soft_start_weight: float | None = SOFT_START_WEIGHT
     soft_start_max_iter: int = 1500
     soft_start_rows: str = "joints"
+    processes: int | None = None
+    first_stage_options: dict[str, Any] = field(
+        default_factory=lambda: dict(FIRST_STAGE_IPOPT_OPTIONS)
+    )
     options: dict[str, Any] = field(default_factory=dict)
 
+
+#: IPOPT settings of first stages (coarse N, soft dynamics): also stop at IPOPT's
+#: *acceptable* level, set up as a stall detector -- for 25 iterations in a row the
+#: objective changes by less than 1e-5 (relative), the constraint violation is below
+#: 1e-3 and complementarity below IPOPT's default 1e-2; the overall scaled error is not
+#: checked (``acceptable_tol = 100``), because with the limited-memory Hessian the dual
+#: infeasibility stays at 1-20 in stalled phases. A first stage only starts the next one:
+#: measured on straight running from a random guess at N = 25, the exact stage sat within
+#: 0.5 % of its final objective for 2800 of its 3843 iterations.
+FIRST_STAGE_IPOPT_OPTIONS: dict[str, Any] = {
+    "acceptable_tol": 1e2,
+    "acceptable_iter": 25,
+    "acceptable_constr_viol_tol": 1e-3,
+    "extra": {"acceptable_obj_change_tol": 1e-5},
+}
 
 #: IPOPT options for a warm start from a previous result (see ``JobSettings.warm_barrier``).
 WARM_START_IPOPT_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
@@ -203,6 +232,17 @@ def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> No
         z[idx[k]] = np.clip(-lowest - penetration, lo[idx[k]], hi[idx[k]])
 
 
+#: Fewest nodes for which ``JobSettings.processes = None`` starts worker processes.
+MIN_PARALLEL_NODES = 10
+
+
+def default_processes() -> int:
+    """Processes for the dynamics evaluation when ``JobSettings.processes`` is None: 2 if
+    the machine has at least 2 CPUs, else 1. More do not pay: the node passes are about a
+    third of an iteration, the sparse factorisation (one process) the rest."""
+    return 2 if (os.cpu_count() or 1) >= 2 else 1
+
+
 def solve_problem(
     problem,
     settings: JobSettings | None = None,
@@ -215,13 +255,50 @@ def solve_problem(
         ``(result, solve_result)``.
     """
     settings = settings or JobSettings()
+    processes = processes_for(problem, settings)
+    dynamics = problem.dynamics
+    before = dynamics.processes
+    dynamics.set_processes(processes)
+    try:
+        return _solve_stages(problem, replace(settings, processes=processes), initial_result, knee)
+    finally:
+        dynamics.set_processes(before)
+
+
+def processes_for(problem, settings: JobSettings) -> int:
+    """Processes that :func:`solve_problem` evaluates ``problem``'s dynamics with:
+    ``settings.processes``, or if None :func:`default_processes` for problems with at
+    least :data:`MIN_PARALLEL_NODES` nodes (else 1: a worker's ~0.5 s start-up costs more
+    than it saves); 1 for dynamics whose model cannot be loaded by a worker."""
+    processes = settings.processes
+    if processes is None:
+        processes = default_processes() if problem.traj.n_nodes >= MIN_PARALLEL_NODES else 1
+    if int(processes) != processes or processes < 1:
+        raise ValueError(f"JobSettings.processes must be an integer >= 1, got {processes}")
+    if processes > 1 and not _parallel_capable(problem.dynamics):
+        return 1
+    return int(processes)
+
+
+def _parallel_capable(dynamics) -> bool:
+    """True if ``dynamics`` can start workers (its model comes from ``load_runmad``)."""
+    from runmad_drake.model import load_runmad
+
+    knee = getattr(dynamics.model, "knee", None)
+    return knee is not None and load_runmad(knee) is dynamics.model
+
+
+def _solve_stages(
+    problem, settings: JobSettings, initial_result: Result | None, knee: str
+) -> tuple[Result, Any]:
+    """:func:`solve_problem` with the worker processes set up."""
     coarse = settings.coarse_nodes
     if coarse is not None and problem.rebuild is not None and problem.traj.n_intervals > coarse:
         if coarse < 2:
             raise ValueError(f"JobSettings.coarse_nodes must be >= 2, got {coarse}")
         rest = replace(settings, coarse_nodes=None)
         return _two_stages(
-            problem, problem.rebuild(int(coarse)), rest, rest, initial_result, knee,
+            problem, problem.rebuild(int(coarse)), _first_stage(rest), rest, initial_result, knee,
             "coarse", {"n_intervals": int(coarse)},
         )  # fmt: skip
     soft = settings.soft_start_weight
@@ -235,7 +312,7 @@ def solve_problem(
         soften_multibody_rows(relaxed, soft, settings.soft_start_rows)
         rest = replace(settings, soft_start_weight=None)
         return _two_stages(
-            problem, relaxed, replace(rest, max_iter=_stage_limit(settings)), rest,
+            problem, relaxed, replace(_first_stage(rest), max_iter=_stage_limit(settings)), rest,
             initial_result, knee, "soft_start",
             {"weight": float(soft), "rows": settings.soft_start_rows},
         )  # fmt: skip
@@ -277,6 +354,21 @@ def solve_problem(
         sr2.details = {**sr2.details, "restarts": 1, "first_status": sr.status}
         sr = sr2
     return package_result(problem, sr, knee=knee), sr
+
+
+def _first_stage(settings: JobSettings) -> JobSettings:
+    """Settings of a first stage (coarse N or soft dynamics): its solution only starts the
+    next stage, so it also stops at IPOPT's *acceptable* level
+    (``JobSettings.first_stage_options``)."""
+    if not settings.first_stage_options or settings.solver == "snopt":
+        return settings
+    options = dict(settings.options)
+    for key, value in settings.first_stage_options.items():
+        if key == "extra":
+            options["extra"] = {**value, **options.get("extra", {})}
+        else:
+            options.setdefault(key, value)
+    return replace(settings, options=options)
 
 
 def _stage_limit(settings: JobSettings) -> int:

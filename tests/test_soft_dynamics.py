@@ -144,3 +144,16 @@ def test_add_earlier_stage_sums_counters_and_timing():
     assert last.details["eval_time_s"] == 2.0 and last.details["setup_s"] == 1.0
     assert last.details["coarse"] == {"iterations": 9}
     assert last.ipopt_report.timing == {"OverallAlgorithm": 7.0, "A": 1.0, "B": 2.0}
+
+
+def test_first_stages_stop_at_the_acceptable_level_and_user_options_win():
+    from runmad_drake.pipeline import FIRST_STAGE_IPOPT_OPTIONS, _first_stage
+
+    job = JobSettings(options={"acceptable_iter": 3, "extra": {"mu_init": 0.5}})
+    first = _first_stage(job).options
+    assert first["acceptable_iter"] == 3  # the user's
+    assert first["acceptable_tol"] == FIRST_STAGE_IPOPT_OPTIONS["acceptable_tol"]
+    assert first["extra"] == {"acceptable_obj_change_tol": 1e-5, "mu_init": 0.5}
+    assert job.options == {"acceptable_iter": 3, "extra": {"mu_init": 0.5}}  # not mutated
+    assert _first_stage(JobSettings(first_stage_options={})).options == {}
+    assert _first_stage(JobSettings(solver="snopt")).options == {}

@@ -233,6 +233,8 @@ class RunmadDynamics:
         #: Foot forces [BW] (and d/d[q, qdot]) computed by the residual passes, keyed by
         #: the exact bytes of (q, qdot): GRF tracking costs at the same points reuse them.
         self._grf_cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray | None]] = OrderedDict()
+        #: Worker processes for the AutoDiff node passes (:meth:`set_processes`).
+        self._workers = None
         # Reused buffers and constant seeds of the Drake passes.
         nf, nd = self.nq_full, 2 * N_Q
         self._forces = MultibodyForces_[float](plant)
@@ -471,15 +473,25 @@ class RunmadDynamics:
             np.ascontiguousarray(q, float).tobytes() + np.ascontiguousarray(qdot, float).tobytes()
         )
 
-    def _remember_grf(self, key: bytes, F: np.ndarray, dF: np.ndarray | None) -> None:
-        """Store the foot forces [BW] ``(6,)`` (and ``(6, 66)``) from the point forces
-        ``F`` ``(16, 3)`` [N] and ``dF`` ``(16, 3, 66)`` of one node."""
+    def _foot_forces(
+        self, F: np.ndarray, dF: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Foot forces [BW] ``(6,)`` (and ``(6, 66)``) from the point forces ``F``
+        ``(16, 3)`` [N] (and ``dF`` ``(16, 3, 66)``) of one node."""
         grf = (self._foot_sum @ F).reshape(-1) / constants.BODY_WEIGHT
-        dgrf = None
-        if dF is not None:
-            dgrf = (self._foot_sum @ dF.reshape(self.n_contacts, -1)).reshape(6, -1)
-            dgrf /= constants.BODY_WEIGHT
-        elif key in self._grf_cache and self._grf_cache[key][1] is not None:
+        if dF is None:
+            return grf, None
+        dgrf = (self._foot_sum @ dF.reshape(self.n_contacts, -1)).reshape(6, -1)
+        return grf, dgrf / constants.BODY_WEIGHT
+
+    def _remember_grf(self, key: bytes, F: np.ndarray, dF: np.ndarray | None) -> None:
+        """Store the foot forces of the point forces ``F`` (and ``dF``) of one node."""
+        self._store_grf(key, *self._foot_forces(F, dF))
+
+    def _store_grf(self, key: bytes, grf: np.ndarray, dgrf: np.ndarray | None) -> None:
+        """Store foot forces [BW] ``(6,)`` and their Jacobian ``(6, 66)`` (or None: values
+        only, which never replace a stored Jacobian) under ``key``."""
+        if dgrf is None and key in self._grf_cache and self._grf_cache[key][1] is not None:
             return
         self._grf_cache[key] = (grf, dgrf)
         self._grf_cache.move_to_end(key)
@@ -577,8 +589,7 @@ class RunmadDynamics:
         qddot: np.ndarray,
         kn: list[_KneeTerm],
         k: int,
-        grf_key: bytes | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Multibody imbalance of node ``k`` and its derivatives.
 
         One AutoDiffXd inverse dynamics with 66 derivatives ``d/d[q, qdot]`` (the
@@ -590,12 +601,11 @@ class RunmadDynamics:
             qf, vf, af: ``(n, 37)`` full positions, velocities, accelerations.
             qdot, qddot: ``(n, 33)`` minimal rates and accelerations.
             kn: the batch's knee terms (with third derivatives); k: node index.
-            grf_key: if given, the foot forces and their derivatives are remembered
-                under this key for :meth:`grf_and_jacobian`.
 
         Returns:
-            ``tau`` ``(33,)`` [N·m, N], ``d tau/d[q, qdot]`` ``(33, 66)`` and
-            ``d tau/d qddot = Gᵀ M G`` ``(33, 33)``.
+            ``tau`` ``(33,)`` [N·m, N], ``d tau/d[q, qdot]`` ``(33, 66)``,
+            ``d tau/d qddot = Gᵀ M G`` ``(33, 33)``, and the contact point forces ``F``
+            ``(16, 3)`` [N] with ``dF/d[q, qdot]`` ``(16, 3, 66)``.
         """
         nd = 2 * N_Q
         self._set_ad_state(qf, vf, qdot, kn, k)
@@ -604,8 +614,6 @@ class RunmadDynamics:
         ck, lever, dlever = self._contact_kinematics_ad()
         F, dF_dp, dF_dpd = contact_model.contact_forces_and_derivatives(ck.p, ck.pdot)
         dF = np.einsum("kij,kjn->kin", dF_dp, ck.dp) + np.einsum("kij,kjn->kin", dF_dpd, ck.dpdot)
-        if grf_key is not None:
-            self._remember_grf(grf_key, F, dF)
         moment, dmoment = _cross_ad(lever, dlever, F, dF)
         # one spatial force per contact body at its origin: [Σ r × F, Σ F] (nb, 6)
         S = self._body_sum  # (nb, 16)
@@ -647,7 +655,7 @@ class RunmadDynamics:
             dtau[t.dof] += d1 * dtau_full[t.full]
             dtau[t.dof, t.dof] += t.d2[k] * tau_full[t.full]
         G = self._position_map_jacobian(kn, k)
-        return tau, dtau, G.T @ M @ G
+        return tau, dtau, G.T @ M @ G, F, dF
 
     def _multibody_ad(self, q, qdot, qddot):
         """Multibody imbalance (33,) and its derivatives for one node: ``d/d[q, qdot]``
@@ -655,7 +663,71 @@ class RunmadDynamics:
         q2, qd2, qdd2 = (np.asarray(a, dtype=float).reshape(1, N_Q) for a in (q, qdot, qddot))
         kn = self._knee_terms(q2, third=True)
         qf, vf, af = self._full_state_batch(q2, qd2, qdd2, kn)
-        return self._multibody_ad_node(qf, vf, af, qd2, qdd2, kn, 0)
+        return self._multibody_ad_node(qf, vf, af, qd2, qdd2, kn, 0)[:3]
+
+    def multibody_ad_batch(
+        self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Multibody rows without muscle, passive and arm terms, with derivatives, for a
+        batch of nodes (one AutoDiffXd pass per node; see :meth:`_multibody_ad_node`).
+
+        Args:
+            q, qdot, qddot: ``(n, 33)`` coordinates [rad, m], rates, accelerations.
+
+        Returns:
+            ``tau`` ``(n, 33)`` [N·m, N] (unscaled); ``D`` ``(n, 33, 99)`` =
+            ``d tau/d[q, qdot, qddot]``; foot forces ``grf`` ``(n, 6)`` [BW] (right then
+            left ``[Fx, Fy, Fz]``, world frame) and ``dgrf`` ``(n, 6, 66)`` =
+            ``d grf/d[q, qdot]``. Nodes are independent: any split of a batch gives the
+            same rows (what :class:`~runmad_drake.dynamics.parallel.NodeWorkers` uses).
+        """
+        q, qdot, qddot = (np.asarray(a, dtype=float).reshape(-1, N_Q) for a in (q, qdot, qddot))
+        n = q.shape[0]
+        kn = self._knee_terms(q, third=True)
+        qf, vf, af = self._full_state_batch(q, qdot, qddot, kn)
+        tau = np.empty((n, N_Q))
+        D = np.empty((n, N_Q, 3 * N_Q))
+        grf = np.empty((n, 6))
+        dgrf = np.empty((n, 6, 2 * N_Q))
+        for k in range(n):
+            tau[k], D[k, :, : 2 * N_Q], D[k, :, 2 * N_Q :], F, dF = self._multibody_ad_node(
+                qf, vf, af, qdot, qddot, kn, k
+            )
+            grf[k], dgrf[k] = self._foot_forces(F, dF)
+        return tau, D, grf, dgrf
+
+    def set_processes(self, processes: int) -> None:
+        """Evaluate the AutoDiff node passes of :meth:`residual_and_jacobian` in
+        ``processes`` processes (this one and ``processes - 1`` workers; 1: serial).
+
+        Workers are separate Python processes, each with its own model from
+        :func:`~runmad_drake.model.load_runmad` (pydrake holds the GIL, so threads would
+        not help); results are identical to the serial path. Needs a model from
+        ``load_runmad``. Workers stop with :meth:`set_processes` ``(1)``, :meth:`close`
+        or at interpreter exit.
+        """
+        from runmad_drake.dynamics.parallel import NodeWorkers
+
+        processes = int(processes)
+        if processes < 1:
+            raise ValueError(f"processes must be >= 1, got {processes}")
+        current = self._workers.processes if self._workers is not None else 1
+        if processes == current:
+            return
+        self.close()
+        if processes > 1:
+            self._workers = NodeWorkers(self.model, processes)
+
+    @property
+    def processes(self) -> int:
+        """Number of processes evaluating the node passes (1: serial)."""
+        return 1 if self._workers is None else self._workers.processes
+
+    def close(self) -> None:
+        """Stop the worker processes, if any (:meth:`set_processes`)."""
+        if self._workers is not None:
+            workers, self._workers = self._workers, None
+            workers.close()
 
     # ------------------------------------------------------------------ muscles
     def _muscle_terms(self, q, s, sdot, a, derivatives):
@@ -860,15 +932,15 @@ class RunmadDynamics:
         p = self.muscle_params
         f = np.empty((n, N_X))
         f[:, ROW_KIN:ROW_MB] = qd - xdot[:, layout.Q]
-        kn = self._knee_terms(q, third=True)
-        qf, vf, af = self._full_state_batch(q, qd, qdd, kn)
         # D: per node [d/dq | d/dqdot | d/dqddot] of the multibody rows (before scaling)
-        D = np.empty((n, N_Q, 3 * N_Q))
-        tau_mb = np.empty((n, N_Q))
-        for k in range(n):
-            tau_mb[k], D[k, :, : 2 * N_Q], D[k, :, 2 * N_Q :] = self._multibody_ad_node(
-                qf, vf, af, qd, qdd, kn, k, self._grf_key(q[k], qd[k])
+        if self._workers is None:
+            tau_mb, D, grf, dgrf = self.multibody_ad_batch(q, qd, qdd)
+        else:
+            tau_mb, D, grf, dgrf = self._workers.multibody_ad_batch(
+                q, qd, qdd, self.multibody_ad_batch
             )
+        for k in range(n):
+            self._store_grf(self._grf_key(q[k], qd[k]), grf[k], dgrf[k])
         mus = self._muscle_terms(q, s, sdot, a, derivatives=True)
         tau_pas, dpas_dq, dpas_dqd = self.passive.moments_and_derivatives(q, qd)
         tau_arm = self.arms.torques(m)

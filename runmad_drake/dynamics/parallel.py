@@ -1,0 +1,179 @@
+"""Worker processes for the per-node AutoDiffXd passes of the dynamics residual.
+
+The multibody rows' derivatives (:meth:`RunmadDynamics.multibody_ad_batch`) are one Drake
+AutoDiffXd pass per node, and pydrake holds the GIL during each pass, so threads cannot run
+two at once. :class:`NodeWorkers` starts ``processes - 1`` Python worker processes, each
+with its own :class:`~runmad_drake.dynamics.residual.RunmadDynamics` of the same model, and
+splits a batch of nodes between them and the calling process. Nodes are independent, so
+the split changes nothing in the result (tested bit for bit).
+
+Workers are plain ``python -m runmad_drake.dynamics.parallel`` subprocesses talking over
+two pipes with length-prefixed pickles, not ``multiprocessing``: a ``spawn``/``forkserver``
+child re-imports the user's ``__main__`` module, which re-runs scripts that lack an
+``if __name__ == "__main__"`` guard; ``fork`` after pydrake has started threads is unsafe.
+Workers ignore SIGINT (the parent decides what an interruption means) and exit when their
+input pipe closes, so they never outlive the parent.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import struct
+import subprocess
+import sys
+import weakref
+from collections.abc import Callable
+
+import numpy as np
+
+_HEADER = struct.Struct("<Q")
+
+
+def _send(stream, obj) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_HEADER.pack(len(data)))
+    stream.write(data)
+    stream.flush()
+
+
+def _recv(stream):
+    head = stream.read(_HEADER.size)
+    if len(head) < _HEADER.size:
+        raise EOFError("pipe closed")
+    (size,) = _HEADER.unpack(head)
+    data = stream.read(size)
+    if len(data) < size:
+        raise EOFError("pipe closed")
+    return pickle.loads(data)
+
+
+class NodeWorkers:
+    """``processes - 1`` worker processes evaluating node batches of a model's dynamics.
+
+    Args:
+        model: a model from :func:`runmad_drake.model.load_runmad` (the workers load the
+            same one by its ``knee`` option; other models raise ``ValueError``).
+        processes: total processes sharing a batch, >= 2 (this one included).
+    """
+
+    def __init__(self, model, processes: int) -> None:
+        from runmad_drake.model import load_runmad
+
+        if int(processes) < 2:
+            raise ValueError(f"NodeWorkers needs processes >= 2, got {processes}")
+        knee = getattr(model, "knee", None)
+        if knee is None or load_runmad(knee) is not model:
+            raise ValueError(
+                "parallel evaluation needs a model from runmad_drake.model.load_runmad "
+                "(workers load the same model by its knee option)"
+            )
+        self.processes = int(processes)
+        self._procs: list[subprocess.Popen] = []
+        env = dict(os.environ)
+        # the workers import this very package, wherever it was imported from
+        package_root = os.path.dirname(os.path.dirname(os.path.dirname(__file__)))
+        env["PYTHONPATH"] = os.pathsep.join(
+            [package_root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
+        )
+        env.setdefault("OMP_NUM_THREADS", "1")
+        try:
+            for _ in range(self.processes - 1):
+                self._procs.append(
+                    subprocess.Popen(
+                        [sys.executable, "-m", "runmad_drake.dynamics.parallel", knee],
+                        stdin=subprocess.PIPE,
+                        stdout=subprocess.PIPE,
+                        env=env,
+                    )
+                )
+            for proc in self._procs:
+                if self._receive(proc) != "ready":
+                    raise RuntimeError("a dynamics worker did not start")
+        except BaseException:
+            self.close()
+            raise
+        # stop the workers when this object is collected or the interpreter exits
+        self._finalizer = weakref.finalize(self, _stop, list(self._procs))
+
+    def _receive(self, proc: subprocess.Popen):
+        try:
+            msg = _recv(proc.stdout)
+        except EOFError:
+            code = proc.poll()
+            raise RuntimeError(f"a dynamics worker exited (exit code {code})") from None
+        if isinstance(msg, tuple) and msg and msg[0] == "error":
+            raise RuntimeError(f"dynamics worker failed: {msg[1]}")
+        return msg
+
+    def multibody_ad_batch(
+        self,
+        q: np.ndarray,
+        qdot: np.ndarray,
+        qddot: np.ndarray,
+        local: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``RunmadDynamics.multibody_ad_batch`` of ``(n, 33)`` inputs, split into
+        contiguous chunks: the workers' chunks are sent first, ``local`` evaluates the
+        first chunk in this process meanwhile, and the outputs are concatenated in node
+        order (shapes as the serial method)."""
+        # array_split puts the larger chunks first: only trailing chunks can be empty
+        mine, *theirs = np.array_split(np.arange(q.shape[0]), self.processes)
+        busy = [(proc, idx) for proc, idx in zip(self._procs, theirs, strict=True) if idx.size]
+        for proc, idx in busy:
+            _send(proc.stdin, (q[idx], qdot[idx], qddot[idx]))
+        parts = [local(q[mine], qdot[mine], qddot[mine])]
+        parts += [self._receive(proc)[1] for proc, _ in busy]
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+    def close(self) -> None:
+        """Stop the workers (idempotent)."""
+        finalizer = getattr(self, "_finalizer", None)
+        if finalizer is not None:
+            finalizer.detach()
+        _stop(self._procs)
+        self._procs = []
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        try:
+            if proc.stdin:
+                proc.stdin.close()
+        except OSError:
+            pass
+    for proc in procs:
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        if proc.stdout:
+            proc.stdout.close()
+
+
+def _serve(knee: str) -> int:
+    """Worker loop: read ``(q, qdot, qddot)`` batches from stdin, write the results."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    out = sys.stdout.buffer
+    inp = sys.stdin.buffer
+    sys.stdout = sys.stderr  # nothing else may write into the result pipe
+    from runmad_drake.dynamics.residual import RunmadDynamics
+    from runmad_drake.model import load_runmad
+
+    dynamics = RunmadDynamics(load_runmad(knee))
+    _send(out, "ready")
+    while True:
+        try:
+            batch = _recv(inp)
+        except EOFError:
+            return 0
+        try:
+            _send(out, ("ok", dynamics.multibody_ad_batch(*batch)))
+        except Exception as exc:  # reported to the parent, which raises
+            _send(out, ("error", f"{type(exc).__name__}: {exc}"))
+
+
+if __name__ == "__main__":
+    sys.exit(_serve(sys.argv[1]))

@@ -1,0 +1,94 @@
+"""Worker processes for the dynamics' AutoDiff node passes: the split of a batch between
+processes must change nothing (bit for bit, against the serial path of a separate dynamics
+object), failures must surface as errors, and workers must stop."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from test_dynamics import random_node
+
+from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics import layout
+from runmad_drake.dynamics.parallel import NodeWorkers
+from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.pipeline import JobSettings, solve_problem
+from runmad_drake.problems.running import RunningSettings, build_running
+
+
+def _batch(model, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    serial = RunmadDynamics(model)
+    nodes = [random_node(model, rng) for _ in range(n)]
+    X, Xd, U = (np.array([nd[i] for nd in nodes]) for i in range(3))
+    for k in range(n):  # feet on the ground: contact forces and their derivatives nonzero
+        q = X[k, layout.Q]
+        q[model.dof_names.index("pelvis_ty")] -= serial.contact_kinematics(q, 0 * q).p[:, 1].min()
+    return serial, X, Xd, U
+
+
+@pytest.mark.parametrize(("n", "processes"), [(7, 3), (1, 2), (2, 2)])
+def test_parallel_residual_and_jacobian_equal_the_serial_path(model, n, processes):
+    serial, X, Xd, U = _batch(model, n, seed=n)
+    parallel = RunmadDynamics(model)
+    parallel.set_processes(processes)
+    try:
+        assert parallel.processes == processes
+        f_par, J_par = parallel.residual_and_jacobian(X, Xd, U)
+        f_ser, J_ser = serial.residual_and_jacobian(X, Xd, U)
+        np.testing.assert_array_equal(f_par, f_ser)
+        np.testing.assert_array_equal(J_par, J_ser)
+        # the foot forces of the worker's nodes are remembered in this process too
+        for k in range(n):
+            q, qd = X[k, layout.Q], X[k, layout.QDOT]
+            g_par, dg_par = parallel.grf_and_jacobian(q, qd)
+            g_ser, dg_ser = serial.grf_and_jacobian(q, qd)
+            np.testing.assert_array_equal(g_par, g_ser)
+            np.testing.assert_array_equal(dg_par, dg_ser)
+            assert parallel._grf_key(q, qd) in parallel._grf_cache
+    finally:
+        parallel.close()
+    assert parallel.processes == 1
+
+
+def test_worker_errors_are_raised_and_workers_stop(model):
+    workers = NodeWorkers(model, 2)
+    procs = list(workers._procs)
+    try:
+
+        def local(q, qd, qdd):
+            return tuple(np.zeros((q.shape[0], 1)) for _ in range(4))
+
+        bad = np.zeros((4, 5))  # not 33 columns: the worker's reshape fails
+        with pytest.raises(RuntimeError, match="dynamics worker failed: ValueError"):
+            workers.multibody_ad_batch(bad, bad, bad, local)
+    finally:
+        workers.close()
+    assert all(p.returncode == 0 for p in procs)
+    workers.close()  # idempotent
+
+
+def test_workers_need_a_model_from_load_runmad(model):
+    with pytest.raises(ValueError, match="load_runmad"):
+        NodeWorkers(copy.copy(model), 2)
+    with pytest.raises(ValueError, match="processes >= 2"):
+        NodeWorkers(model, 1)
+    with pytest.raises(ValueError, match="processes must be >= 1"):
+        RunmadDynamics(model).set_processes(0)
+
+
+def test_solve_with_two_processes_takes_the_same_iterates(model, dynamics):
+    """IPOPT is deterministic given identical evaluations: the same iterates, bit for bit,
+    and the dynamics is serial again afterwards."""
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    out = {}
+    for processes in (1, 2):
+        job = JobSettings(seed=1, max_iter=5, progress=False, processes=processes)
+        out[processes] = solve_problem(problem, job)[1]
+        assert dynamics.processes == 1
+    np.testing.assert_array_equal(out[1].x, out[2].x)
+    assert out[1].iterations == out[2].iterations == 5 + 5  # soft stage + exact stage
+    with pytest.raises(ValueError, match="JobSettings.processes"):
+        solve_problem(problem, JobSettings(processes=0, progress=False))
