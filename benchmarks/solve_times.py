@@ -167,7 +167,8 @@ def timeout_row(args: list[str], timeout_s: float) -> dict:
     name, solver, nodes, seed, max_iter, coarse, staged, processes = args
     keys = ("linear_solver_s", "evaluations_s", "overhead_s", "ipopt_other_s")
     return {
-        "problem": name.split("@")[0], "solver": solver, "init": "random", "seed": int(seed),
+        "problem": name.split("@")[0], "solver": solver,
+        "init": "data" if name.endswith("@data") else "random", "seed": int(seed),
         "nodes": 1 if name == "standing" else int(nodes),
         "status": f"stopped after {timeout_s:.0f} s",
         "success": False, "iterations": None, "max_iter": int(max_iter), "staged": staged == "1",
@@ -219,7 +220,8 @@ def stages_text(row: dict) -> str:
 
 def final_stage_s_per_iteration(row: dict) -> float | None:
     """s/iteration of the last stage (the problem at its own N): total minus the coarse
-    (or soft) stage. ``None`` if unknown."""
+    (or soft) stage, so it includes the last stage's set-up (rebuild, worker start-up:
+    seconds against minutes). ``None`` if unknown."""
     if row["iterations"] is None:
         return None
     st = row.get("stages") or {}
@@ -265,7 +267,11 @@ def markdown(rows: list[dict]) -> str:
         text = f"* {solver}: {total / 60:.1f} min for {len(mine)} problems"
         if capped and solver != rows[0]["solver"]:
             # extrapolate: the reference backend's iteration counts at this backend's s/it
-            known = [r for r in mine if r["problem"] in reference and r["s_per_iteration"]]
+            known = [
+                r
+                for r in mine
+                if r["s_per_iteration"] and (reference.get(r["problem"]) or {}).get("iterations")
+            ]
             est = sum(r["s_per_iteration"] * reference[r["problem"]]["iterations"] for r in known)
             text += (
                 f" (iteration-capped; at {rows[0]['solver']}'s iteration counts: "

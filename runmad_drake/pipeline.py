@@ -17,6 +17,7 @@ Output folder layout (stable; documented in the README):
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
@@ -117,7 +118,7 @@ class JobSettings:
     soft_start_rows: str = "joints"
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
-        default_factory=lambda: dict(FIRST_STAGE_IPOPT_OPTIONS)
+        default_factory=lambda: copy.deepcopy(FIRST_STAGE_IPOPT_OPTIONS)
     )
     options: dict[str, Any] = field(default_factory=dict)
 
@@ -387,6 +388,9 @@ def _two_stages(
     recorded under ``details[label]``."""
     _, sr1 = solve_problem(first_problem, first_settings, initial_result, knee)
     first = package_result(first_problem, sr1, knee=knee)
+    if sr1.status == "interrupted":  # Ctrl-C: stop here with the first stage's iterate
+        sr1.details = {**(sr1.details or {}), label: {**info, "status": sr1.status}}
+        return first, sr1
     result, sr = solve_problem(problem, settings, first, knee)
     sr.details = {
         **(sr.details or {}),

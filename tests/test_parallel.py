@@ -43,11 +43,11 @@ def test_parallel_residual_and_jacobian_equal_the_serial_path(model, n, processe
         # the foot forces of the worker's nodes are remembered in this process too
         for k in range(n):
             q, qd = X[k, layout.Q], X[k, layout.QDOT]
+            assert parallel._grf_cache[parallel._grf_key(q, qd)][1] is not None
             g_par, dg_par = parallel.grf_and_jacobian(q, qd)
             g_ser, dg_ser = serial.grf_and_jacobian(q, qd)
             np.testing.assert_array_equal(g_par, g_ser)
             np.testing.assert_array_equal(dg_par, dg_ser)
-            assert parallel._grf_key(q, qd) in parallel._grf_cache
     finally:
         parallel.close()
     assert parallel.processes == 1
@@ -64,10 +64,74 @@ def test_worker_errors_are_raised_and_workers_stop(model):
         bad = np.zeros((4, 5))  # not 33 columns: the worker's reshape fails
         with pytest.raises(RuntimeError, match="dynamics worker failed: ValueError"):
             workers.multibody_ad_batch(bad, bad, bad, local)
+        assert not workers.usable and all(p.poll() is not None for p in procs)
+        with pytest.raises(RuntimeError, match="stopped after a failed batch"):
+            workers.multibody_ad_batch(bad, bad, bad, local)
     finally:
         workers.close()
-    assert all(p.returncode == 0 for p in procs)
     workers.close()  # idempotent
+    # a normal close: the workers exit cleanly at the end of their input
+    fresh = NodeWorkers(model, 2)
+    procs = list(fresh._procs)
+    fresh.close()
+    assert all(p.returncode == 0 for p in procs)
+
+
+def test_the_workers_evaluate_their_chunks(model, monkeypatch):
+    """The worker really computes its nodes: with the local pass faked to zeros, the
+    worker's chunk still equals the serial rows."""
+    serial, X, Xd, U = _batch(model, 4, seed=11)
+    q, qd, qdd = X[:, layout.Q], X[:, layout.QDOT], Xd[:, layout.QDOT]
+    expected = serial.multibody_ad_batch(q, qd, qdd)
+    workers = NodeWorkers(model, 2)
+    try:
+
+        def zeros(q, qd, qdd):
+            return tuple(np.zeros((q.shape[0],) + e.shape[1:]) for e in expected)
+
+        out = workers.multibody_ad_batch(q, qd, qdd, zeros)
+    finally:
+        workers.close()
+    for got, want in zip(out, expected, strict=True):
+        np.testing.assert_array_equal(got[2:], want[2:])  # the worker's chunk
+        assert not np.any(got[:2])  # this process's (faked) chunk
+
+
+def test_an_interrupted_batch_stops_the_workers_and_falls_back_to_serial(model, monkeypatch):
+    """A KeyboardInterrupt half-way through a batch leaves replies unread: the workers are
+    killed at once, and the dynamics goes on serially with correct rows."""
+    serial, X, Xd, U = _batch(model, 6, seed=12)
+    parallel = RunmadDynamics(model)
+    parallel.set_processes(2)
+    procs = list(parallel._workers._procs)
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(parallel, "multibody_ad_batch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        parallel.residual_and_jacobian(X, Xd, U)
+    monkeypatch.undo()
+    assert parallel.processes == 1 and all(p.poll() is not None for p in procs)
+    X2 = X.copy()
+    X2[:, layout.Q] += 0.01  # other nodes: stale replies would show up here
+    np.testing.assert_array_equal(
+        parallel.residual_and_jacobian(X2, Xd, U)[1], serial.residual_and_jacobian(X2, Xd, U)[1]
+    )
+
+
+def test_a_dead_worker_is_an_error_then_serial(model):
+    serial, X, Xd, U = _batch(model, 4, seed=13)
+    parallel = RunmadDynamics(model)
+    parallel.set_processes(2)
+    parallel._workers._procs[0].kill()
+    parallel._workers._procs[0].wait()
+    with pytest.raises(RuntimeError, match="worker"):
+        parallel.residual_and_jacobian(X, Xd, U)
+    assert parallel.processes == 1
+    np.testing.assert_array_equal(
+        parallel.residual_and_jacobian(X, Xd, U)[0], serial.residual_and_jacobian(X, Xd, U)[0]
+    )
 
 
 def test_workers_need_a_model_from_load_runmad(model):

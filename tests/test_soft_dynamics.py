@@ -116,8 +116,10 @@ def test_random_start_solves_the_soft_problem_first(model, dynamics):
         ),
     )
     assert "soft_start" not in (sr_off.details or {}) and sr_off.iterations == 4
-    # the staged solve's evaluation time covers both stages (each stage spends some)
-    assert sr.details["eval_time_s"] > sr_off.details["eval_time_s"] * 0.5
+    # the staged solve's counters cover both stages: more evaluations than one stage of
+    # the same length (sr_off), and IPOPT's iteration timing summed over both
+    n_off = sr_off.details["num_evaluations"]
+    assert sr.details["num_evaluations"] > n_off + 2
     timing = sr.ipopt_report.timing
     assert timing and timing["OverallAlgorithm"] >= timing["StdAugSystemSolverMultiSolve"]
 

@@ -11,8 +11,11 @@ Workers are plain ``python -m runmad_drake.dynamics.parallel`` subprocesses talk
 two pipes with length-prefixed pickles, not ``multiprocessing``: a ``spawn``/``forkserver``
 child re-imports the user's ``__main__`` module, which re-runs scripts that lack an
 ``if __name__ == "__main__"`` guard; ``fork`` after pydrake has started threads is unsafe.
-Workers ignore SIGINT (the parent decides what an interruption means) and exit when their
-input pipe closes, so they never outlive the parent.
+Workers run in their own session (a terminal's Ctrl-C reaches only the parent, which
+decides what an interruption means), import the package from the same directory as the
+parent, and exit when their input pipe closes, so they never outlive the parent. A batch
+that fails or is interrupted half-way stops all workers at once (their pipes would be out
+of step) and the dynamics falls back to the serial path.
 """
 
 from __future__ import annotations
@@ -56,6 +59,9 @@ class NodeWorkers:
         model: a model from :func:`runmad_drake.model.load_runmad` (the workers load the
             same one by its ``knee`` option; other models raise ``ValueError``).
         processes: total processes sharing a batch, >= 2 (this one included).
+
+    Raises:
+        RuntimeError: a worker could not start.
     """
 
     def __init__(self, model, processes: int) -> None:
@@ -70,29 +76,33 @@ class NodeWorkers:
                 "(workers load the same model by its knee option)"
             )
         self.processes = int(processes)
+        #: False once a batch failed: the workers are stopped and must not be used.
+        self.usable = True
         self._procs: list[subprocess.Popen] = []
-        env = dict(os.environ)
-        # the workers import this very package, wherever it was imported from
-        package_root = os.path.dirname(os.path.dirname(os.path.dirname(__file__)))
-        env["PYTHONPATH"] = os.pathsep.join(
-            [package_root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
+        # the workers import this very package (sys.path[0] = its parent directory)
+        package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        code = (
+            f"import sys; sys.path.insert(0, {package_root!r}); "
+            "from runmad_drake.dynamics.parallel import _serve; "
+            f"sys.exit(_serve({knee!r}))"
         )
-        env.setdefault("OMP_NUM_THREADS", "1")
+        env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
         try:
             for _ in range(self.processes - 1):
                 self._procs.append(
                     subprocess.Popen(
-                        [sys.executable, "-m", "runmad_drake.dynamics.parallel", knee],
+                        [sys.executable, "-c", code],
                         stdin=subprocess.PIPE,
                         stdout=subprocess.PIPE,
                         env=env,
+                        start_new_session=True,
                     )
                 )
             for proc in self._procs:
                 if self._receive(proc) != "ready":
                     raise RuntimeError("a dynamics worker did not start")
         except BaseException:
-            self.close()
+            self.abort()
             raise
         # stop the workers when this object is collected or the interpreter exits
         self._finalizer = weakref.finalize(self, _stop, list(self._procs))
@@ -101,7 +111,10 @@ class NodeWorkers:
         try:
             msg = _recv(proc.stdout)
         except EOFError:
-            code = proc.poll()
+            try:
+                code = proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                code = None
             raise RuntimeError(f"a dynamics worker exited (exit code {code})") from None
         if isinstance(msg, tuple) and msg and msg[0] == "error":
             raise RuntimeError(f"dynamics worker failed: {msg[1]}")
@@ -117,15 +130,37 @@ class NodeWorkers:
         """``RunmadDynamics.multibody_ad_batch`` of ``(n, 33)`` inputs, split into
         contiguous chunks: the workers' chunks are sent first, ``local`` evaluates the
         first chunk in this process meanwhile, and the outputs are concatenated in node
-        order (shapes as the serial method)."""
+        order (shapes as the serial method).
+
+        Any failure or interruption (also ``KeyboardInterrupt``) stops all workers before
+        it propagates, since unread replies would put the pipes out of step; ``usable``
+        is then False.
+        """
+        if not self.usable:
+            raise RuntimeError("the dynamics workers were stopped after a failed batch")
         # array_split puts the larger chunks first: only trailing chunks can be empty
         mine, *theirs = np.array_split(np.arange(q.shape[0]), self.processes)
         busy = [(proc, idx) for proc, idx in zip(self._procs, theirs, strict=True) if idx.size]
-        for proc, idx in busy:
-            _send(proc.stdin, (q[idx], qdot[idx], qddot[idx]))
-        parts = [local(q[mine], qdot[mine], qddot[mine])]
-        parts += [self._receive(proc)[1] for proc, _ in busy]
+        try:
+            for proc, idx in busy:
+                _send(proc.stdin, (q[idx], qdot[idx], qddot[idx]))
+            parts = [local(q[mine], qdot[mine], qddot[mine])]
+            parts += [self._receive(proc)[1] for proc, _ in busy]
+        except OSError as exc:  # a pipe broke: the worker is gone
+            self.abort()
+            raise RuntimeError(f"a dynamics worker exited ({exc})") from exc
+        except BaseException:
+            self.abort()
+            raise
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+    def abort(self) -> None:
+        """Kill the workers at once (after a failure; idempotent)."""
+        self.usable = False
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.kill()
+        self.close()
 
     def close(self) -> None:
         """Stop the workers (idempotent)."""
@@ -137,42 +172,51 @@ class NodeWorkers:
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
+    """Close the workers' pipes (a worker exits at the end of its input, or at once if it
+    was writing a reply nobody reads) and wait for them; kill after 10 s."""
     for proc in procs:
-        try:
-            if proc.stdin:
-                proc.stdin.close()
-        except OSError:
-            pass
+        for stream in (proc.stdout, proc.stdin):
+            try:
+                if stream:
+                    stream.close()
+            except OSError:
+                pass
     for proc in procs:
         try:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-        if proc.stdout:
-            proc.stdout.close()
 
 
 def _serve(knee: str) -> int:
-    """Worker loop: read ``(q, qdot, qddot)`` batches from stdin, write the results."""
+    """Worker loop: read ``(q, qdot, qddot)`` batches from stdin, write the results.
+
+    The replies go to a duplicate of the original stdout; file descriptor 1 itself is
+    pointed at stderr, so that nothing else (Python or C++) can write into the pipe."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    out = sys.stdout.buffer
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
     inp = sys.stdin.buffer
-    sys.stdout = sys.stderr  # nothing else may write into the result pipe
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
 
     dynamics = RunmadDynamics(load_runmad(knee))
-    _send(out, "ready")
-    while True:
-        try:
-            batch = _recv(inp)
-        except EOFError:
-            return 0
-        try:
-            _send(out, ("ok", dynamics.multibody_ad_batch(*batch)))
-        except Exception as exc:  # reported to the parent, which raises
-            _send(out, ("error", f"{type(exc).__name__}: {exc}"))
+    try:
+        _send(out, "ready")
+        while True:
+            try:
+                batch = _recv(inp)
+            except EOFError:
+                return 0
+            try:
+                reply = ("ok", dynamics.multibody_ad_batch(*batch))
+            except Exception as exc:  # reported to the parent, which raises
+                reply = ("error", f"{type(exc).__name__}: {exc}")
+            _send(out, reply)
+    except OSError:  # the parent closed the pipe (it stopped or was killed)
+        return 0
 
 
 if __name__ == "__main__":

@@ -936,9 +936,13 @@ class RunmadDynamics:
         if self._workers is None:
             tau_mb, D, grf, dgrf = self.multibody_ad_batch(q, qd, qdd)
         else:
-            tau_mb, D, grf, dgrf = self._workers.multibody_ad_batch(
-                q, qd, qdd, self.multibody_ad_batch
-            )
+            try:
+                tau_mb, D, grf, dgrf = self._workers.multibody_ad_batch(
+                    q, qd, qdd, self.multibody_ad_batch
+                )
+            finally:
+                if not self._workers.usable:  # stopped after a failure: serial from now on
+                    self._workers = None
         for k in range(n):
             self._store_grf(self._grf_key(q[k], qd[k]), grf[k], dgrf[k])
         mus = self._muscle_terms(q, s, sdot, a, derivatives=True)
