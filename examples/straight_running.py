@@ -4,8 +4,10 @@
                                         [--seed 0] [--out out/running]
 
 ``--init data`` (default) starts from the tracked data on the nodes; ``random`` from a
-seeded random guess within the bounds (the paper's claim; slow to converge in this
-version); ``standing`` from a standing solution; or a saved result (resampled to N).
+seeded random guess within the bounds (the paper's claim; a soft-dynamics first stage
+runs first, see ``JobSettings.soft_start_weight``; tens of minutes at N = 50);
+``standing`` from a standing solution (also with the soft first stage); or a saved result
+(resampled to N, warm start).
 Writes the output folder (result.npz, OpenSim files, figures incl. the Fig. S1-style
 angles/moments/GRFs vs data, animation.html) and prints the tracking quality.
 """

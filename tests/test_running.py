@@ -99,3 +99,50 @@ def test_tracking_quality_of_the_data_itself(model, dyn):
         "GRF_y_l",
         "GRF_z_l",
     }
+
+
+def test_vertical_impulse_band_is_the_checked_mean_grf_with_exact_derivatives(model, dynamics):
+    """The band's constraint value equals the physical check's mean vertical GRF of the same
+    trajectory (an independent path: pipeline.physical_checks on the packaged result), and
+    its gradient matches central differences (step 1e-6, relative tolerance 1e-5)."""
+    from runmad_drake.solvers.sparse import registered_evaluator
+
+    settings = RunningSettings(n_intervals=10, vertical_impulse_band=(0.98, 1.02))
+    problem = build_running(model, dynamics, load_bundled("straight"), settings)
+    (binding,) = [
+        b
+        for b in problem.prog.GetAllConstraints()
+        if b.evaluator().get_description() == "vertical_impulse_band"
+    ]
+    assert binding.evaluator().lower_bound()[0] == 0.98
+    assert binding.evaluator().upper_bound()[0] == 1.02
+    from runmad_drake.pipeline import initial_guess
+
+    # the checked-in N = 10 solution: a running gait, mean vertical GRF ≈ 1 BW
+    z = initial_guess(problem, JobSettings(), Result.load(WARM_START))
+    zb = z[problem.traj.var_index(binding.variables())]
+    ev = registered_evaluator(problem.prog, binding)
+    value, jac = ev.value_and_jacobian(zb)
+    from runmad_drake.pipeline import package_result
+    from runmad_drake.solvers.result import SolveResult
+
+    sr = SolveResult(
+        x=z, success=True, status="s", iterations=0, wall_time_s=0.0, objective=0.0,
+        constraint_violation=0.0, history=[], solver="ipopt-mumps", options=None,
+        solver_options={},
+        variable_index={v.get_id(): i for i, v in enumerate(problem.prog.decision_variables())},
+    )  # fmt: skip
+    checks = physical_checks(package_result(problem, sr), model, dynamics)
+    np.testing.assert_allclose(value[0], checks["mean_vertical_grf_bw"], rtol=1e-9)
+    assert 0.9 < value[0] < 1.1
+    rng = np.random.default_rng(0)
+    for j in rng.choice(zb.size, 12, replace=False):
+        dz = np.zeros_like(zb)
+        dz[j] = 1e-6
+        fd = (ev.value(zb + dz)[0] - ev.value(zb - dz)[0]) / 2e-6
+        assert abs(jac[j] - fd) <= 1e-5 * max(1.0, abs(fd)), (j, jac[j], fd)
+    with pytest.raises(ValueError, match="vertical impulse band"):
+        build_running(
+            model, dynamics, load_bundled("straight"),
+            RunningSettings(n_intervals=4, vertical_impulse_band=(1.1, 0.9)),
+        )  # fmt: skip

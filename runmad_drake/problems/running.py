@@ -33,6 +33,7 @@ from runmad_drake.transcription.tracking import (
     add_angle_tracking,
     add_grf_tracking,
     add_periodicity,
+    add_vertical_impulse_band,
 )
 
 #: Variance floors of the toolbox's TrackingData.correctVariance.
@@ -56,6 +57,9 @@ class RunningSettings:
         grf_to_angle_ratio: relative weight of one GRF vs one angle variable (5).
         tracked_angles: DOF names to track (default: all but the pelvis translations).
         track_grf: whether to track the GRFs.
+        vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
+            (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`), or
+            ``None`` (default, the paper's problem) for no such constraint.
     """
 
     n_intervals: int = 50
@@ -70,6 +74,7 @@ class RunningSettings:
     grf_to_angle_ratio: float = 5.0
     tracked_angles: tuple[str, ...] | None = None
     track_grf: bool = True
+    vertical_impulse_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
     )
@@ -135,6 +140,8 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
     if speed_norm <= 0:
         raise ValueError(f"speed must be nonzero, got {speed}")
     add_periodicity(traj, {i_tx: speed[0], i_tz: speed[1]})
+    if settings.vertical_impulse_band is not None:
+        add_vertical_impulse_band(traj, dynamics, *settings.vertical_impulse_band)
 
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(add_running_tracking(model, dynamics, traj, data, settings))

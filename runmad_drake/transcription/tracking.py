@@ -6,6 +6,8 @@
   [BW], a nonlinear signal of the node's ``(q, qdot)`` through the contact model.
 * :func:`add_periodicity` — ``x_N = x_0 + shift``, ``u_N = u_0`` as linear equalities,
   with the pelvis translations shifted by ``speed · T`` (``T`` free or fixed).
+* :func:`add_vertical_impulse_band` — the cycle's mean vertical ground force within a
+  band around body weight (a property of every periodic motion, see there).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from runmad_drake.dynamics import layout
-from runmad_drake.solvers import add_sparse_cost
+from runmad_drake.solvers import FunctionSparseEvaluator, add_sparse_constraint, add_sparse_cost
 from runmad_drake.transcription.costs import TrackingCost
 
 
@@ -143,3 +145,57 @@ def add_periodicity(
                 np.array([v * traj.fixed_duration]),
                 np.array([traj.x[-1, j], traj.x[0, j]]),
             )
+
+
+def add_vertical_impulse_band(
+    traj, dynamics, lower: float, upper: float, nodes: Sequence[int] | None = None
+):
+    """``lower <= mean_k (F_y,r + F_y,l)(q_k, q̇_k) <= upper`` [BW] over the cycle's nodes.
+
+    Over a periodic cycle the body's vertical momentum returns to its start, so the
+    vertical ground impulse equals ``m g T``: the mean vertical GRF is exactly 1 BW for
+    the continuous dynamics. Backward Euler enforces the momentum balance only at the
+    nodes, and at large ``h = T/N`` an optimiser can trade fast limb motion for ground
+    force (measured: a converged N = 50 straight-running solution from a standing start
+    with a mean vertical GRF of 0.19 BW and T = 1.25 s). A band around 1 BW excludes such
+    solutions and costs a valid gait nothing (those are within 0.5 %).
+
+    Args:
+        traj: the trajectory.
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics`
+            (``grf``/``grf_and_jacobian``).
+        lower, upper: band [BW], ``0 <= lower <= upper``.
+        nodes: nodes in the mean (default: the ``N`` distinct nodes ``0 .. N-1``).
+
+    Returns:
+        The constraint binding (one row, dense in the nodes' ``q, q̇``).
+    """
+    if not 0 <= lower <= upper:
+        raise ValueError(
+            f"vertical impulse band must satisfy 0 <= lower <= upper, got {lower}, {upper}"
+        )
+    nodes = list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+    nq, n = layout.N_DOF, len(nodes)
+    vertical = np.array([1, 4])  # F_y of the right and left foot in grf()'s (6,)
+
+    def value(z):
+        zs = z.reshape(n, 2 * nq)
+        total = sum(dynamics.grf(zk[:nq], zk[nq:])[vertical].sum() for zk in zs)
+        return np.array([total / n])
+
+    def value_and_jacobian(z):
+        zs = z.reshape(n, 2 * nq)
+        total, jac = 0.0, np.empty((n, 2 * nq))
+        for k, zk in enumerate(zs):
+            g, dg = dynamics.grf_and_jacobian(zk[:nq], zk[nq:])
+            total += g[vertical].sum()
+            jac[k] = dg[vertical].sum(axis=0)
+        return np.array([total / n]), jac.reshape(-1) / n
+
+    ev = FunctionSparseEvaluator(
+        value_and_jacobian, n * 2 * nq, 1, np.zeros(n * 2 * nq), np.arange(n * 2 * nq), value
+    )
+    zvars = np.concatenate(
+        [np.concatenate([traj.x[i, layout.Q], traj.x[i, layout.QDOT]]) for i in nodes]
+    )
+    return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, "vertical_impulse_band")
