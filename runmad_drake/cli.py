@@ -30,6 +30,19 @@ class UserError(Exception):
     """A mistake in the user's input (reported in one line, exit status 2)."""
 
 
+def _band(text: str) -> tuple[float, float]:
+    """``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (``--impulse-band``)."""
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--impulse-band must be two numbers LO,HI [BW], got {text!r}"
+        ) from None
+    if not 0 <= lo <= hi:
+        raise argparse.ArgumentTypeError(f"--impulse-band needs 0 <= LO <= HI, got {text!r}")
+    return lo, hi
+
+
 def _positive_int(name: str, lo: int):
     def parse(text: str) -> int:
         try:
@@ -120,6 +133,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=_float("--duration", 0.0),
         default=None,
         help="fixed cycle duration [s] (default: free in [0.2, 2] s)",
+    )
+    p.add_argument(
+        "--impulse-band",
+        type=_band,
+        default=None,
+        metavar="LO,HI",
+        help="keep the cycle's mean vertical GRF within [LO, HI] body weights, e.g. "
+        "0.98,1.02 (default: no such constraint, as in the paper)",
     )
     p.add_argument(
         "--track-data",
@@ -272,7 +293,9 @@ def cmd_run(args) -> int:
 
     model, dyn = _model_and_dynamics()
     data = _tracking_data(args)
-    settings = RunningSettings(n_intervals=args.nodes, duration=args.duration)
+    settings = RunningSettings(
+        n_intervals=args.nodes, duration=args.duration, vertical_impulse_band=args.impulse_band
+    )
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
     result, _ = solve_problem(problem, _job(args), initial_result=init)

@@ -109,6 +109,14 @@ def test_too_few_nodes(nodes):
     assert_user_error(proc, "--nodes must be >= 2")
 
 
+@pytest.mark.parametrize(
+    ("band", "fragment"), [("1.1,0.9", "0 <= LO <= HI"), ("abc", "two numbers LO,HI")]
+)
+def test_bad_impulse_band(band, fragment):
+    proc = run_cli("run", "--nodes", "4", "--impulse-band", band)
+    assert_user_error(proc, "--impulse-band", fragment)
+
+
 def test_bad_init_file(tmp_path):
     bad = tmp_path / "broken.npz"
     bad.write_bytes(b"not a result")
