@@ -97,7 +97,7 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         "--processes",
         type=_positive_int("--processes", 1),
         default=None,
-        help="processes evaluating the dynamics (default: 2 on a machine with >= 2 CPUs)",
+        help="processes evaluating the dynamics (default: 2 on a machine with >= 4 CPUs)",
     )
 
 

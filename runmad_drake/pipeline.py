@@ -237,11 +237,19 @@ def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> No
 MIN_PARALLEL_NODES = 10
 
 
+#: Fewest CPUs for which ``JobSettings.processes = None`` uses a worker process.
+MIN_PARALLEL_CPUS = 4
+
+
 def default_processes() -> int:
-    """Processes for the dynamics evaluation when ``JobSettings.processes`` is None: 2 if
-    the machine has at least 2 CPUs, else 1. More do not pay: the node passes are about a
-    third of an iteration, the sparse factorisation (one process) the rest."""
-    return 2 if (os.cpu_count() or 1) >= 2 else 1
+    """Processes for the dynamics evaluation when ``JobSettings.processes`` is None: 2 on
+    a machine with at least :data:`MIN_PARALLEL_CPUS` CPUs, else 1.
+
+    Measured on 2 CPUs (``profile_N50.md``, straight running N = 50): 0.41 s/iteration
+    with 1 or 2 processes alike -- the second CPU is used either by OpenBLAS's threads in
+    the MUMPS factorisation or by the worker, not both. With more CPUs both can run. More
+    than 2 processes do not pay: the node passes are about a third of an iteration."""
+    return 2 if (os.cpu_count() or 1) >= MIN_PARALLEL_CPUS else 1
 
 
 def solve_problem(
