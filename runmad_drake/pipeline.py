@@ -284,17 +284,12 @@ def processes_for(problem, settings: JobSettings) -> int:
         processes = default_processes() if problem.traj.n_nodes >= MIN_PARALLEL_NODES else 1
     if int(processes) != processes or processes < 1:
         raise ValueError(f"JobSettings.processes must be an integer >= 1, got {processes}")
-    if processes > 1 and not _parallel_capable(problem.dynamics):
-        return 1
+    if processes > 1:
+        from runmad_drake.dynamics.parallel import worker_loadable
+
+        if not worker_loadable(problem.dynamics.model):
+            return 1
     return int(processes)
-
-
-def _parallel_capable(dynamics) -> bool:
-    """True if ``dynamics`` can start workers (its model comes from ``load_runmad``)."""
-    from runmad_drake.model import load_runmad
-
-    knee = getattr(dynamics.model, "knee", None)
-    return knee is not None and load_runmad(knee) is dynamics.model
 
 
 def _solve_stages(

@@ -7,8 +7,8 @@ with its own :class:`~runmad_drake.dynamics.residual.RunmadDynamics` of the same
 splits a batch of nodes between them and the calling process. Nodes are independent, so
 the split changes nothing in the result (tested bit for bit).
 
-Workers are plain ``python -m runmad_drake.dynamics.parallel`` subprocesses talking over
-two pipes with length-prefixed pickles, not ``multiprocessing``: a ``spawn``/``forkserver``
+Workers are plain ``python -c`` subprocesses (running :func:`_serve`) talking over two
+pipes with length-prefixed pickles, not ``multiprocessing``: a ``spawn``/``forkserver``
 child re-imports the user's ``__main__`` module, which re-runs scripts that lack an
 ``if __name__ == "__main__"`` guard; ``fork`` after pydrake has started threads is unsafe.
 Workers run in their own session (a terminal's Ctrl-C reaches only the parent, which
@@ -52,6 +52,15 @@ def _recv(stream):
     return pickle.loads(data)
 
 
+def worker_loadable(model) -> bool:
+    """True if a worker can load ``model`` itself: it comes from
+    :func:`~runmad_drake.model.load_runmad` (workers load it again by its ``knee``)."""
+    from runmad_drake.model import load_runmad
+
+    knee = getattr(model, "knee", None)
+    return knee is not None and load_runmad(knee) is model
+
+
 class NodeWorkers:
     """``processes - 1`` worker processes evaluating node batches of a model's dynamics.
 
@@ -65,12 +74,9 @@ class NodeWorkers:
     """
 
     def __init__(self, model, processes: int) -> None:
-        from runmad_drake.model import load_runmad
-
         if int(processes) < 2:
             raise ValueError(f"NodeWorkers needs processes >= 2, got {processes}")
-        knee = getattr(model, "knee", None)
-        if knee is None or load_runmad(knee) is not model:
+        if not worker_loadable(model):
             raise ValueError(
                 "parallel evaluation needs a model from runmad_drake.model.load_runmad "
                 "(workers load the same model by its knee option)"
@@ -84,7 +90,7 @@ class NodeWorkers:
         code = (
             f"import sys; sys.path.insert(0, {package_root!r}); "
             "from runmad_drake.dynamics.parallel import _serve; "
-            f"sys.exit(_serve({knee!r}))"
+            f"sys.exit(_serve({model.knee!r}))"
         )
         env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
         try:
@@ -217,7 +223,3 @@ def _serve(knee: str) -> int:
             _send(out, reply)
     except OSError:  # the parent closed the pipe (it stopped or was killed)
         return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_serve(sys.argv[1]))

@@ -660,10 +660,8 @@ class RunmadDynamics:
     def _multibody_ad(self, q, qdot, qddot):
         """Multibody imbalance (33,) and its derivatives for one node: ``d/d[q, qdot]``
         (33, 66) and ``d/dqddot = Gᵀ M G`` (33, 33)."""
-        q2, qd2, qdd2 = (np.asarray(a, dtype=float).reshape(1, N_Q) for a in (q, qdot, qddot))
-        kn = self._knee_terms(q2, third=True)
-        qf, vf, af = self._full_state_batch(q2, qd2, qdd2, kn)
-        return self._multibody_ad_node(qf, vf, af, qd2, qdd2, kn, 0)[:3]
+        tau, D, _, _ = self.multibody_ad_batch(q, qdot, qddot)
+        return tau[0], D[0, :, : 2 * N_Q], D[0, :, 2 * N_Q :]
 
     def multibody_ad_batch(
         self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray

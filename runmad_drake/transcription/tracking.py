@@ -21,6 +21,17 @@ from runmad_drake.solvers import FunctionSparseEvaluator, add_sparse_constraint,
 from runmad_drake.transcription.costs import TrackingCost
 
 
+def _cycle_nodes(traj, nodes: Sequence[int] | None) -> list[int]:
+    """``nodes``, or by default the cycle's ``N`` distinct nodes ``0 .. N-1`` (one node
+    for a static problem)."""
+    return list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+
+
+def _node_state(traj, i: int) -> np.ndarray:
+    """Decision variables ``[q, qdot]`` (66,) of node ``i``."""
+    return np.concatenate([traj.x[i, layout.Q], traj.x[i, layout.QDOT]])
+
+
 def _check_table(name: str, mean: np.ndarray, var: np.ndarray, n: int, k: int) -> None:
     if mean.shape != (n, k) or var.shape != (n, k):
         raise ValueError(
@@ -49,7 +60,7 @@ def add_angle_tracking(
         mean, var: ``(len(nodes), k)`` measured means [rad, m] and variances.
         weight: term weight; the term is the mean over nodes and variables.
     """
-    nodes = list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+    nodes = _cycle_nodes(traj, nodes)
     idx = np.asarray(dof_indices, dtype=np.int64)
     mean, var = np.asarray(mean, float), np.asarray(var, float)
     _check_table(description, mean, var, len(nodes), idx.size)
@@ -84,7 +95,7 @@ def add_grf_tracking(
         mean, var: ``(len(nodes), 6)`` [BW], [BW²].
         weight: term weight.
     """
-    nodes = list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+    nodes = _cycle_nodes(traj, nodes)
     mean, var = np.asarray(mean, float), np.asarray(var, float)
     _check_table(description, mean, var, len(nodes), 6)
     nq = layout.N_DOF
@@ -97,7 +108,7 @@ def add_grf_tracking(
     out = []
     for row, i in enumerate(nodes):
         ev = TrackingCost(signal, 2 * nq, mean[row], var[row], weight / len(nodes))
-        zvars = np.concatenate([traj.x[i, layout.Q], traj.x[i, layout.QDOT]])
+        zvars = _node_state(traj, i)
         out.append(add_sparse_cost(traj.prog, ev, zvars, f"{description}[{i}]"))
     return out
 
@@ -174,7 +185,7 @@ def add_vertical_impulse_band(
         raise ValueError(
             f"vertical impulse band must satisfy 0 <= lower <= upper, got {lower}, {upper}"
         )
-    nodes = list(range(max(traj.n_nodes - 1, 1))) if nodes is None else list(nodes)
+    nodes = _cycle_nodes(traj, nodes)
     nq, n = layout.N_DOF, len(nodes)
     vertical = np.array([1, 4])  # F_y of the right and left foot in grf()'s (6,)
 
@@ -195,7 +206,5 @@ def add_vertical_impulse_band(
     ev = FunctionSparseEvaluator(
         value_and_jacobian, n * 2 * nq, 1, np.zeros(n * 2 * nq), np.arange(n * 2 * nq), value
     )
-    zvars = np.concatenate(
-        [np.concatenate([traj.x[i, layout.Q], traj.x[i, layout.QDOT]]) for i in nodes]
-    )
+    zvars = np.concatenate([_node_state(traj, i) for i in nodes])
     return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, "vertical_impulse_band")
