@@ -97,6 +97,23 @@ def test_soften_all_rows(model, dynamics):
     np.testing.assert_allclose(problem.objective_terms(z)["multibody_penalty"], expected)
 
 
+def test_soft_stage_leaves_out_the_impulse_band(model, dynamics):
+    """The band constrains the exact problem only: softening removes it, and nothing else
+    but the softened rows changes (same number of other constraints)."""
+
+    def descriptions(problem):
+        return [b.evaluator().get_description() for b in problem.prog.GetAllConstraints()]
+
+    settings = RunningSettings(3, vertical_impulse_band=(0.98, 1.02))
+    problem = build_running(model, dynamics, load_bundled("straight"), settings)
+    before = descriptions(problem)
+    assert before.count("vertical_impulse_band") == 1
+    soften_multibody_rows(problem, 10.0)
+    after = descriptions(problem)
+    assert "vertical_impulse_band" not in after
+    assert sorted(after) == sorted(d for d in before if d != "vertical_impulse_band")
+
+
 def test_random_start_solves_the_soft_problem_first(model, dynamics):
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
     job = JobSettings(

@@ -15,7 +15,8 @@ from it.
   rows (39–65 of :mod:`runmad_drake.dynamics.residual`, in BW·m), exact gradient.
 * :func:`soften_multibody_rows`: frees those rows of every ``dynamics[i->i+1]``
   constraint of a problem and adds the penalty, ``weight / N`` per interval (so the term
-  is ``weight`` × the mean over intervals of the summed squared residuals).
+  is ``weight`` × the mean over intervals of the summed squared residuals), and leaves
+  out the :data:`EXACT_STAGE_CONSTRAINTS`.
 """
 
 from __future__ import annotations
@@ -37,6 +38,13 @@ SOFT_ROWS = slice(ROW_MB + N_ROOT_DOFS, ROW_ACT)
 #: multibody rows (the pelvis rows too: then the body may also be held up by penalised
 #: residual forces).
 ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
+#: Descriptions of constraints the soft stage removes: they hold for the exact problem's
+#: solution, not on the way there. The vertical impulse band
+#: (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`) rules out a
+#: backward-Euler artefact of the *exact* dynamics; in the soft stage it couples all nodes
+#: in one dense row and held IPOPT back (measured from standing, N = 50: constraint
+#: violation 24 after 940 iterations).
+EXACT_STAGE_CONSTRAINTS = ("vertical_impulse_band",)
 
 
 class MultibodyPenalty:
@@ -85,8 +93,9 @@ def soften_multibody_rows(problem, weight: float, rows: str = "joints") -> list:
     """Replace the joint-row equalities of ``problem``'s dynamics constraints by a penalty.
 
     Modifies ``problem`` in place: the :data:`SOFT_ROWS` of every ``dynamics[i->i+1]``
-    binding get bounds ``(−∞, ∞)`` and one :class:`MultibodyPenalty` per interval (scale
-    ``weight / N``) is added to the objective and to ``problem.costs["multibody_penalty"]``.
+    binding get bounds ``(−∞, ∞)``, one :class:`MultibodyPenalty` per interval (scale
+    ``weight / N``) is added to the objective and to ``problem.costs["multibody_penalty"]``,
+    and the :data:`EXACT_STAGE_CONSTRAINTS` are removed from the program.
 
     Args:
         problem: a trajectory problem (:class:`~runmad_drake.problems.base.Problem`).
@@ -124,4 +133,7 @@ def soften_multibody_rows(problem, weight: float, rows: str = "joints") -> list:
     if not out:
         raise ValueError("the problem has no dynamics[i->i+1] constraints to soften")
     problem.costs["multibody_penalty"] = out
+    for b in prog.GetAllConstraints():
+        if b.evaluator().get_description() in EXACT_STAGE_CONSTRAINTS:
+            prog.RemoveConstraint(b)
     return out
