@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -46,12 +47,26 @@ def find_chromium() -> str | None:
 
 
 def screenshot(
-    html: Path, png: Path, extra: tuple[str, ...] = (), budget_ms: int = 6000
+    html: Path,
+    png: Path,
+    extra: tuple[str, ...] = (),
+    budget_ms: int | None = None,
+    timeout_s: float = 45.0,
 ) -> subprocess.CompletedProcess:
-    """Load ``html`` in headless Chromium (no network) and write a screenshot ``png``."""
+    """Load ``html`` in headless Chromium (no network) and write a screenshot ``png``.
+
+    ``budget_ms``: Chromium's ``--virtual-time-budget`` (None: screenshot after load). The
+    page's render loop never idles, and with a budget Chromium sometimes never writes the
+    screenshot (measured: 1 of 6 starts with 6000 ms, 3 of 6 with 1500 ms hung for the
+    whole 25 s allowed, 0 of 6 without a budget; one CI run failed on it). A run that does
+    not finish within ``timeout_s`` seconds is killed with its child processes and
+    returned with return code -9 (and no screenshot), so callers can try again."""
     exe = find_chromium()
     assert exe is not None
-    with tempfile.TemporaryDirectory(prefix="chromium-profile-") as profile:
+    # ignore_cleanup_errors: a killed browser's children may still be writing the profile.
+    with tempfile.TemporaryDirectory(
+        prefix="chromium-profile-", ignore_cleanup_errors=True
+    ) as profile:
         cmd = [
             exe,
             "--headless",
@@ -62,14 +77,29 @@ def screenshot(
             "--disable-background-networking",
             "--disable-component-update",
             "--disable-sync",
+            "--disable-dev-shm-usage",
             f"--user-data-dir={profile}",
             f"--window-size={WINDOW[0]},{WINDOW[1]}",
-            f"--virtual-time-budget={budget_ms}",
+            *([] if budget_ms is None else [f"--virtual-time-budget={budget_ms}"]),
             *extra,
             f"--screenshot={png}",
             html.resolve().as_uri(),
         ]
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=90)
+        # Own session, so that a hung browser is killed with all its child processes.
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        )
+        try:
+            out, err = proc.communicate(timeout=timeout_s)
+            return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+        except subprocess.TimeoutExpired:
+            # Seen in CI and here: some starts never write the screenshot. Report it like
+            # a failed run, so that ``render`` tries again.
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, err = proc.communicate()
+            return subprocess.CompletedProcess(
+                cmd, -9, out, f"{err}\n[timed out after {timeout_s} s]"
+            )
 
 
 def body_mask(rgb: np.ndarray) -> np.ndarray:
@@ -111,12 +141,14 @@ def pixel_stats(png: Path) -> dict[str, float]:
 
 
 def render(html: Path, png: Path) -> tuple[dict[str, float], tuple[str, ...], str]:
-    """Screenshot with the first GL variant that draws the bodies."""
+    """Screenshot with the first GL variant that draws the bodies; last, the default flags
+    once more with a 2 s virtual-time budget (for a host that takes the screenshot before
+    the first frame is drawn)."""
     log = ""
-    for extra in GL_VARIANTS:
+    for extra, budget in [*((e, None) for e in GL_VARIANTS), ((), 2000)]:
         png.unlink(missing_ok=True)
-        proc = screenshot(html, png, extra)
-        log += f"$ flags {extra}: rc={proc.returncode}\n{proc.stderr[-2000:]}\n"
+        proc = screenshot(html, png, extra, budget_ms=budget)
+        log += f"$ flags {extra} budget {budget}: rc={proc.returncode}\n{proc.stderr[-2000:]}\n"
         if png.exists() and pixel_stats(png)["body"] > 0.002:
             return pixel_stats(png), extra, log
     return (pixel_stats(png) if png.exists() else {}), (), log
