@@ -44,8 +44,9 @@ PAPER_TOTAL_MIN = 77.0
 SEEDS = {"standing": 4, "straight": 0, "curved": 0}
 
 
-def build(name: str, model, dyn, nodes: int):
-    """The problem ``name`` at ``nodes`` intervals."""
+def build(name: str, model, dyn, nodes: int, impulse_band: tuple[float, float] | None = None):
+    """The problem ``name`` at ``nodes`` intervals (running problems: with the vertical
+    impulse band ``impulse_band`` [BW], if given)."""
     from runmad_drake.data.tracking import load_bundled
 
     if name == "standing":
@@ -55,13 +56,12 @@ def build(name: str, model, dyn, nodes: int):
     if name == "straight":
         from runmad_drake.problems.running import RunningSettings, build_running
 
-        return build_running(
-            model, dyn, load_bundled("straight"), RunningSettings(n_intervals=nodes)
-        )
+        settings = RunningSettings(n_intervals=nodes, vertical_impulse_band=impulse_band)
+        return build_running(model, dyn, load_bundled("straight"), settings)
     if name == "curved":
         from runmad_drake.problems import curved
 
-        settings = curved.CurvedSettings(n_intervals=nodes)
+        settings = curved.CurvedSettings(n_intervals=nodes, vertical_impulse_band=impulse_band)
         return curved.build_curved(model, dyn, None, settings)
     raise ValueError(f"unknown problem {name!r}")
 
@@ -102,6 +102,7 @@ def run_one(
     coarse_nodes: int | None = None,
     staged: bool = True,
     processes: int | None = None,
+    impulse_band: tuple[float, float] | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -109,7 +110,8 @@ def run_one(
     stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled),
     as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call on the problem itself
     (for iteration-capped s/iteration measurements and the scaling study). ``processes``:
-    ``JobSettings.processes`` (None: the package default)."""
+    ``JobSettings.processes`` (None: the package default). ``impulse_band``: see
+    :func:`build`."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, processes_for, solve_problem
@@ -117,7 +119,7 @@ def run_one(
     model = load_runmad()
     dyn = RunmadDynamics(model)
     t0 = time.perf_counter()
-    problem = build(name, model, dyn, nodes)
+    problem = build(name, model, dyn, nodes, impulse_band)
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     job = JobSettings(
@@ -148,6 +150,7 @@ def run_one(
         "staged": staged,
         "processes": processes_for(problem, job),
         "coarse_nodes": coarse_nodes if staged else None,
+        "impulse_band": None if impulse_band is None else list(impulse_band),
         "stages": {
             k: v for k, v in (sr.details or {}).items() if k in ("soft_start", "coarse", "restarts")
         },
@@ -162,31 +165,33 @@ def run_one(
     return row
 
 
-def timeout_row(args: list[str], timeout_s: float) -> dict:
-    """The row of a ``--one`` run stopped after ``timeout_s`` without finishing."""
-    name, solver, nodes, seed, max_iter, coarse, staged, processes = args
+def timeout_row(spec: dict, timeout_s: float) -> dict:
+    """The row of a ``--one`` run (its :func:`run_one` arguments ``spec``) stopped after
+    ``timeout_s`` without finishing."""
     keys = ("linear_solver_s", "evaluations_s", "overhead_s", "ipopt_other_s")
+    name = spec["name"]
     return {
-        "problem": name.split("@")[0], "solver": solver,
-        "init": "data" if name.endswith("@data") else "random", "seed": int(seed),
-        "nodes": 1 if name == "standing" else int(nodes),
+        "problem": name, "solver": spec["solver"], "init": spec.get("init", "random"),
+        "seed": spec["seed"], "nodes": 1 if name == "standing" else spec["nodes"],
         "status": f"stopped after {timeout_s:.0f} s",
-        "success": False, "iterations": None, "max_iter": int(max_iter), "staged": staged == "1",
-        "coarse_nodes": int(coarse) or None, "stages": {}, "build_s": None,
-        "processes": int(processes) or None,
+        "success": False, "iterations": None, "max_iter": spec["max_iter"],
+        "staged": spec.get("staged", True), "coarse_nodes": spec.get("coarse_nodes"),
+        "impulse_band": spec.get("impulse_band"), "stages": {}, "build_s": None,
+        "processes": spec.get("processes"),
         "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
         "constraint_violation": None, "peak_rss_MiB": None, **dict.fromkeys(keys),
     }  # fmt: skip
 
 
-def run_subprocess(args: list[str], timeout_s: float | None = None) -> dict:
-    """Run ``solve_times.py --one …`` in a fresh interpreter and return its JSON row (a
-    :func:`timeout_row` if it runs longer than ``timeout_s``)."""
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--one", *args]
+def run_subprocess(spec: dict, timeout_s: float | None = None) -> dict:
+    """Run ``solve_times.py --one <spec as JSON>`` (the keyword arguments of
+    :func:`run_one`) in a fresh interpreter and return its JSON row (a :func:`timeout_row`
+    if it runs longer than ``timeout_s``)."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--one", json.dumps(spec)]
     try:
         out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        return timeout_row(args, float(timeout_s))
+        return timeout_row(spec, float(timeout_s))
     for line in reversed(out.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
@@ -215,7 +220,9 @@ def stages_text(row: dict) -> str:
     elif soft:
         rest -= soft["iterations"]
     parts.append(f"N={row['nodes']}: {rest}")
-    return " → ".join(parts)
+    band = row.get("impulse_band")
+    suffix = f" (impulse band {band[0]:g}–{band[1]:g} BW)" if band else ""
+    return " → ".join(parts) + suffix
 
 
 def final_stage_s_per_iteration(row: dict) -> float | None:
@@ -364,26 +371,36 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="JobSettings.processes of every solve (0: the package default)",
     )
-    ap.add_argument("--one", nargs=8, default=None, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--impulse-band",
+        default=None,
+        metavar="LO,HI",
+        help="running problems: the vertical impulse band [BW], as `runmad run --impulse-band`",
+    )
+    ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
-    if args.one is not None:  # child process: one solve, one JSON line
-        name, solver, nodes, seed, max_iter, coarse, staged, processes = args.one
-        init = "data" if name.endswith("@data") else "random"
-        row = run_one(
-            name.split("@")[0], solver, int(nodes), int(seed), int(max_iter), init,
-            int(coarse) or None, staged == "1", int(processes) or None,
-        )  # fmt: skip
-        print(json.dumps(row), flush=True)
+    if args.one is not None:  # child process: one solve (run_one's arguments), one JSON line
+        spec = json.loads(args.one)
+        if spec.get("impulse_band") is not None:
+            spec["impulse_band"] = tuple(spec["impulse_band"])
+        print(json.dumps(run_one(**spec)), flush=True)
         return 0
+    band = None
+    if args.impulse_band:
+        band = [float(v) for v in args.impulse_band.split(",")]
+        if len(band) != 2:
+            ap.error(f"--impulse-band must be two numbers LO,HI, got {args.impulse_band!r}")
+    processes = args.processes or None
 
     if args.scaling:
         rows = []
         for n in (int(v) for v in args.scaling.split(",")):
             row = run_subprocess(
-                ["straight@data", "ipopt-mumps", str(n), "0", str(args.scaling_iterations)]
-                + ["0", "0", str(args.processes)]
-            )
+                {"name": "straight", "solver": "ipopt-mumps", "nodes": n, "seed": 0,
+                 "max_iter": args.scaling_iterations, "init": "data", "staged": False,
+                 "processes": processes}
+            )  # fmt: skip
             rows.append(row)
             print(json.dumps(row), flush=True)
         tag = args.tag or "scaling"
@@ -402,13 +419,13 @@ def main(argv: list[str] | None = None) -> int:
             seed = SEEDS.get(name, 0) if args.seed is None else args.seed
             capped = solver in caps
             max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
-            staged = "0" if capped else "1"
-            coarse = "0" if capped else str(args.coarse_nodes)
-            row = run_subprocess(
-                [name, solver, str(args.nodes), str(seed), str(max_iter), coarse, staged]
-                + [str(args.processes)],
-                timeout_s=args.timeout if capped else None,
-            )
+            spec = {
+                "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
+                "max_iter": max_iter, "staged": not capped,
+                "coarse_nodes": None if capped else (args.coarse_nodes or None),
+                "processes": processes, "impulse_band": band,
+            }  # fmt: skip
+            row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
             rows.append(row)
             print(json.dumps(row), flush=True)
     tag = args.tag or "solve_times"

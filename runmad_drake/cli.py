@@ -101,6 +101,17 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
+def _add_impulse_band(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--impulse-band",
+        type=_band,
+        default=None,
+        metavar="LO,HI",
+        help="keep the cycle's mean vertical GRF within [LO, HI] body weights, e.g. "
+        "0.98,1.02 (default: no such constraint, as in the paper)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``runmad``."""
     parser = argparse.ArgumentParser(
@@ -134,14 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="fixed cycle duration [s] (default: free in [0.2, 2] s)",
     )
-    p.add_argument(
-        "--impulse-band",
-        type=_band,
-        default=None,
-        metavar="LO,HI",
-        help="keep the cycle's mean vertical GRF within [LO, HI] body weights, e.g. "
-        "0.98,1.02 (default: no such constraint, as in the paper)",
-    )
+    _add_impulse_band(p)
     p.add_argument(
         "--track-data",
         type=_existing_file,
@@ -177,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
+    _add_impulse_band(p)
 
     p = sub.add_parser("show", help="play a result in meshcat")
     p.add_argument("result", type=_existing_file)
@@ -314,6 +319,7 @@ def cmd_curve(args) -> int:
         speed=(args.speed, 0.0),
         n_intervals=args.nodes,
         clearance=not args.no_clearance,
+        vertical_impulse_band=args.impulse_band,
     )
     data = None
     if args.track_data is not None or args.track_grf is not None:

@@ -27,6 +27,8 @@ WARM_START = Path(__file__).parent / "data" / "curved_predict_N8.npz"
         ({"duration": 20.0}, "duration"),
         ({"clearance_m": -0.1}, "clearance_m"),
         ({"muscle_effort_weight": -1.0}, "muscle_effort_weight"),
+        ({"vertical_impulse_band": (1.1, 0.9)}, "vertical_impulse_band"),
+        ({"vertical_impulse_band": (-0.1, 1.0)}, "vertical_impulse_band"),
     ],
 )
 def test_settings_validation(kwargs, field):
@@ -74,6 +76,31 @@ def test_data_guess_tracks_angles_exactly(model, dynamics, kwargs):
         assert np.abs(X[:, i] - psi).max() < 0.6
     else:
         assert abs(X[-1, 3] - 4.0 * pb.nominal_duration) < 1e-12
+
+
+def test_impulse_band_is_the_mean_vertical_grf(model, dynamics):
+    """Curved running with the band: its one row is the mean over the cycle's nodes of the
+    two feet's vertical GRF, recomputed here node by node with ``dynamics.grf``."""
+    from runmad_drake.solvers import registered_evaluator
+
+    settings = CurvedSettings(n_intervals=6, clearance=False, vertical_impulse_band=(0.98, 1.02))
+    pb = build_curved(model, dynamics, None, settings)
+    (b,) = [
+        b
+        for b in pb.prog.GetAllConstraints()
+        if b.evaluator().get_description() == "vertical_impulse_band"
+    ]
+    assert tuple(b.evaluator().lower_bound()) == (0.98,)
+    assert tuple(b.evaluator().upper_bound()) == (1.02,)
+    z = data_guess(pb)
+    X = z[pb.traj.var_index(pb.traj.x)]
+    X[:, model.dof_names.index("pelvis_ty")] -= 0.08  # feet into the ground: forces > 0
+    z[pb.traj.var_index(pb.traj.x)] = X
+    nq = layout.N_DOF
+    expected = np.mean([dynamics.grf(x[:nq], x[nq : 2 * nq])[[1, 4]].sum() for x in X[:6]])
+    assert expected > 1e-3
+    value = registered_evaluator(pb.prog, b).value(z[pb.traj.var_index(b.variables())])
+    np.testing.assert_allclose(value[0], expected, rtol=1e-12)
 
 
 def test_heading_frame_grf_gradient(model, dynamics):

@@ -72,6 +72,7 @@ from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
+from runmad_drake.transcription.tracking import add_vertical_impulse_band
 
 MODES = ("predict", "track")
 #: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
@@ -105,6 +106,9 @@ class CurvedSettings:
         clearance_m: minimum surface distance of the spheres [m] (≥ 0, ≤ 0.1).
         position_margin: the pelvis tx/tz bounds are the bounding box of the arc plus
             this margin [m].
+        vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
+            (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`), or
+            ``None`` (no such constraint, as in the paper).
     """
 
     mode: str = "predict"
@@ -125,6 +129,7 @@ class CurvedSettings:
     clearance: bool = True
     clearance_m: float = clearance_mod.DEFAULT_CLEARANCE
     position_margin: float = 1.0
+    vertical_impulse_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
     )
@@ -175,6 +180,13 @@ class CurvedSettings:
             raise ValueError(f"clearance_m must be in [0, 0.1] m, got {self.clearance_m}")
         if not (math.isfinite(self.position_margin) and 0 < self.position_margin <= 10):
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
+        if self.vertical_impulse_band is not None:
+            band = tuple(self.vertical_impulse_band)
+            if len(band) != 2 or not (math.isfinite(band[1]) and 0 <= band[0] <= band[1]):
+                raise ValueError(
+                    "vertical_impulse_band must be (lower, upper) BW with 0 <= lower <= upper,"
+                    f" got {self.vertical_impulse_band!r}"
+                )
 
 
 @dataclass
@@ -360,6 +372,8 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
     bounds_mod.add_node_bounds(prog, traj.x, traj.u, nb)
 
     cc = curve_mod.add_curve_constraint(traj, radius, speed, turn)
+    if settings.vertical_impulse_band is not None:
+        add_vertical_impulse_band(traj, dynamics, *settings.vertical_impulse_band)
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(
         _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, radius, turn)
