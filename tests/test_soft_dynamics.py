@@ -8,13 +8,16 @@ import numpy as np
 import pytest
 
 from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics import layout
 from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems.running import RunningSettings, build_running
 from runmad_drake.solvers.sparse import registered_evaluator
 from runmad_drake.transcription.soft_dynamics import (
+    BAND_PENALTY_WEIGHT,
     SOFT_ROWS,
     MultibodyPenalty,
+    OutsideBandPenalty,
     soften_multibody_rows,
 )
 
@@ -97,9 +100,11 @@ def test_soften_all_rows(model, dynamics):
     np.testing.assert_allclose(problem.objective_terms(z)["multibody_penalty"], expected)
 
 
-def test_soft_stage_leaves_out_the_impulse_band(model, dynamics):
-    """The band constrains the exact problem only: softening removes it, and nothing else
-    but the softened rows changes (same number of other constraints)."""
+def test_soft_stage_penalises_the_impulse_band(model, dynamics):
+    """The band constrains the exact problem only: softening replaces it by
+    ``100 · d(mean vertical GRF, [0.98, 1.02])²``, whose value is checked against the
+    mean recomputed node by node with ``dynamics.grf`` and whose gradient against central
+    differences (step 1e-6); nothing else but the softened rows changes."""
 
     def descriptions(problem):
         return [b.evaluator().get_description() for b in problem.prog.GetAllConstraints()]
@@ -112,6 +117,54 @@ def test_soft_stage_leaves_out_the_impulse_band(model, dynamics):
     after = descriptions(problem)
     assert "vertical_impulse_band" not in after
     assert sorted(after) == sorted(d for d in before if d != "vertical_impulse_band")
+    (cost,) = problem.costs["vertical_impulse_band"]
+    assert BAND_PENALTY_WEIGHT == 100.0
+    z = problem.data_guess(problem)
+    nq = layout.N_DOF
+    X = z[problem.traj.var_index(problem.traj.x)]
+    X[:, model.dof_names.index("pelvis_ty")] -= 0.03  # lower the guess: some contact
+    z[problem.traj.var_index(problem.traj.x)] = X
+    mean = np.mean([dynamics.grf(x[:nq], x[nq : 2 * nq])[[1, 4]].sum() for x in X[:3]])
+    assert 0.0 < mean < 0.5  # outside the band: a nonzero penalty and gradient
+    value = problem.objective_terms(z)["vertical_impulse_band"]
+    np.testing.assert_allclose(value, 100.0 * (0.98 - mean) ** 2, rtol=1e-10)
+    ev = registered_evaluator(problem.prog, cost)
+    zc = z[problem.prog.FindDecisionVariableIndices(cost.variables())]
+    _, grad = ev.value_and_jacobian(zc)
+    rng = np.random.default_rng(1)
+    for j in rng.choice(zc.size, 20, replace=False):
+        zp, zm = zc.copy(), zc.copy()
+        zp[j] += FD_STEP
+        zm[j] -= FD_STEP
+        fd = (ev.value(zp)[0] - ev.value(zm)[0]) / (2 * FD_STEP)
+        assert abs(grad[j] - fd) <= REL_TOL * max(1.0, abs(fd)), j
+    assert np.abs(grad).max() > 1e-6
+
+
+def test_outside_band_penalty_of_a_linear_row():
+    """``g(z) = a·z``: zero inside the band, ``w (g − bound)²`` outside, gradient
+    ``2 w (g − bound) a`` (analytic)."""
+    from runmad_drake.solvers.sparse import FunctionSparseEvaluator
+
+    a = np.array([1.0, -2.0, 0.5])
+    row = FunctionSparseEvaluator(lambda z: (np.array([a @ z]), a.copy()), 3, 1, [0] * 3, [0, 1, 2])
+    pen = OutsideBandPenalty(row, 0.5, 1.5, 7.0)
+    for z, bound in (
+        (np.array([1.0, 0.0, 0.0]), None),  # g = 1: inside
+        (np.array([0.0, 0.5, 0.0]), 0.5),  # g = -1: below
+        (np.array([3.0, 0.0, 2.0]), 1.5),  # g = 4: above
+    ):
+        g = a @ z
+        val, grad = pen.value_and_jacobian(z)
+        expected = 0.0 if bound is None else 7.0 * (g - bound) ** 2
+        np.testing.assert_allclose(val[0], expected, rtol=1e-14)
+        np.testing.assert_allclose(pen.value(z)[0], expected, rtol=1e-14)
+        slope = 0.0 if bound is None else 2 * 7.0 * (g - bound)
+        np.testing.assert_allclose(grad, slope * a, rtol=1e-14)
+    with pytest.raises(ValueError, match="weight"):
+        OutsideBandPenalty(row, 0.9, 1.1, 0.0)
+    with pytest.raises(ValueError, match="lower <= upper"):
+        OutsideBandPenalty(row, 1.1, 0.9, 1.0)
 
 
 def test_random_start_solves_the_soft_problem_first(model, dynamics):

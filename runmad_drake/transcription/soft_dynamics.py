@@ -15,8 +15,9 @@ from it.
   rows (39–65 of :mod:`runmad_drake.dynamics.residual`, in BW·m), exact gradient.
 * :func:`soften_multibody_rows`: frees those rows of every ``dynamics[i->i+1]``
   constraint of a problem and adds the penalty, ``weight / N`` per interval (so the term
-  is ``weight`` × the mean over intervals of the summed squared residuals), and leaves
-  out the :data:`EXACT_STAGE_CONSTRAINTS`.
+  is ``weight`` × the mean over intervals of the summed squared residuals), and
+  penalises instead of constrains the :data:`EXACT_STAGE_CONSTRAINTS`
+  (:class:`OutsideBandPenalty`).
 """
 
 from __future__ import annotations
@@ -38,13 +39,18 @@ SOFT_ROWS = slice(ROW_MB + N_ROOT_DOFS, ROW_ACT)
 #: multibody rows (the pelvis rows too: then the body may also be held up by penalised
 #: residual forces).
 ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
-#: Descriptions of constraints the soft stage removes: they hold for the exact problem's
-#: solution, not on the way there. The vertical impulse band
-#: (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`) rules out a
-#: backward-Euler artefact of the *exact* dynamics; in the soft stage it couples all nodes
-#: in one dense row and held IPOPT back (measured from standing, N = 50: constraint
-#: violation 24 after 940 iterations).
+#: Descriptions of one-row constraints the soft stage turns into a penalty
+#: (:class:`OutsideBandPenalty`, weight :data:`BAND_PENALTY_WEIGHT`). The vertical impulse
+#: band (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`) rules out
+#: the backward-Euler artefact (limb motion standing in for ground force). The soft stage
+#: needs that even more than the exact problem — with the joint rows free, fast limb motion
+#: costs little — but as a hard constraint it held IPOPT back there (measured from
+#: standing, N = 50: constraint violation 24 after 940 iterations), and dropped, the soft
+#: stage ended in a solution from which the exact problem converged to the artefact.
 EXACT_STAGE_CONSTRAINTS = ("vertical_impulse_band",)
+#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a flying solution
+#: (mean vertical GRF ≈ 0.2 BW) costs 64, more than a whole running gait's objective.
+BAND_PENALTY_WEIGHT = 100.0
 
 
 class MultibodyPenalty:
@@ -89,13 +95,59 @@ class MultibodyPenalty:
         return np.array([self.scale * float(fm @ fm)]), grad
 
 
+class OutsideBandPenalty:
+    """``weight · d(g(z), [lower, upper])²`` of a one-row constraint ``g`` (a sparse
+    evaluator): zero inside the band, the squared distance to it outside (C¹).
+
+    Args:
+        constraint: the constraint's sparse evaluator (``num_outputs == 1``).
+        lower, upper: the band, in the constraint's units.
+        weight: penalty weight [1 / unit²], > 0.
+    """
+
+    num_outputs = 1
+
+    def __init__(self, constraint, lower: float, upper: float, weight: float) -> None:
+        if int(constraint.num_outputs) != 1:
+            raise ValueError("OutsideBandPenalty needs a one-row constraint")
+        if not weight > 0:
+            raise ValueError(f"OutsideBandPenalty weight must be > 0, got {weight}")
+        if not lower <= upper:
+            raise ValueError(f"OutsideBandPenalty needs lower <= upper, got {lower}, {upper}")
+        self.constraint = constraint
+        self.lower, self.upper, self.weight = float(lower), float(upper), float(weight)
+        self.num_inputs = int(constraint.num_inputs)
+        self._cols = np.asarray(constraint.sparsity[1], dtype=np.int64)
+        self.sparsity = (
+            np.zeros(self.num_inputs, dtype=np.int64),
+            np.arange(self.num_inputs, dtype=np.int64),
+        )
+
+    def _excess(self, g: float) -> float:
+        return g - min(max(g, self.lower), self.upper)
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        """Penalty ``(1,)``."""
+        e = self._excess(float(self.constraint.value(z)[0]))
+        return np.array([self.weight * e * e])
+
+    def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Penalty ``(1,)`` and its gradient ``(num_inputs,)``: ``2 weight e ∇g``."""
+        g, jac = self.constraint.value_and_jacobian(z)
+        e = self._excess(float(g[0]))
+        grad = np.zeros(self.num_inputs)
+        np.add.at(grad, self._cols, 2.0 * self.weight * e * np.asarray(jac, dtype=float))
+        return np.array([self.weight * e * e]), grad
+
+
 def soften_multibody_rows(problem, weight: float, rows: str = "joints") -> list:
     """Replace the joint-row equalities of ``problem``'s dynamics constraints by a penalty.
 
     Modifies ``problem`` in place: the :data:`SOFT_ROWS` of every ``dynamics[i->i+1]``
     binding get bounds ``(−∞, ∞)``, one :class:`MultibodyPenalty` per interval (scale
     ``weight / N``) is added to the objective and to ``problem.costs["multibody_penalty"]``,
-    and the :data:`EXACT_STAGE_CONSTRAINTS` are removed from the program.
+    and each of the :data:`EXACT_STAGE_CONSTRAINTS` is replaced by an
+    :class:`OutsideBandPenalty` (``problem.costs[<its description>]``).
 
     Args:
         problem: a trajectory problem (:class:`~runmad_drake.problems.base.Problem`).
@@ -134,6 +186,14 @@ def soften_multibody_rows(problem, weight: float, rows: str = "joints") -> list:
         raise ValueError("the problem has no dynamics[i->i+1] constraints to soften")
     problem.costs["multibody_penalty"] = out
     for b in prog.GetAllConstraints():
-        if b.evaluator().get_description() in EXACT_STAGE_CONSTRAINTS:
-            prog.RemoveConstraint(b)
+        name = b.evaluator().get_description()
+        if name not in EXACT_STAGE_CONSTRAINTS:
+            continue
+        ev = registered_evaluator(prog, b)
+        if ev is None:
+            raise ValueError(f"soften_multibody_rows needs a sparse {name} constraint")
+        (lower,), (upper,) = b.evaluator().lower_bound(), b.evaluator().upper_bound()
+        penalty = OutsideBandPenalty(ev, lower, upper, BAND_PENALTY_WEIGHT)
+        problem.costs[name] = [add_sparse_cost(prog, penalty, b.variables(), name)]
+        prog.RemoveConstraint(b)
     return out
