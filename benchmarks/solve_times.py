@@ -44,9 +44,18 @@ PAPER_TOTAL_MIN = 77.0
 SEEDS = {"standing": 4, "straight": 0, "curved": 0}
 
 
-def build(name: str, model, dyn, nodes: int, impulse_band: tuple[float, float] | None = None):
+def build(
+    name: str,
+    model,
+    dyn,
+    nodes: int,
+    impulse_band: tuple[float, float] | None = None,
+    foot_impulse_band: tuple[float, float] | None = None,
+):
     """The problem ``name`` at ``nodes`` intervals (running problems: with the vertical
-    impulse band ``impulse_band`` [BW], if given)."""
+    impulse bands [BW] ``impulse_band`` (both feet) and ``foot_impulse_band`` (each
+    foot), if given)."""
+    bands = {"vertical_impulse_band": impulse_band, "foot_impulse_band": foot_impulse_band}
     from runmad_drake.data.tracking import load_bundled
 
     if name == "standing":
@@ -56,12 +65,12 @@ def build(name: str, model, dyn, nodes: int, impulse_band: tuple[float, float] |
     if name == "straight":
         from runmad_drake.problems.running import RunningSettings, build_running
 
-        settings = RunningSettings(n_intervals=nodes, vertical_impulse_band=impulse_band)
+        settings = RunningSettings(n_intervals=nodes, **bands)
         return build_running(model, dyn, load_bundled("straight"), settings)
     if name == "curved":
         from runmad_drake.problems import curved
 
-        settings = curved.CurvedSettings(n_intervals=nodes, vertical_impulse_band=impulse_band)
+        settings = curved.CurvedSettings(n_intervals=nodes, **bands)
         return curved.build_curved(model, dyn, None, settings)
     raise ValueError(f"unknown problem {name!r}")
 
@@ -103,6 +112,7 @@ def run_one(
     staged: bool = True,
     processes: int | None = None,
     impulse_band: tuple[float, float] | None = None,
+    foot_impulse_band: tuple[float, float] | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -110,8 +120,8 @@ def run_one(
     stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled),
     as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call on the problem itself
     (for iteration-capped s/iteration measurements and the scaling study). ``processes``:
-    ``JobSettings.processes`` (None: the package default). ``impulse_band``: see
-    :func:`build`."""
+    ``JobSettings.processes`` (None: the package default). ``impulse_band``,
+    ``foot_impulse_band``: see :func:`build`."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, processes_for, solve_problem
@@ -119,7 +129,7 @@ def run_one(
     model = load_runmad()
     dyn = RunmadDynamics(model)
     t0 = time.perf_counter()
-    problem = build(name, model, dyn, nodes, impulse_band)
+    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band)
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     job = JobSettings(
@@ -151,6 +161,7 @@ def run_one(
         "processes": processes_for(problem, job),
         "coarse_nodes": coarse_nodes if staged else None,
         "impulse_band": None if impulse_band is None else list(impulse_band),
+        "foot_impulse_band": None if foot_impulse_band is None else list(foot_impulse_band),
         "stages": {
             k: v for k, v in (sr.details or {}).items() if k in ("soft_start", "coarse", "restarts")
         },
@@ -176,7 +187,8 @@ def timeout_row(spec: dict, timeout_s: float) -> dict:
         "status": f"stopped after {timeout_s:.0f} s",
         "success": False, "iterations": None, "max_iter": spec["max_iter"],
         "staged": spec.get("staged", True), "coarse_nodes": spec.get("coarse_nodes"),
-        "impulse_band": spec.get("impulse_band"), "stages": {}, "build_s": None,
+        "impulse_band": spec.get("impulse_band"),
+        "foot_impulse_band": spec.get("foot_impulse_band"), "stages": {}, "build_s": None,
         "processes": spec.get("processes"),
         "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
         "constraint_violation": None, "peak_rss_MiB": None, **dict.fromkeys(keys),
@@ -220,9 +232,13 @@ def stages_text(row: dict) -> str:
     elif soft:
         rest -= soft["iterations"]
     parts.append(f"N={row['nodes']}: {rest}")
-    band = row.get("impulse_band")
-    suffix = f" (impulse band {band[0]:g}–{band[1]:g} BW)" if band else ""
-    return " → ".join(parts) + suffix
+    bands = [
+        f"{label} {b[0]:g}–{b[1]:g} BW"
+        for label, b in (("impulse band", row.get("impulse_band")),
+                         ("per foot", row.get("foot_impulse_band")))
+        if b
+    ]  # fmt: skip
+    return " → ".join(parts) + (f" ({', '.join(bands)})" if bands else "")
 
 
 def final_stage_s_per_iteration(row: dict) -> float | None:
@@ -377,20 +393,29 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LO,HI",
         help="running problems: the vertical impulse band [BW], as `runmad run --impulse-band`",
     )
+    ap.add_argument(
+        "--foot-impulse-band",
+        default=None,
+        metavar="LO,HI",
+        help="running problems: each foot's band [BW], as `runmad run --foot-impulse-band`",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.one is not None:  # child process: one solve (run_one's arguments), one JSON line
         spec = json.loads(args.one)
-        if spec.get("impulse_band") is not None:
-            spec["impulse_band"] = tuple(spec["impulse_band"])
+        for key in ("impulse_band", "foot_impulse_band"):
+            if spec.get(key) is not None:
+                spec[key] = tuple(spec[key])
         print(json.dumps(run_one(**spec)), flush=True)
         return 0
-    band = None
-    if args.impulse_band:
-        band = [float(v) for v in args.impulse_band.split(",")]
-        if len(band) != 2:
-            ap.error(f"--impulse-band must be two numbers LO,HI, got {args.impulse_band!r}")
+    bands = {}
+    for key, text in (("impulse_band", args.impulse_band), ("foot_impulse_band",
+                      args.foot_impulse_band)):  # fmt: skip
+        band = None if not text else [float(v) for v in text.split(",")]
+        if band is not None and len(band) != 2:
+            ap.error(f"--{key.replace('_', '-')} must be two numbers LO,HI, got {text!r}")
+        bands[key] = band
     processes = args.processes or None
 
     if args.scaling:
@@ -423,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
                 "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
                 "max_iter": max_iter, "staged": not capped,
                 "coarse_nodes": None if capped else (args.coarse_nodes or None),
-                "processes": processes, "impulse_band": band,
+                "processes": processes, **bands,
             }  # fmt: skip
             row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
             rows.append(row)

@@ -30,17 +30,21 @@ class UserError(Exception):
     """A mistake in the user's input (reported in one line, exit status 2)."""
 
 
-def _band(text: str) -> tuple[float, float]:
-    """``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (``--impulse-band``)."""
-    try:
-        lo, hi = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--impulse-band must be two numbers LO,HI [BW], got {text!r}"
-        ) from None
-    if not 0 <= lo <= hi:
-        raise argparse.ArgumentTypeError(f"--impulse-band needs 0 <= LO <= HI, got {text!r}")
-    return lo, hi
+def _band_of(flag: str):
+    """argparse type: ``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (for ``flag``)."""
+
+    def parse(text: str) -> tuple[float, float]:
+        try:
+            lo, hi = (float(v) for v in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{flag} must be two numbers LO,HI [BW], got {text!r}"
+            ) from None
+        if not 0 <= lo <= hi:
+            raise argparse.ArgumentTypeError(f"{flag} needs 0 <= LO <= HI, got {text!r}")
+        return lo, hi
+
+    return parse
 
 
 def _positive_int(name: str, lo: int):
@@ -104,11 +108,19 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
 def _add_impulse_band(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--impulse-band",
-        type=_band,
+        type=_band_of("--impulse-band"),
         default=None,
         metavar="LO,HI",
         help="keep the cycle's mean vertical GRF within [LO, HI] body weights, e.g. "
         "0.98,1.02 (default: no such constraint, as in the paper)",
+    )
+    p.add_argument(
+        "--foot-impulse-band",
+        type=_band_of("--foot-impulse-band"),
+        default=None,
+        metavar="LO,HI",
+        help="keep each foot's mean vertical GRF over the cycle within [LO, HI] body "
+        "weights, e.g. 0.4,0.6 (rules out hopping on one leg; default: none)",
     )
 
 
@@ -299,7 +311,10 @@ def cmd_run(args) -> int:
     model, dyn = _model_and_dynamics()
     data = _tracking_data(args)
     settings = RunningSettings(
-        n_intervals=args.nodes, duration=args.duration, vertical_impulse_band=args.impulse_band
+        n_intervals=args.nodes,
+        duration=args.duration,
+        vertical_impulse_band=args.impulse_band,
+        foot_impulse_band=args.foot_impulse_band,
     )
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
@@ -320,6 +335,7 @@ def cmd_curve(args) -> int:
         n_intervals=args.nodes,
         clearance=not args.no_clearance,
         vertical_impulse_band=args.impulse_band,
+        foot_impulse_band=args.foot_impulse_band,
     )
     data = None
     if args.track_data is not None or args.track_grf is not None:

@@ -72,7 +72,7 @@ from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
-from runmad_drake.transcription.tracking import add_vertical_impulse_band
+from runmad_drake.transcription.tracking import add_impulse_bands
 
 MODES = ("predict", "track")
 #: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
@@ -109,6 +109,8 @@ class CurvedSettings:
         vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
             (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`), or
             ``None`` (no such constraint, as in the paper).
+        foot_impulse_band: ``(lower, upper)`` [BW] for each foot's mean vertical GRF, or
+            ``None``.
     """
 
     mode: str = "predict"
@@ -130,6 +132,7 @@ class CurvedSettings:
     clearance_m: float = clearance_mod.DEFAULT_CLEARANCE
     position_margin: float = 1.0
     vertical_impulse_band: tuple[float, float] | None = None
+    foot_impulse_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
     )
@@ -180,12 +183,14 @@ class CurvedSettings:
             raise ValueError(f"clearance_m must be in [0, 0.1] m, got {self.clearance_m}")
         if not (math.isfinite(self.position_margin) and 0 < self.position_margin <= 10):
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
-        if self.vertical_impulse_band is not None:
-            band = tuple(self.vertical_impulse_band)
+        for name in ("vertical_impulse_band", "foot_impulse_band"):
+            band = getattr(self, name)
+            if band is None:
+                continue
+            band = tuple(band)
             if len(band) != 2 or not (math.isfinite(band[1]) and 0 <= band[0] <= band[1]):
                 raise ValueError(
-                    "vertical_impulse_band must be (lower, upper) BW with 0 <= lower <= upper,"
-                    f" got {self.vertical_impulse_band!r}"
+                    f"{name} must be (lower, upper) BW with 0 <= lower <= upper, got {band!r}"
                 )
 
 
@@ -372,8 +377,7 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
     bounds_mod.add_node_bounds(prog, traj.x, traj.u, nb)
 
     cc = curve_mod.add_curve_constraint(traj, radius, speed, turn)
-    if settings.vertical_impulse_band is not None:
-        add_vertical_impulse_band(traj, dynamics, *settings.vertical_impulse_band)
+    add_impulse_bands(traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band)
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(
         _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, radius, turn)

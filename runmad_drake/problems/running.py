@@ -32,8 +32,8 @@ from runmad_drake.transcription.initial_guess import guess_from_coordinates
 from runmad_drake.transcription.tracking import (
     add_angle_tracking,
     add_grf_tracking,
+    add_impulse_bands,
     add_periodicity,
-    add_vertical_impulse_band,
 )
 
 #: Variance floors of the toolbox's TrackingData.correctVariance.
@@ -60,6 +60,8 @@ class RunningSettings:
         vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
             (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`), or
             ``None`` (default, the paper's problem) for no such constraint.
+        foot_impulse_band: ``(lower, upper)`` [BW] for each foot's mean vertical GRF over
+            the cycle (e.g. ``(0.4, 0.6)``: no one-legged hopping), or ``None`` (default).
     """
 
     n_intervals: int = 50
@@ -75,6 +77,7 @@ class RunningSettings:
     tracked_angles: tuple[str, ...] | None = None
     track_grf: bool = True
     vertical_impulse_band: tuple[float, float] | None = None
+    foot_impulse_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
     )
@@ -140,8 +143,7 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
     if speed_norm <= 0:
         raise ValueError(f"speed must be nonzero, got {speed}")
     add_periodicity(traj, {i_tx: speed[0], i_tz: speed[1]})
-    if settings.vertical_impulse_band is not None:
-        add_vertical_impulse_band(traj, dynamics, *settings.vertical_impulse_band)
+    add_impulse_bands(traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band)
 
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(add_running_tracking(model, dynamics, traj, data, settings))

@@ -27,6 +27,7 @@ import numpy as np
 from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
 from runmad_drake.solvers import add_sparse_cost
 from runmad_drake.solvers.sparse import registered_evaluator
+from runmad_drake.transcription.tracking import IMPULSE_BAND
 
 #: Number of pelvis (root) DOFs, the first coordinates of ``q``: their rows stay exact.
 N_ROOT_DOFS = 6
@@ -47,7 +48,8 @@ ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 #: costs little — but as a hard constraint it held IPOPT back there (measured from
 #: standing, N = 50: constraint violation 24 after 940 iterations), and dropped, the soft
 #: stage ended in a solution from which the exact problem converged to the artefact.
-EXACT_STAGE_CONSTRAINTS = ("vertical_impulse_band",)
+EXACT_STAGE_CONSTRAINTS = (IMPULSE_BAND, f"{IMPULSE_BAND}_r", f"{IMPULSE_BAND}_l")
+#: The per-foot bands (``_r``, ``_l``) are treated the same way.
 #: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a flying solution
 #: (mean vertical GRF ≈ 0.2 BW) costs 64, more than a whole running gait's objective.
 BAND_PENALTY_WEIGHT = 100.0

@@ -158,10 +158,22 @@ def add_periodicity(
             )
 
 
+#: Description of the impulse-band constraints (with ``_r`` / ``_l`` for one foot).
+IMPULSE_BAND = "vertical_impulse_band"
+#: Rows of the two feet's vertical GRF in ``dynamics.grf``'s ``(6,)`` (right, left).
+_VERTICAL_GRF_ROWS = {None: [1, 4], "r": [1], "l": [4]}
+
+
 def add_vertical_impulse_band(
-    traj, dynamics, lower: float, upper: float, nodes: Sequence[int] | None = None
+    traj,
+    dynamics,
+    lower: float,
+    upper: float,
+    nodes: Sequence[int] | None = None,
+    foot: str | None = None,
 ):
-    """``lower <= mean_k (F_y,r + F_y,l)(q_k, q̇_k) <= upper`` [BW] over the cycle's nodes.
+    """``lower <= mean_k (F_y,r + F_y,l)(q_k, q̇_k) <= upper`` [BW] over the cycle's nodes
+    (with ``foot``: that foot's ``F_y`` only).
 
     Over a periodic cycle the body's vertical momentum returns to its start, so the
     vertical ground impulse equals ``m g T``: the mean vertical GRF is exactly 1 BW for
@@ -171,12 +183,19 @@ def add_vertical_impulse_band(
     with a mean vertical GRF of 0.19 BW and T = 1.25 s). A band around 1 BW excludes such
     solutions and costs a valid gait nothing (those are within 0.5 %).
 
+    Per foot: in running each foot carries the body during its own stance, so each foot's
+    mean is about half of it (measured data: 0.46–0.48 BW per foot). A band such as
+    0.4–0.6 BW per foot rules out one-legged hopping (measured: random and standing starts
+    at N = 50 with only the total band converged to hopping on one leg, 30 % / 0 % stance).
+
     Args:
         traj: the trajectory.
         dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics`
             (``grf``/``grf_and_jacobian``).
         lower, upper: band [BW], ``0 <= lower <= upper``.
         nodes: nodes in the mean (default: the ``N`` distinct nodes ``0 .. N-1``).
+        foot: ``None`` (both feet, description :data:`IMPULSE_BAND`), ``"r"`` or ``"l"``
+            (that foot, description ``IMPULSE_BAND + "_r"`` / ``"_l"``).
 
     Returns:
         The constraint binding (one row, dense in the nodes' ``q, q̇``).
@@ -185,9 +204,11 @@ def add_vertical_impulse_band(
         raise ValueError(
             f"vertical impulse band must satisfy 0 <= lower <= upper, got {lower}, {upper}"
         )
+    if foot not in _VERTICAL_GRF_ROWS:
+        raise ValueError(f"foot must be None, 'r' or 'l', got {foot!r}")
     nodes = _cycle_nodes(traj, nodes)
     nq, n = layout.N_DOF, len(nodes)
-    vertical = np.array([1, 4])  # F_y of the right and left foot in grf()'s (6,)
+    vertical = np.array(_VERTICAL_GRF_ROWS[foot])
 
     def value(z):
         zs = z.reshape(n, 2 * nq)
@@ -207,4 +228,15 @@ def add_vertical_impulse_band(
         value_and_jacobian, n * 2 * nq, 1, np.zeros(n * 2 * nq), np.arange(n * 2 * nq), value
     )
     zvars = np.concatenate([_node_state(traj, i) for i in nodes])
-    return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, "vertical_impulse_band")
+    name = IMPULSE_BAND if foot is None else f"{IMPULSE_BAND}_{foot}"
+    return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, name)
+
+
+def add_impulse_bands(traj, dynamics, total, per_foot) -> None:
+    """The total band ``total`` and, for each foot, the band ``per_foot`` (each a
+    ``(lower, upper)`` [BW] pair or ``None``; :func:`add_vertical_impulse_band`)."""
+    if total is not None:
+        add_vertical_impulse_band(traj, dynamics, *total)
+    if per_foot is not None:
+        for foot in ("r", "l"):
+            add_vertical_impulse_band(traj, dynamics, *per_foot, foot=foot)
