@@ -110,11 +110,18 @@ def test_too_few_nodes(nodes):
 
 
 @pytest.mark.parametrize(
-    ("band", "fragment"), [("1.1,0.9", "0 <= LO <= HI"), ("abc", "two numbers LO,HI")]
+    ("command", "flag", "band", "fragment"),
+    [
+        ("run", "--impulse-band", "1.1,0.9", "0 <= LO <= HI"),
+        ("run", "--impulse-band", "abc", "two numbers LO,HI"),
+        ("run", "--foot-impulse-band", "0.6,0.4", "0 <= LO <= HI"),
+        ("curve", "--foot-impulse-band", "0.4", "two numbers LO,HI"),
+    ],
 )
-def test_bad_impulse_band(band, fragment):
-    proc = run_cli("run", "--nodes", "4", "--impulse-band", band)
-    assert_user_error(proc, "--impulse-band", fragment)
+def test_bad_impulse_band(command, flag, band, fragment):
+    extra = ("--radius", "5", "--speed", "3") if command == "curve" else ()
+    proc = run_cli(command, "--nodes", "4", *extra, flag, band)
+    assert_user_error(proc, flag, fragment)
 
 
 def test_bad_init_file(tmp_path):

@@ -29,6 +29,7 @@ WARM_START = Path(__file__).parent / "data" / "curved_predict_N8.npz"
         ({"muscle_effort_weight": -1.0}, "muscle_effort_weight"),
         ({"vertical_impulse_band": (1.1, 0.9)}, "vertical_impulse_band"),
         ({"vertical_impulse_band": (-0.1, 1.0)}, "vertical_impulse_band"),
+        ({"foot_impulse_band": (0.6, 0.4)}, "foot_impulse_band"),
     ],
 )
 def test_settings_validation(kwargs, field):

@@ -146,3 +146,48 @@ def test_vertical_impulse_band_is_the_checked_mean_grf_with_exact_derivatives(mo
             model, dynamics, load_bundled("straight"),
             RunningSettings(n_intervals=4, vertical_impulse_band=(1.1, 0.9)),
         )  # fmt: skip
+
+
+def test_foot_impulse_bands_split_the_total(model, dynamics):
+    """Per-foot bands: one row per foot; on the checked-in N = 10 gait the two rows add up
+    to the total band's row, each foot carries about half the body weight, and each row's
+    gradient matches central differences (step 1e-6, relative tolerance 1e-5)."""
+    from runmad_drake.pipeline import initial_guess
+    from runmad_drake.solvers.sparse import registered_evaluator
+
+    settings = RunningSettings(
+        n_intervals=10, vertical_impulse_band=(0.9, 1.1), foot_impulse_band=(0.4, 0.6)
+    )
+    problem = build_running(model, dynamics, load_bundled("straight"), settings)
+    bands = {
+        b.evaluator().get_description(): b
+        for b in problem.prog.GetAllConstraints()
+        if b.evaluator().get_description().startswith("vertical_impulse_band")
+    }
+    assert sorted(bands) == [
+        "vertical_impulse_band", "vertical_impulse_band_l", "vertical_impulse_band_r"
+    ]  # fmt: skip
+    z = initial_guess(problem, JobSettings(), Result.load(WARM_START))
+    values = {}
+    rng = np.random.default_rng(2)
+    for name, b in bands.items():
+        ev = registered_evaluator(problem.prog, b)
+        zb = z[problem.traj.var_index(b.variables())]
+        values[name] = ev.value(zb)[0]
+        if name == "vertical_impulse_band":
+            continue
+        assert tuple(b.evaluator().lower_bound()) == (0.4,)
+        _, jac = ev.value_and_jacobian(zb)
+        for j in rng.choice(zb.size, 8, replace=False):
+            dz = np.zeros_like(zb)
+            dz[j] = 1e-6
+            fd = (ev.value(zb + dz)[0] - ev.value(zb - dz)[0]) / 2e-6
+            assert abs(jac[j] - fd) <= 1e-5 * max(1.0, abs(fd)), (name, j)
+    total = values["vertical_impulse_band"]
+    right, left = values["vertical_impulse_band_r"], values["vertical_impulse_band_l"]
+    np.testing.assert_allclose(right + left, total, rtol=1e-12)
+    assert 0.4 < right < 0.6 and 0.4 < left < 0.6
+    with pytest.raises(ValueError, match="foot"):
+        from runmad_drake.transcription.tracking import add_vertical_impulse_band
+
+        add_vertical_impulse_band(problem.traj, dynamics, 0.4, 0.6, foot="x")
