@@ -1,13 +1,15 @@
 """Straight running at the data's 4.0 m/s tracking the bundled data, end to end.
 
     python examples/straight_running.py [--nodes 50] [--init data|random|standing|RESULT]
-                                        [--seed 0] [--out out/running]
+                                        [--seed 0] [--out out/running] [--paper-problem]
 
 ``--init data`` (default) starts from the tracked data on the nodes; ``random`` from a
 seeded random guess within the bounds (the paper's claim; a soft-dynamics first stage
 runs first, see ``JobSettings.soft_start_weight``; tens of minutes at N = 50);
 ``standing`` from a standing solution (also with the soft first stage); or a saved result
-(resampled to N, warm start).
+(resampled to N, warm start). The recommended vertical impulse bands are added (the
+cycle's mean vertical GRF 1 BW ± 2 %, each foot 0.4–0.6 BW: without them cold starts
+ended floating or hopping on one leg); ``--paper-problem`` leaves them out.
 Writes the output folder (result.npz, OpenSim files, figures incl. the Fig. S1-style
 angles/moments/GRFs vs data, animation.html) and prints the tracking quality.
 """
@@ -24,6 +26,10 @@ from runmad_drake.model import load_runmad
 from runmad_drake.pipeline import JobSettings, solve_problem, tracking_quality, write_outputs
 from runmad_drake.problems.running import RunningSettings, build_running
 from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
+from runmad_drake.transcription.tracking import (
+    RECOMMENDED_FOOT_IMPULSE_BAND,
+    RECOMMENDED_IMPULSE_BAND,
+)
 
 
 def main() -> None:
@@ -32,11 +38,16 @@ def main() -> None:
     ap.add_argument("--init", default="data")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out/running")
+    ap.add_argument("--paper-problem", action="store_true", help="no impulse bands")
     args = ap.parse_args()
     model = load_runmad()
     dyn = RunmadDynamics(model)
     data = load_bundled("straight")
-    problem = build_running(model, dyn, data, RunningSettings(n_intervals=args.nodes))
+    bands = {} if args.paper_problem else {
+        "vertical_impulse_band": RECOMMENDED_IMPULSE_BAND,
+        "foot_impulse_band": RECOMMENDED_FOOT_IMPULSE_BAND,
+    }  # fmt: skip
+    problem = build_running(model, dyn, data, RunningSettings(n_intervals=args.nodes, **bands))
     initial = None
     init = args.init
     if init == "standing":

@@ -24,6 +24,8 @@ import sys
 from pathlib import Path
 
 EXIT_USAGE = 2
+#: Whether ``runmad curve`` adds the impulse bands by default (``run`` always does).
+CURVE_BANDS_BY_DEFAULT = False
 
 
 class UserError(Exception):
@@ -31,14 +33,17 @@ class UserError(Exception):
 
 
 def _band_of(flag: str):
-    """argparse type: ``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (for ``flag``)."""
+    """argparse type: ``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (for ``flag``);
+    ``"none"`` -> ``None``."""
 
-    def parse(text: str) -> tuple[float, float]:
+    def parse(text: str) -> tuple[float, float] | None:
+        if text.strip().lower() == "none":
+            return None
         try:
             lo, hi = (float(v) for v in text.split(","))
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"{flag} must be two numbers LO,HI [BW], got {text!r}"
+                f"{flag} must be two numbers LO,HI [BW] or 'none', got {text!r}"
             ) from None
         if not 0 <= lo <= hi:
             raise argparse.ArgumentTypeError(f"{flag} needs 0 <= LO <= HI, got {text!r}")
@@ -105,22 +110,31 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
-def _add_impulse_band(p: argparse.ArgumentParser) -> None:
+def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
+    from runmad_drake.transcription.tracking import (
+        RECOMMENDED_FOOT_IMPULSE_BAND,
+        RECOMMENDED_IMPULSE_BAND,
+    )
+
+    def default(band):
+        return f"{band[0]:g},{band[1]:g}" if on_by_default else "none"
+
     p.add_argument(
         "--impulse-band",
         type=_band_of("--impulse-band"),
-        default=None,
+        default=default(RECOMMENDED_IMPULSE_BAND),
         metavar="LO,HI",
-        help="keep the cycle's mean vertical GRF within [LO, HI] body weights, e.g. "
-        "0.98,1.02 (default: no such constraint, as in the paper)",
+        help="keep the cycle's mean vertical GRF within [LO, HI] body weights; 'none' for "
+        "the paper's problem (default: %(default)s)",
     )
     p.add_argument(
         "--foot-impulse-band",
         type=_band_of("--foot-impulse-band"),
-        default=None,
+        default=default(RECOMMENDED_FOOT_IMPULSE_BAND),
         metavar="LO,HI",
         help="keep each foot's mean vertical GRF over the cycle within [LO, HI] body "
-        "weights, e.g. 0.4,0.6 (rules out hopping on one leg; default: none)",
+        "weights (rules out hopping on one leg); 'none' for the paper's problem "
+        "(default: %(default)s)",
     )
 
 
@@ -157,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="fixed cycle duration [s] (default: free in [0.2, 2] s)",
     )
-    _add_impulse_band(p)
+    _add_impulse_band(p, on_by_default=True)
     p.add_argument(
         "--track-data",
         type=_existing_file,
@@ -193,7 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
-    _add_impulse_band(p)
+    _add_impulse_band(p, on_by_default=CURVE_BANDS_BY_DEFAULT)
 
     p = sub.add_parser("show", help="play a result in meshcat")
     p.add_argument("result", type=_existing_file)

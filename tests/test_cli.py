@@ -156,3 +156,25 @@ def test_standing_writes_the_output_folder(tmp_path, capsys):
     assert (tmp_path / "exp" / "kinematics.mot").is_file()
     assert main(["plot", str(out / "result.npz"), "--to", str(tmp_path / "fig")]) == 0
     assert (tmp_path / "fig" / "pose.pdf").is_file()
+
+
+def test_impulse_band_defaults():
+    """``run`` adds the recommended bands unless told 'none'; ``curve`` follows
+    ``CURVE_BANDS_BY_DEFAULT``."""
+    from runmad_drake.cli import CURVE_BANDS_BY_DEFAULT, build_parser
+    from runmad_drake.transcription.tracking import (
+        RECOMMENDED_FOOT_IMPULSE_BAND,
+        RECOMMENDED_IMPULSE_BAND,
+    )
+
+    parser = build_parser()
+    args = parser.parse_args(["run"])
+    assert args.impulse_band == RECOMMENDED_IMPULSE_BAND == (0.98, 1.02)
+    assert args.foot_impulse_band == RECOMMENDED_FOOT_IMPULSE_BAND == (0.4, 0.6)
+    args = parser.parse_args(["run", "--impulse-band", "none", "--foot-impulse-band", "None"])
+    assert args.impulse_band is None and args.foot_impulse_band is None
+    args = parser.parse_args(["run", "--foot-impulse-band", "0.45,0.55"])
+    assert args.foot_impulse_band == (0.45, 0.55)
+    args = parser.parse_args(["curve", "--radius", "5", "--speed", "3"])
+    expected = RECOMMENDED_IMPULSE_BAND if CURVE_BANDS_BY_DEFAULT else None
+    assert args.impulse_band == expected
