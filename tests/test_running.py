@@ -65,6 +65,34 @@ def test_reduced_running_converges_and_is_physical(model, dyn):
         assert stance.any() and (~stance).any()
 
 
+@pytest.mark.skipif(not WARM_START.is_file(), reason="warm start not generated")
+def test_reduced_running_with_impulse_bands(model, dyn):
+    """A real solve with the recommended bands (N = 10, warm start): at this h the
+    unconstrained gait's mean vertical GRF is 1.044 BW, so the total band is active; the
+    solution's checks (computed from the packaged result) respect both bands."""
+    from runmad_drake.transcription.tracking import (
+        RECOMMENDED_FOOT_IMPULSE_BAND,
+        RECOMMENDED_IMPULSE_BAND,
+    )
+
+    settings = RunningSettings(
+        n_intervals=10,
+        vertical_impulse_band=RECOMMENDED_IMPULSE_BAND,
+        foot_impulse_band=RECOMMENDED_FOOT_IMPULSE_BAND,
+    )
+    problem = build_running(model, dyn, load_bundled("straight"), settings)
+    result, sr = solve_problem(
+        problem, JobSettings(max_iter=1500, progress=False), initial_result=Result.load(WARM_START)
+    )
+    assert sr.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), sr.status
+    checks = physical_checks(result, model, dyn)
+    assert 0.98 - 1e-3 <= checks["mean_vertical_grf_bw"] <= 1.02 + 1e-3
+    gr = ground_reactions(dyn, result.x[:, layout.Q], result.x[:, layout.QDOT])["grf_bw"][:-1]
+    for col in (1, 4):  # each foot's mean vertical GRF, and a stance phase each
+        assert 0.4 - 1e-3 <= gr[:, col].mean() <= 0.6 + 1e-3
+        assert 0.1 <= checks["stance_fraction"]["r" if col == 1 else "l"] <= 0.6
+
+
 def test_tracking_quality_of_the_data_itself(model, dyn):
     """A trajectory made of the measured means tracks them exactly: RMS 0, all angle
     samples within ±1 SD (independent of any solve)."""
