@@ -40,17 +40,18 @@ SOFT_ROWS = slice(ROW_MB + N_ROOT_DOFS, ROW_ACT)
 #: multibody rows (the pelvis rows too: then the body may also be held up by penalised
 #: residual forces).
 ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
-#: Descriptions of one-row constraints the soft stage turns into a penalty
-#: (:class:`OutsideBandPenalty`, weight :data:`BAND_PENALTY_WEIGHT`). The vertical impulse
-#: band (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`) rules out
-#: the backward-Euler artefact (limb motion standing in for ground force). The soft stage
-#: needs that even more than the exact problem — with the joint rows free, fast limb motion
-#: costs little — but as a hard constraint it held IPOPT back there (measured from
-#: standing, N = 50: constraint violation 24 after 940 iterations), and dropped, the soft
-#: stage ended in a solution from which the exact problem converged to the artefact.
+#: Descriptions of the one-row constraints the soft stage turns into a penalty
+#: (:class:`OutsideBandPenalty`, weight :data:`BAND_PENALTY_WEIGHT`): the vertical impulse
+#: bands of both feet and of each foot
+#: (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`). They rule out
+#: floating (limb motion standing in for ground force) and hopping on one leg. The soft
+#: stage needs that even more than the exact problem (with the joint rows free, fast limb
+#: motion costs little). Measured at N = 50: as a hard constraint in the soft stage the
+#: band held IPOPT back (violation 24 after 940 iterations); left out of it, the exact
+#: stage started from a floating soft solution and climbed out slowly (violation 0.6
+#: after 500–1000 iterations); as this penalty, random and standing starts converged.
 EXACT_STAGE_CONSTRAINTS = (IMPULSE_BAND, f"{IMPULSE_BAND}_r", f"{IMPULSE_BAND}_l")
-#: The per-foot bands (``_r``, ``_l``) are treated the same way.
-#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a flying solution
+#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a floating solution
 #: (mean vertical GRF ≈ 0.2 BW) costs 64, more than a whole running gait's objective.
 BAND_PENALTY_WEIGHT = 100.0
 
