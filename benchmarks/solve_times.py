@@ -37,11 +37,15 @@ import sys
 import time
 from pathlib import Path
 
+from runmad_drake.cli import band_argument
+
 RESULTS = Path(__file__).resolve().parent / "results"
 #: Paper (Nitschke et al. 2020, MATLAB + IPOPT): all three problems, random guesses [min].
 PAPER_TOTAL_MIN = 77.0
 #: Default random seed per problem (standing: the package's default standing seed).
 SEEDS = {"standing": 4, "straight": 0, "curved": 0}
+#: Problems that take the impulse bands.
+RUNNING_PROBLEMS = ("straight", "curved")
 
 
 def build(
@@ -218,7 +222,7 @@ def stages_text(row: dict) -> str:
     """The stages of a staged run, e.g. ``soft N=25: 1500 → N=25: 3843 → N=50: 1690``."""
     st = row.get("stages") or {}
     if not st:
-        return "one stage"
+        return "one stage" + _bands_text(row)
     coarse, soft = st.get("coarse"), st.get("soft_start")
     # coarse wraps soft: soft is a stage of the coarse problem when both are present
     parts = []
@@ -232,13 +236,18 @@ def stages_text(row: dict) -> str:
     elif soft:
         rest -= soft["iterations"]
     parts.append(f"N={row['nodes']}: {rest}")
+    return " → ".join(parts) + _bands_text(row)
+
+
+def _bands_text(row: dict) -> str:
+    """`` (impulse band 0.98–1.02 BW, per foot 0.4–0.6 BW)`` of a row, or ``""``."""
     bands = [
         f"{label} {b[0]:g}–{b[1]:g} BW"
         for label, b in (("impulse band", row.get("impulse_band")),
                          ("per foot", row.get("foot_impulse_band")))
         if b
     ]  # fmt: skip
-    return " → ".join(parts) + (f" ({', '.join(bands)})" if bands else "")
+    return f" ({', '.join(bands)})" if bands else ""
 
 
 def final_stage_s_per_iteration(row: dict) -> float | None:
@@ -274,7 +283,8 @@ def markdown(rows: list[dict]) -> str:
         lines.append(
             f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r.get('processes') or ''} | "
             f"{r['status']} | "
-            f"{its}{' (cap)' if _capped(r) and its else ''} | {stages_text(r) if its else ''} | "
+            f"{its}{' (cap)' if _capped(r) and its else ''} | "
+            f"{stages_text(r) if its else _bands_text(r).strip()} | "
             f"{r['wall_time_s']:.1f} | {_fmt(r['s_per_iteration'], '.3f')} | "
             f"{_fmt(final_stage_s_per_iteration(r), '.3f')} | {_fmt(r['linear_solver_s'])} | "
             f"{_fmt(r['evaluations_s'])} | {_fmt(r['overhead_s'])} | "
@@ -412,10 +422,12 @@ def main(argv: list[str] | None = None) -> int:
     bands = {}
     for key, text in (("impulse_band", args.impulse_band), ("foot_impulse_band",
                       args.foot_impulse_band)):  # fmt: skip
-        band = None if not text else [float(v) for v in text.split(",")]
-        if band is not None and len(band) != 2:
-            ap.error(f"--{key.replace('_', '-')} must be two numbers LO,HI, got {text!r}")
-        bands[key] = band
+        flag = "--" + key.replace("_", "-")
+        try:  # the CLI's parser: "LO,HI" with 0 <= LO <= HI, or "none"
+            band = None if text is None else band_argument(flag)(text)
+        except argparse.ArgumentTypeError as exc:
+            ap.error(str(exc))
+        bands[key] = None if band is None else list(band)
     processes = args.processes or None
 
     if args.scaling:
@@ -448,7 +460,8 @@ def main(argv: list[str] | None = None) -> int:
                 "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
                 "max_iter": max_iter, "staged": not capped,
                 "coarse_nodes": None if capped else (args.coarse_nodes or None),
-                "processes": processes, **bands,
+                "processes": processes,
+                **(bands if name in RUNNING_PROBLEMS else {}),
             }  # fmt: skip
             row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
             rows.append(row)

@@ -32,7 +32,7 @@ class UserError(Exception):
     """A mistake in the user's input (reported in one line, exit status 2)."""
 
 
-def _band_of(flag: str):
+def band_argument(flag: str):
     """argparse type: ``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (for ``flag``);
     ``"none"`` -> ``None``."""
 
@@ -116,12 +116,12 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
         RECOMMENDED_IMPULSE_BAND,
     )
 
-    def default(band):
-        return f"{band[0]:g},{band[1]:g}" if on_by_default else "none"
+    def default(band):  # argparse passes non-string defaults through unconverted
+        return tuple(band) if on_by_default else None
 
     p.add_argument(
         "--impulse-band",
-        type=_band_of("--impulse-band"),
+        type=band_argument("--impulse-band"),
         default=default(RECOMMENDED_IMPULSE_BAND),
         metavar="LO,HI",
         help="keep the cycle's mean vertical GRF within [LO, HI] body weights; 'none' for "
@@ -129,7 +129,7 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
     )
     p.add_argument(
         "--foot-impulse-band",
-        type=_band_of("--foot-impulse-band"),
+        type=band_argument("--foot-impulse-band"),
         default=default(RECOMMENDED_FOOT_IMPULSE_BAND),
         metavar="LO,HI",
         help="keep each foot's mean vertical GRF over the cycle within [LO, HI] body "

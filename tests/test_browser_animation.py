@@ -10,6 +10,7 @@ Run as a script to regenerate the README picture of the default pose::
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -85,21 +86,31 @@ def screenshot(
             f"--screenshot={png}",
             html.resolve().as_uri(),
         ]
-        # Own session, so that a hung browser is killed with all its child processes.
+        # Own session, so that a hung browser is killed with its process group (helpers
+        # that start sessions of their own, e.g. crashpad, end with the browser).
         proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
         )
         try:
             out, err = proc.communicate(timeout=timeout_s)
-            return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+            code = proc.returncode
         except subprocess.TimeoutExpired:
             # Seen in CI and here: some starts never write the screenshot. Report it like
             # a failed run, so that ``render`` tries again.
-            os.killpg(proc.pid, signal.SIGKILL)
-            out, err = proc.communicate()
-            return subprocess.CompletedProcess(
-                cmd, -9, out, f"{err}\n[timed out after {timeout_s} s]"
-            )
+            _kill_group(proc.pid)
+            try:
+                out, err = proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                out, err = "", ""
+            err, code = f"{err}\n[timed out after {timeout_s} s]", -9
+        finally:
+            _kill_group(proc.pid)  # children left behind by a finished browser too
+        return subprocess.CompletedProcess(cmd, code, out, err)
+
+
+def _kill_group(pgid: int) -> None:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(pgid, signal.SIGKILL)
 
 
 def body_mask(rgb: np.ndarray) -> np.ndarray:
@@ -148,7 +159,8 @@ def render(html: Path, png: Path) -> tuple[dict[str, float], tuple[str, ...], st
     for extra, budget in [*((e, None) for e in GL_VARIANTS), ((), 2000)]:
         png.unlink(missing_ok=True)
         proc = screenshot(html, png, extra, budget_ms=budget)
-        log += f"$ flags {extra} budget {budget}: rc={proc.returncode}\n{proc.stderr[-2000:]}\n"
+        label = f"flags {extra}, " + ("no budget" if budget is None else f"budget {budget} ms")
+        log += f"$ {label}: rc={proc.returncode}\n{proc.stderr[-2000:]}\n"
         if png.exists() and pixel_stats(png)["body"] > 0.002:
             return pixel_stats(png), extra, log
     return (pixel_stats(png) if png.exists() else {}), (), log

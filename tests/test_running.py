@@ -169,11 +169,17 @@ def test_vertical_impulse_band_is_the_checked_mean_grf_with_exact_derivatives(mo
         dz[j] = 1e-6
         fd = (ev.value(zb + dz)[0] - ev.value(zb - dz)[0]) / 2e-6
         assert abs(jac[j] - fd) <= 1e-5 * max(1.0, abs(fd)), (j, jac[j], fd)
-    with pytest.raises(ValueError, match="vertical impulse band"):
-        build_running(
-            model, dynamics, load_bundled("straight"),
-            RunningSettings(n_intervals=4, vertical_impulse_band=(1.1, 0.9)),
-        )  # fmt: skip
+    for field, band in (
+        ("vertical_impulse_band", (1.1, 0.9)),
+        ("vertical_impulse_band", (0.9, np.inf)),
+        ("foot_impulse_band", (0.4, 0.5, 0.6)),
+        ("foot_impulse_band", (0.4,)),
+    ):
+        with pytest.raises(ValueError, match=field):
+            build_running(
+                model, dynamics, load_bundled("straight"),
+                RunningSettings(n_intervals=4, **{field: band}),
+            )  # fmt: skip
 
 
 def test_foot_impulse_bands_split_the_total(model, dynamics):
@@ -206,11 +212,17 @@ def test_foot_impulse_bands_split_the_total(model, dynamics):
             continue
         assert tuple(b.evaluator().lower_bound()) == (0.4,)
         _, jac = ev.value_and_jacobian(zb)
-        for j in rng.choice(zb.size, 8, replace=False):
+        live = np.flatnonzero(np.abs(jac) > 1e-3)  # columns with a real derivative
+        assert live.size >= 8
+        for j in rng.choice(live, 8, replace=False):
             dz = np.zeros_like(zb)
             dz[j] = 1e-6
             fd = (ev.value(zb + dz)[0] - ev.value(zb - dz)[0]) / 2e-6
             assert abs(jac[j] - fd) <= 1e-5 * max(1.0, abs(fd)), (name, j)
+        # and one random direction through all columns (relative tolerance 1e-5)
+        d = rng.standard_normal(zb.size)
+        fd = (ev.value(zb + 1e-6 * d)[0] - ev.value(zb - 1e-6 * d)[0]) / 2e-6
+        assert abs(jac @ d - fd) <= 1e-5 * max(1.0, abs(fd)), name
     total = values["vertical_impulse_band"]
     right, left = values["vertical_impulse_band_r"], values["vertical_impulse_band_l"]
     np.testing.assert_allclose(right + left, total, rtol=1e-12)

@@ -109,14 +109,19 @@ def test_soft_stage_penalises_the_impulse_band(model, dynamics):
     def descriptions(problem):
         return [b.evaluator().get_description() for b in problem.prog.GetAllConstraints()]
 
-    settings = RunningSettings(3, vertical_impulse_band=(0.98, 1.02))
+    settings = RunningSettings(3, vertical_impulse_band=(0.98, 1.02), foot_impulse_band=(0.4, 0.6))
     problem = build_running(model, dynamics, load_bundled("straight"), settings)
+    bands = ("vertical_impulse_band", "vertical_impulse_band_r", "vertical_impulse_band_l")
     before = descriptions(problem)
-    assert before.count("vertical_impulse_band") == 1
+    assert all(before.count(b) == 1 for b in bands)
+    costs_before = len(problem.prog.GetAllCosts())
     soften_multibody_rows(problem, 10.0)
     after = descriptions(problem)
-    assert "vertical_impulse_band" not in after
-    assert sorted(after) == sorted(d for d in before if d != "vertical_impulse_band")
+    assert not set(bands) & set(after)
+    assert sorted(after) == sorted(d for d in before if d not in bands)
+    # 3 interval penalties + 3 band penalties added, nothing else
+    assert len(problem.prog.GetAllCosts()) == costs_before + 3 + 3
+    assert all(len(problem.costs[b]) == 1 for b in bands)
     (cost,) = problem.costs["vertical_impulse_band"]
     assert BAND_PENALTY_WEIGHT == 100.0
     z = problem.data_guess(problem)
@@ -147,7 +152,9 @@ def test_outside_band_penalty_of_a_linear_row():
     from runmad_drake.solvers.sparse import FunctionSparseEvaluator
 
     a = np.array([1.0, -2.0, 0.5])
-    row = FunctionSparseEvaluator(lambda z: (np.array([a @ z]), a.copy()), 3, 1, [0] * 3, [0, 1, 2])
+    # the Jacobian's columns in another order than the inputs: the scatter must follow them
+    cols = [2, 0, 1]
+    row = FunctionSparseEvaluator(lambda z: (np.array([a @ z]), a[cols]), 3, 1, [0] * 3, cols)
     pen = OutsideBandPenalty(row, 0.5, 1.5, 7.0)
     for z, bound in (
         (np.array([1.0, 0.0, 0.0]), None),  # g = 1: inside

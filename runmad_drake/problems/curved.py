@@ -72,7 +72,7 @@ from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
-from runmad_drake.transcription.tracking import add_impulse_bands
+from runmad_drake.transcription.tracking import add_impulse_bands, check_band
 
 MODES = ("predict", "track")
 #: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
@@ -183,15 +183,8 @@ class CurvedSettings:
             raise ValueError(f"clearance_m must be in [0, 0.1] m, got {self.clearance_m}")
         if not (math.isfinite(self.position_margin) and 0 < self.position_margin <= 10):
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
-        for name in ("vertical_impulse_band", "foot_impulse_band"):
-            band = getattr(self, name)
-            if band is None:
-                continue
-            band = tuple(band)
-            if len(band) != 2 or not (math.isfinite(band[1]) and 0 <= band[0] <= band[1]):
-                raise ValueError(
-                    f"{name} must be (lower, upper) BW with 0 <= lower <= upper, got {band!r}"
-                )
+        check_band("vertical_impulse_band", self.vertical_impulse_band)
+        check_band("foot_impulse_band", self.foot_impulse_band)
 
 
 @dataclass

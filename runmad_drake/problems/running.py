@@ -34,6 +34,7 @@ from runmad_drake.transcription.tracking import (
     add_grf_tracking,
     add_impulse_bands,
     add_periodicity,
+    check_band,
 )
 
 #: Variance floors of the toolbox's TrackingData.correctVariance.
@@ -91,6 +92,8 @@ class RunningSettings:
         lo, hi = self.duration_bounds
         if not 0 < lo <= hi:
             raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {(lo, hi)}")
+        check_band("vertical_impulse_band", self.vertical_impulse_band)
+        check_band("foot_impulse_band", self.foot_impulse_band)
         for name in (
             "muscle_effort_weight",
             "torque_effort_weight",

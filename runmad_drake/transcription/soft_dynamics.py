@@ -52,7 +52,8 @@ ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 #: after 500–1000 iterations); as this penalty, random and standing starts converged.
 EXACT_STAGE_CONSTRAINTS = (IMPULSE_BAND, f"{IMPULSE_BAND}_r", f"{IMPULSE_BAND}_l")
 #: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a floating solution
-#: (mean vertical GRF ≈ 0.2 BW) costs 64, more than a whole running gait's objective.
+#: (mean vertical GRF 0.2 BW) costs 100 · 0.78² ≈ 61 for the total band alone, more than a
+#: whole running gait's objective.
 BAND_PENALTY_WEIGHT = 100.0
 
 
@@ -159,7 +160,7 @@ def soften_multibody_rows(problem, weight: float, rows: str = "joints") -> list:
         rows: ``"joints"`` (:data:`SOFT_ROWS`) or ``"all"`` (the pelvis rows too).
 
     Returns:
-        The penalty cost bindings.
+        The interval penalty cost bindings (the band penalties are in ``problem.costs``).
     """
     if not weight > 0:
         raise ValueError(f"soft-dynamics weight must be > 0, got {weight}")

@@ -239,11 +239,29 @@ def add_vertical_impulse_band(
     return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, name)
 
 
+def check_band(name: str, band) -> tuple[float, float] | None:
+    """``band`` as a ``(lower, upper)`` pair of floats [BW] (or ``None``); raises
+    ``ValueError`` naming the setting ``name`` unless ``0 <= lower <= upper < inf``."""
+    if band is None:
+        return None
+    try:
+        lower, upper = (float(v) for v in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (lower, upper) in BW, got {band!r}") from None
+    if not (0.0 <= lower <= upper < np.inf):
+        raise ValueError(f"{name} must satisfy 0 <= lower <= upper < inf BW, got {band!r}")
+    return lower, upper
+
+
 def add_impulse_bands(traj, dynamics, total, per_foot) -> None:
     """The total band ``total`` and, for each foot, the band ``per_foot`` (each a
     ``(lower, upper)`` [BW] pair or ``None``; :func:`add_vertical_impulse_band`)."""
+    total = check_band("vertical_impulse_band", total)
+    per_foot = check_band("foot_impulse_band", per_foot)
     if total is not None:
-        add_vertical_impulse_band(traj, dynamics, *total)
+        lower, upper = total
+        add_vertical_impulse_band(traj, dynamics, lower, upper)
     if per_foot is not None:
+        lower, upper = per_foot
         for foot in ("r", "l"):
-            add_vertical_impulse_band(traj, dynamics, *per_foot, foot=foot)
+            add_vertical_impulse_band(traj, dynamics, lower, upper, foot=foot)
