@@ -18,6 +18,7 @@ with a one-line ``runmad: error: …`` and exit status 2, never a traceback (set
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -273,6 +274,9 @@ def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
         f"iterations, objective {s.objective:.6g}, max violation {s.constraint_violation:.1e} "
         f"-> {out}/"
     )
+    summary = json.loads((out / "summary.json").read_text())
+    for failure in summary.get("check_failures", []):
+        print(f"warning: not a running gait: {failure} (summary.json 'checks')")
     return 0 if s.success else 1
 
 

@@ -9,7 +9,8 @@ Output folder layout (stable; documented in the README):
 ``controls.sto``      excitations and arm torques
 ``grf.mot``           ground reaction forces per foot (ExternalLoads layout)
 ``external_loads.xml`` OpenSim ExternalLoads referencing ``grf.mot``
-``summary.json``      status, iterations, wall time, objective terms, checks
+``summary.json``      status, iterations, wall time, objective terms, checks and the
+                      running checks they fail (``check_failures``)
 ``figures/``          PNG + PDF plots
 ``animation.html``    self-contained 3D animation (meshcat)
 ====================  ======================================================
@@ -529,6 +530,38 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     return out
 
 
+#: Limits of :func:`running_check_failures`: mean vertical GRF 1 BW ± 2 % (the issue's
+#: check at N = 50) and each foot's stance fraction (the issue's "roughly 25–40 %").
+RUNNING_GRF_TOLERANCE_BW = 0.02
+RUNNING_STANCE_RANGE = (0.2, 0.45)
+
+
+def running_check_failures(checks: dict[str, Any]) -> list[str]:
+    """Which running-gait checks a cycle's :func:`physical_checks` fail, as sentences
+    (empty: a running gait; also empty for a static result, which has no such checks).
+
+    Converged solutions of the transcribed problem can be something else than running
+    (measured: floating at 0.19 BW, hopping on one leg, a foot on the ground 80 % of the
+    cycle); IPOPT cannot tell, these checks do.
+    """
+    if "stance_fraction" not in checks:
+        return []
+    out = []
+    grf = checks["mean_vertical_grf_bw"]
+    if abs(grf - 1.0) > RUNNING_GRF_TOLERANCE_BW:
+        out.append(
+            f"mean vertical GRF {grf:.3f} BW is not within 1 ± {RUNNING_GRF_TOLERANCE_BW} BW"
+        )
+    lo, hi = RUNNING_STANCE_RANGE
+    for foot, fraction in checks["stance_fraction"].items():
+        if not lo <= fraction <= hi:
+            out.append(
+                f"stance of the {'right' if foot == 'r' else 'left'} foot {100 * fraction:.0f} %"
+                f" of the cycle is not within {100 * lo:.0f}–{100 * hi:.0f} %"
+            )
+    return out
+
+
 def tracking_quality(result: Result, model, dynamics, data) -> dict[str, Any]:
     """How well a running result tracks ``data``: per tracked angle the RMS difference to
     the measured mean [deg], per GRF component [% BW], and the fraction of samples within
@@ -609,6 +642,7 @@ def write_outputs(
         "package_version": result.package_version,
         "model_hash": result.model_hash,
     }
+    summary["check_failures"] = running_check_failures(summary["checks"])
     if tracking is not None and result.n_nodes > 1 and result.problem.get("name") == "running":
         summary["tracking"] = tracking_quality(result, model, dynamics, tracking)
     moments = None

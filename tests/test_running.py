@@ -231,3 +231,23 @@ def test_foot_impulse_bands_split_the_total(model, dynamics):
         from runmad_drake.transcription.tracking import add_vertical_impulse_band
 
         add_vertical_impulse_band(problem.traj, dynamics, 0.4, 0.6, foot="x")
+
+
+def test_running_check_failures_name_what_is_not_running():
+    """The verdicts on the three non-running optima measured at N = 50 (floating,
+    hopping, a foot down 80 % of the cycle) and on a running gait (numbers from those
+    runs' summary.json); a static result has no running checks."""
+    from runmad_drake.pipeline import running_check_failures
+
+    def checks(grf, r, left):
+        return {"mean_vertical_grf_bw": grf, "stance_fraction": {"r": r, "l": left}}
+
+    assert running_check_failures(checks(1.0035, 0.24, 0.28)) == []
+    (floating, *_) = running_check_failures(checks(0.188, 0.02, 0.14))
+    assert "mean vertical GRF 0.188 BW" in floating
+    assert running_check_failures(checks(1.0027, 0.30, 0.0)) == [
+        "stance of the left foot 0 % of the cycle is not within 20–45 %"
+    ]
+    (down,) = running_check_failures(checks(1.0000, 0.80, 0.32))
+    assert "right foot 80 %" in down
+    assert running_check_failures({"vertical_grf_bw": 1.0}) == []
