@@ -25,7 +25,9 @@ import sys
 from pathlib import Path
 
 EXIT_USAGE = 2
-#: Whether ``runmad curve`` adds the impulse bands by default (``run`` always does).
+#: Whether ``runmad curve`` adds the impulse bands by default (``run`` does). Off: from a
+#: random guess with the bands, curved running converged to a poor optimum (objective 272.5
+#: against 53–64; benchmarks/results/curved_random_bands.md).
 CURVE_BANDS_BY_DEFAULT = False
 
 

@@ -176,7 +176,7 @@ def test_impulse_band_defaults():
     args = parser.parse_args(["run", "--foot-impulse-band", "0.45,0.55"])
     assert args.foot_impulse_band == (0.45, 0.55)
     args = parser.parse_args(["curve", "--radius", "5", "--speed", "3"])
-    assert CURVE_BANDS_BY_DEFAULT is False  # not yet measured on a cold curved start
+    assert CURVE_BANDS_BY_DEFAULT is False  # measured: a poor optimum from random
     assert args.impulse_band is None and args.foot_impulse_band is None
     args = parser.parse_args(["curve", "--radius", "5", "--speed", "3", "--impulse-band", "1,1"])
     assert args.impulse_band == (1.0, 1.0)
