@@ -119,26 +119,23 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
         RECOMMENDED_IMPULSE_BAND,
     )
 
-    def default(band):  # argparse passes non-string defaults through unconverted
-        return tuple(band) if on_by_default else None
-
-    p.add_argument(
-        "--impulse-band",
-        type=band_argument("--impulse-band"),
-        default=default(RECOMMENDED_IMPULSE_BAND),
-        metavar="LO,HI",
-        help="keep the cycle's mean vertical GRF within [LO, HI] body weights; 'none' for "
-        "the paper's problem (default: %(default)s)",
-    )
-    p.add_argument(
-        "--foot-impulse-band",
-        type=band_argument("--foot-impulse-band"),
-        default=default(RECOMMENDED_FOOT_IMPULSE_BAND),
-        metavar="LO,HI",
-        help="keep each foot's mean vertical GRF over the cycle within [LO, HI] body "
-        "weights (rules out hopping on one leg); 'none' for the paper's problem "
-        "(default: %(default)s)",
-    )
+    for flag, band, what in (
+        ("--impulse-band", RECOMMENDED_IMPULSE_BAND, "the cycle's mean vertical GRF"),
+        (
+            "--foot-impulse-band",
+            RECOMMENDED_FOOT_IMPULSE_BAND,
+            "each foot's mean vertical GRF over the cycle (no hopping on one leg)",
+        ),
+    ):
+        p.add_argument(
+            flag,
+            type=band_argument(flag),
+            # argparse passes a non-string default through unconverted
+            default=tuple(band) if on_by_default else None,
+            metavar="LO,HI",
+            help=f"keep {what} within [LO, HI] body weights; 'none' for the paper's problem "
+            "(default: %(default)s)",
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -26,6 +26,17 @@ FD_STEP = 1e-6
 REL_TOL = 1e-5
 
 
+def assert_gradient_matches_central_differences(value, grad, z, columns) -> None:
+    """``grad[j]`` against ``(value(z + h e_j) − value(z − h e_j)) / 2h`` (h = FD_STEP)
+    for each ``j`` in ``columns``, within ``REL_TOL · max(1, |fd|)``."""
+    for j in columns:
+        zp, zm = z.copy(), z.copy()
+        zp[j] += FD_STEP
+        zm[j] -= FD_STEP
+        fd = (value(zp)[0] - value(zm)[0]) / (2 * FD_STEP)
+        assert abs(grad[j] - fd) <= REL_TOL * max(1.0, abs(fd)), j
+
+
 def _dynamics_bindings(problem):
     return [
         b
@@ -49,12 +60,9 @@ def test_penalty_value_and_gradient(model, dynamics):
     val, grad = pen.value_and_jacobian(z)
     np.testing.assert_allclose(val[0], 0.7 * f @ f, rtol=1e-12)
     rng = np.random.default_rng(0)
-    for j in rng.choice(z.size, 40, replace=False):
-        zp, zm = z.copy(), z.copy()
-        zp[j] += FD_STEP
-        zm[j] -= FD_STEP
-        fd = (pen.value(zp)[0] - pen.value(zm)[0]) / (2 * FD_STEP)
-        assert abs(grad[j] - fd) <= REL_TOL * max(1.0, abs(fd)), j
+    assert_gradient_matches_central_differences(
+        pen.value, grad, z, rng.choice(z.size, 40, replace=False)
+    )
     with pytest.raises(ValueError, match="scale"):
         MultibodyPenalty(ev, 0.0)
 
@@ -137,12 +145,9 @@ def test_soft_stage_penalises_the_impulse_band(model, dynamics):
     zc = z[problem.prog.FindDecisionVariableIndices(cost.variables())]
     _, grad = ev.value_and_jacobian(zc)
     rng = np.random.default_rng(1)
-    for j in rng.choice(zc.size, 20, replace=False):
-        zp, zm = zc.copy(), zc.copy()
-        zp[j] += FD_STEP
-        zm[j] -= FD_STEP
-        fd = (ev.value(zp)[0] - ev.value(zm)[0]) / (2 * FD_STEP)
-        assert abs(grad[j] - fd) <= REL_TOL * max(1.0, abs(fd)), j
+    assert_gradient_matches_central_differences(
+        ev.value, grad, zc, rng.choice(zc.size, 20, replace=False)
+    )
     assert np.abs(grad).max() > 1e-6
 
 
