@@ -180,3 +180,22 @@ def test_impulse_band_defaults():
     assert args.impulse_band is None and args.foot_impulse_band is None
     args = parser.parse_args(["curve", "--radius", "5", "--speed", "3", "--impulse-band", "1,1"])
     assert args.impulse_band == (1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [((), ((0.98, 1.02), (0.4, 0.6))), (("--impulse-band", "none", "--foot-impulse-band",
+                                         "none"), (None, None))],
+)  # fmt: skip
+def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
+    """What ``runmad run`` solved, read back from the saved result's settings (a 4-node
+    problem, 3 iterations: only the wiring is under test)."""
+    from runmad_drake.io.results import Result
+
+    out = tmp_path / "out"
+    argv = ["run", "--nodes", "4", "--max-iter", "3", "--quiet", "--no-figures"]
+    main([*argv, "--no-animation", "--out", str(out), *extra])
+    saved = out / "result.npz" if (out / "result.npz").is_file() else out / "result.failed.npz"
+    settings = Result.load(saved).problem["settings"]
+    got = (settings["vertical_impulse_band"], settings["foot_impulse_band"])
+    assert tuple(None if b is None else tuple(b) for b in got) == expected
