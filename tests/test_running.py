@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fd_check import assert_gradient_matches_central_differences
 
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics import layout
@@ -164,11 +165,9 @@ def test_vertical_impulse_band_is_the_checked_mean_grf_with_exact_derivatives(mo
     np.testing.assert_allclose(value[0], checks["mean_vertical_grf_bw"], rtol=1e-9)
     assert 0.9 < value[0] < 1.1
     rng = np.random.default_rng(0)
-    for j in rng.choice(zb.size, 12, replace=False):
-        dz = np.zeros_like(zb)
-        dz[j] = 1e-6
-        fd = (ev.value(zb + dz)[0] - ev.value(zb - dz)[0]) / 2e-6
-        assert abs(jac[j] - fd) <= 1e-5 * max(1.0, abs(fd)), (j, jac[j], fd)
+    assert_gradient_matches_central_differences(
+        ev.value, jac, zb, rng.choice(zb.size, 12, replace=False)
+    )
     for field, band in (
         ("vertical_impulse_band", (1.1, 0.9)),
         ("vertical_impulse_band", (0.9, np.inf)),
@@ -214,11 +213,9 @@ def test_foot_impulse_bands_split_the_total(model, dynamics):
         _, jac = ev.value_and_jacobian(zb)
         live = np.flatnonzero(np.abs(jac) > 1e-3)  # columns with a real derivative
         assert live.size >= 8
-        for j in rng.choice(live, 8, replace=False):
-            dz = np.zeros_like(zb)
-            dz[j] = 1e-6
-            fd = (ev.value(zb + dz)[0] - ev.value(zb - dz)[0]) / 2e-6
-            assert abs(jac[j] - fd) <= 1e-5 * max(1.0, abs(fd)), (name, j)
+        assert_gradient_matches_central_differences(
+            ev.value, jac, zb, rng.choice(live, 8, replace=False)
+        )
         # and one random direction through all columns (relative tolerance 1e-5)
         d = rng.standard_normal(zb.size)
         fd = (ev.value(zb + 1e-6 * d)[0] - ev.value(zb - 1e-6 * d)[0]) / 2e-6

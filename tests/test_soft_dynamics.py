@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fd_check import assert_gradient_matches_central_differences
 
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics import layout
@@ -20,21 +21,6 @@ from runmad_drake.transcription.soft_dynamics import (
     OutsideBandPenalty,
     soften_multibody_rows,
 )
-
-FD_STEP = 1e-6
-#: |g − g_fd| <= REL_TOL · max(1, |g_fd|)
-REL_TOL = 1e-5
-
-
-def assert_gradient_matches_central_differences(value, grad, z, columns) -> None:
-    """``grad[j]`` against ``(value(z + h e_j) − value(z − h e_j)) / 2h`` (h = FD_STEP)
-    for each ``j`` in ``columns``, within ``REL_TOL · max(1, |fd|)``."""
-    for j in columns:
-        zp, zm = z.copy(), z.copy()
-        zp[j] += FD_STEP
-        zm[j] -= FD_STEP
-        fd = (value(zp)[0] - value(zm)[0]) / (2 * FD_STEP)
-        assert abs(grad[j] - fd) <= REL_TOL * max(1.0, abs(fd)), j
 
 
 def _dynamics_bindings(problem):
