@@ -117,6 +117,7 @@ def run_one(
     processes: int | None = None,
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
+    multibody: str | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -125,13 +126,21 @@ def run_one(
     as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call on the problem itself
     (for iteration-capped s/iteration measurements and the scaling study). ``processes``:
     ``JobSettings.processes`` (None: the package default). ``impulse_band``,
-    ``foot_impulse_band``: see :func:`build`."""
+    ``foot_impulse_band``: see :func:`build`. ``multibody``: ``RunmadDynamics``'s
+    evaluation path of the multibody rows (None: the package default). Running problems
+    get the gait checks of ``runmad run`` (``gait_check``: "pass" or what failed)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
-    from runmad_drake.pipeline import JobSettings, processes_for, solve_problem
+    from runmad_drake.pipeline import (
+        JobSettings,
+        physical_checks,
+        processes_for,
+        running_check_failures,
+        solve_problem,
+    )
 
     model = load_runmad()
-    dyn = RunmadDynamics(model)
+    dyn = RunmadDynamics(model, multibody)
     t0 = time.perf_counter()
     problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band)
     build_s = time.perf_counter() - t0
@@ -149,8 +158,12 @@ def run_one(
         options=opts,
     )
     t0 = time.perf_counter()
-    _, sr = solve_problem(problem, job)
+    result, sr = solve_problem(problem, job)
     wall = time.perf_counter() - t0
+    gait = None
+    if name in RUNNING_PROBLEMS and staged:
+        failures = running_check_failures(physical_checks(result, model, dyn))
+        gait = "; ".join(failures) if failures else "pass"
     row = {
         "problem": name,
         "solver": solver,
@@ -163,6 +176,8 @@ def run_one(
         "max_iter": max_iter,
         "staged": staged,
         "processes": processes_for(problem, job),
+        "multibody": dyn.multibody,
+        "gait_check": gait,
         "coarse_nodes": coarse_nodes if staged else None,
         "impulse_band": None if impulse_band is None else list(impulse_band),
         "foot_impulse_band": None if foot_impulse_band is None else list(foot_impulse_band),
@@ -193,7 +208,8 @@ def timeout_row(spec: dict, timeout_s: float) -> dict:
         "staged": spec.get("staged", True), "coarse_nodes": spec.get("coarse_nodes"),
         "impulse_band": spec.get("impulse_band"),
         "foot_impulse_band": spec.get("foot_impulse_band"), "stages": {}, "build_s": None,
-        "processes": spec.get("processes"),
+        "processes": spec.get("processes"), "multibody": spec.get("multibody"),
+        "gait_check": None,
         "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
         "constraint_violation": None, "peak_rss_MiB": None, **dict.fromkeys(keys),
     }  # fmt: skip
@@ -271,18 +287,19 @@ def _capped(r: dict) -> bool:
 def markdown(rows: list[dict]) -> str:
     """The solve-time table of ``rows`` as Markdown, with a per-backend total."""
     head = (
-        "| problem | N | backend | processes | status | iterations | stages | wall time [s] | "
+        "| problem | N | backend | multibody rows | processes | status | running gait | "
+        "iterations | stages | wall time [s] | "
         "s/iteration "
         "| s/iteration at N | linear solver [s] | evaluations [s] | overhead [s] | "
         "IPOPT other [s] | objective | max violation | peak RSS [MiB] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
         its = "" if r["iterations"] is None else str(r["iterations"])
         lines.append(
-            f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r.get('processes') or ''} | "
-            f"{r['status']} | "
+            f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r.get('multibody') or ''} | "
+            f"{r.get('processes') or ''} | {r['status']} | {r.get('gait_check') or ''} | "
             f"{its}{' (cap)' if _capped(r) and its else ''} | "
             f"{stages_text(r) if its else _bands_text(r).strip()} | "
             f"{r['wall_time_s']:.1f} | {_fmt(r['s_per_iteration'], '.3f')} | "
@@ -409,6 +426,18 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LO,HI",
         help="running problems: each foot's band [BW], as `runmad run --foot-impulse-band`",
     )
+    ap.add_argument(
+        "--band-problems",
+        default="straight",
+        help="problems the bands apply to (comma-separated; default straight, as the CLI: "
+        "`runmad run` has them on, `runmad curve` off)",
+    )
+    ap.add_argument(
+        "--multibody",
+        default=None,
+        choices=("symbolic", "drake"),
+        help="evaluation path of the multibody rows (default: the package's, symbolic)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -429,6 +458,10 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(str(exc))
         bands[key] = None if band is None else list(band)
     processes = args.processes or None
+    band_problems = [p for p in args.band_problems.split(",") if p]
+    for p in band_problems:
+        if p not in RUNNING_PROBLEMS:
+            ap.error(f"--band-problems: {p!r} is not one of {list(RUNNING_PROBLEMS)}")
 
     if args.scaling:
         rows = []
@@ -436,7 +469,7 @@ def main(argv: list[str] | None = None) -> int:
             row = run_subprocess(
                 {"name": "straight", "solver": "ipopt-mumps", "nodes": n, "seed": 0,
                  "max_iter": args.scaling_iterations, "init": "data", "staged": False,
-                 "processes": processes}
+                 "processes": processes, "multibody": args.multibody}
             )  # fmt: skip
             rows.append(row)
             print(json.dumps(row), flush=True)
@@ -460,8 +493,8 @@ def main(argv: list[str] | None = None) -> int:
                 "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
                 "max_iter": max_iter, "staged": not capped,
                 "coarse_nodes": None if capped else (args.coarse_nodes or None),
-                "processes": processes,
-                **(bands if name in RUNNING_PROBLEMS else {}),
+                "processes": processes, "multibody": args.multibody,
+                **(bands if name in band_problems else {}),
             }  # fmt: skip
             row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
             rows.append(row)

@@ -45,6 +45,7 @@ two agree) and the toolbox's C code for the muscle (see
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
@@ -74,6 +75,8 @@ ROW_CON = 2 * N_Q + layout.N_MUSCLES
 MULTIBODY_ROW_SCALE = 1.0 / constants.BODY_WEIGHT
 #: Scale of the activation rows [s].
 ACTIVATION_ROW_SCALE = constants.ACTIVATION_TIME
+#: Evaluation paths of the multibody rows (``RunmadDynamics(multibody=...)``).
+MULTIBODY_PATHS = ("symbolic", "drake")
 #: Number of (q, qdot) points whose foot forces :class:`RunmadDynamics` remembers.
 GRF_CACHE_SIZE = 4096
 
@@ -160,12 +163,29 @@ class RunmadDynamics:
 
     Args:
         model: the loaded model (:func:`runmad_drake.model.load_runmad`).
+        multibody: how the multibody rows and their derivatives are evaluated:
+            ``"symbolic"`` (Newton–Euler in CasADi, compiled once per model and cached,
+            :mod:`~runmad_drake.dynamics.symbolic_multibody`; ≈ 6x faster than the Drake
+            passes), ``"drake"`` (Drake's float plant and one ``AutoDiffXd`` pass per node),
+            or ``None``: the environment variable ``RUNMAD_DRAKE_MULTIBODY`` if set, else
+            ``"symbolic"``. Both give the same rows to rounding (tested); the Jacobian's
+            sparsity pattern always comes from the Drake path.
     """
 
     n_states = N_X
     n_controls = N_U
 
-    def __init__(self, model) -> None:
+    def __init__(self, model, multibody: str | None = None) -> None:
+        if multibody is None:
+            multibody = os.environ.get("RUNMAD_DRAKE_MULTIBODY", "symbolic")
+        if multibody not in MULTIBODY_PATHS:
+            raise ValueError(
+                f"multibody must be one of {list(MULTIBODY_PATHS)} (got {multibody!r}; "
+                "also checked: environment variable RUNMAD_DRAKE_MULTIBODY)"
+            )
+        #: ``"symbolic"`` or ``"drake"`` (see the class docstring).
+        self.multibody = multibody
+        self._symbolic = None
         self.model = model
         plant = model.plant
         self.plant = plant
@@ -557,6 +577,12 @@ class RunmadDynamics:
         passive and arm torques. The 16 contact forces enter as one spatial force per
         contact body at its origin (force ``Σ F_i``, moment ``Σ r_i × F_i``). With
         ``grf_keys`` (one per node) the foot forces are remembered for :meth:`grf`."""
+        if self.multibody == "symbolic":
+            tau_full, F = self.symbolic_multibody.values(qf, vf, af)
+            if grf_keys is not None:
+                for k, key in enumerate(grf_keys):
+                    self._remember_grf(key, F[k], None)
+            return self._project_batch(tau_full, kn)
         plant, ctx, forces = self.plant, self.context, self._forces
         world = plant.world_frame()
         tau_full = np.empty_like(qf)
@@ -658,12 +684,82 @@ class RunmadDynamics:
         return tau, dtau, G.T @ M @ G, F, dF
 
     def _multibody_ad(self, q, qdot, qddot):
-        """Multibody imbalance (33,) and its derivatives for one node: ``d/d[q, qdot]``
-        (33, 66) and ``d/dqddot = Gᵀ M G`` (33, 33)."""
-        tau, D, _, _ = self.multibody_ad_batch(q, qdot, qddot)
+        """Multibody imbalance (33,) and its derivatives for one node by the Drake path:
+        ``d/d[q, qdot]`` (33, 66) and ``d/dqddot = Gᵀ M G`` (33, 33)."""
+        tau, D, _, _ = self.multibody_drake_batch(q, qdot, qddot)
         return tau[0], D[0, :, : 2 * N_Q], D[0, :, 2 * N_Q :]
 
+    @property
+    def symbolic_multibody(self):
+        """The :class:`~runmad_drake.dynamics.symbolic_multibody.SymbolicMultibody` of
+        this plant (built, and compiled or loaded from the cache, on first use)."""
+        if self._symbolic is None:
+            from runmad_drake.dynamics.symbolic_multibody import SymbolicMultibody
+
+            cp = self.model.contact_points
+            bodies = [int(self.plant.GetBodyByName(b).index()) for b in cp.bodies]
+            self._symbolic = SymbolicMultibody(self.plant, (bodies, cp.positions))
+        return self._symbolic
+
     def multibody_ad_batch(
+        self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Multibody rows without muscle, passive and arm terms, with derivatives, for a
+        batch of nodes, by the path chosen with ``multibody``
+        (:meth:`multibody_symbolic_batch` or :meth:`multibody_drake_batch`; same inputs
+        and outputs)."""
+        if self.multibody == "symbolic":
+            return self.multibody_symbolic_batch(q, qdot, qddot)
+        return self.multibody_drake_batch(q, qdot, qddot)
+
+    def multibody_symbolic_batch(
+        self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`multibody_drake_batch` by the compiled CasADi Newton–Euler function.
+
+        One call evaluates all nodes: the full plant's ``tau_full``, ``∂tau_full/∂[q_full,
+        v_full]``, ``M_full`` and the contact forces with their Jacobian; the knee map
+        then turns them into the minimal coordinates' rows exactly as the Drake path's
+        seeds do (chain rule with ``∂q_full/∂q``, ``∂v_full/∂[q, q̇]`` and the four knee
+        rows of ``∂v̇_full/∂[q, q̇]``).
+        """
+        q, qdot, qddot = (np.asarray(a, dtype=float).reshape(-1, N_Q) for a in (q, qdot, qddot))
+        n, nf, nd = q.shape[0], self.nq_full, 2 * N_Q
+        kn = self._knee_terms(q, third=True)
+        qf, vf, af = self._full_state_batch(q, qdot, qddot, kn)
+        tau_full, J, M, F, JF = self.symbolic_multibody.derivatives(qf, vf, af)
+        # seeds d[q_full, v_full]/d[q, qdot] (n, 74, 66), as in _set_ad_state
+        seed = np.zeros((n, 2 * nf, nd))
+        seed[:, :nf] = self._seed_q0
+        seed[:, nf:] = self._seed_v0
+        ga = np.zeros((n, len(kn), nd))
+        cols = np.empty(len(kn), dtype=np.intp)
+        for j, t in enumerate(kn):
+            thd, thdd = qdot[:, t.dof], qddot[:, t.dof]
+            seed[:, t.full, t.dof] = t.d1
+            seed[:, nf + t.full, t.dof] = t.d2 * thd
+            seed[:, nf + t.full, N_Q + t.dof] = t.d1
+            ga[:, j, t.dof] = t.d2 * thdd + t.d3 * thd * thd
+            ga[:, j, N_Q + t.dof] = 2.0 * t.d2 * thd
+            cols[j] = t.full
+        dtau_full = J @ seed + M[:, :, cols] @ ga  # (n, 37, 66)
+        tau = tau_full[:, self.full_index]
+        dtau = dtau_full[:, self.full_index]
+        G = np.broadcast_to(self._G0, (n, nf, N_Q)).copy()
+        for t in kn:
+            tau[:, t.dof] += t.d1 * tau_full[:, t.full]
+            dtau[:, t.dof] += t.d1[:, None] * dtau_full[:, t.full]
+            dtau[:, t.dof, t.dof] += t.d2 * tau_full[:, t.full]
+            G[:, t.full, t.dof] = t.d1
+        D = np.empty((n, N_Q, 3 * N_Q))
+        D[:, :, :nd] = dtau
+        D[:, :, nd:] = G.transpose(0, 2, 1) @ M @ G
+        dF = (JF.reshape(n, -1, 2 * nf) @ seed).reshape(n, self.n_contacts, 3, nd)
+        grf = np.einsum("fc,ncx->nfx", self._foot_sum, F).reshape(n, 6)
+        dgrf = np.einsum("fc,ncxd->nfxd", self._foot_sum, dF).reshape(n, 6, nd)
+        return tau, D, grf / constants.BODY_WEIGHT, dgrf / constants.BODY_WEIGHT
+
+    def multibody_drake_batch(
         self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Multibody rows without muscle, passive and arm terms, with derivatives, for a
