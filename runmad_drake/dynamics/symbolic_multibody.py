@@ -301,13 +301,35 @@ class SymbolicMultibody:
         self.compiled = True
 
     def _mapped(self, which: str, n: int):
+        """``(buffer, evaluate)`` of the function mapped over ``n`` nodes (cached): CasADi
+        reads the inputs from and writes the outputs into numpy memory directly
+        (converting DM outputs to numpy cost 3x the evaluation itself)."""
         key = (which, n)
-        fun = self._maps.get(key)
-        if fun is None:
+        entry = self._maps.get(key)
+        if entry is None:
             base = self._values if which == "values" else self._derivatives
-            fun = base.map(n)
-            self._maps[key] = fun
-        return fun
+            entry = base.map(n).buffer()
+            self._maps[key] = entry
+        return entry
+
+    def _call(self, which: str, q: np.ndarray, v: np.ndarray, a: np.ndarray, shapes):
+        """Evaluate for a batch; ``shapes``: per output, its per-node shape in CasADi's
+        column-major order ``(columns, rows)``. Returns fresh arrays ``(n, columns,
+        rows)``."""
+        n = q.shape[0]
+        if q.shape != (n, self.nq) or v.shape != q.shape or a.shape != q.shape:
+            raise ValueError(
+                f"q, v, a must have shape (n, {self.nq}); got {q.shape}, {v.shape}, {a.shape}"
+            )
+        buf, evaluate = self._mapped(which, n)
+        args = [np.ascontiguousarray(x, dtype=np.float64) for x in (q, v, a)]
+        outs = [np.empty((n, *shape)) for shape in shapes]
+        for i, x in enumerate(args):
+            buf.set_arg(i, memoryview(x.reshape(-1)))
+        for i, x in enumerate(outs):
+            buf.set_res(i, memoryview(x.reshape(-1)))
+        evaluate()
+        return outs
 
     # ------------------------------------------------------------------ evaluation
     def values(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -321,9 +343,9 @@ class SymbolicMultibody:
             forces applied (what ``CalcInverseDynamics`` returns with them as external
             forces), and the contact forces ``F`` ``(n, n_c, 3)`` [N], world frame.
         """
-        n = q.shape[0]
-        tau, F = self._mapped("values", n)(q.T, v.T, a.T)
-        return np.asarray(tau).T, np.asarray(F).T.reshape(n, self.n_contacts, 3)
+        nq, nc = self.nq, self.n_contacts
+        tau, F = self._call("values", q, v, a, [(1, nq), (1, 3 * nc)])
+        return tau[:, 0], F.reshape(-1, nc, 3)
 
     def derivatives(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray
@@ -335,12 +357,14 @@ class SymbolicMultibody:
             matrix ``M = dtau/da`` ``(n, nq, nq)`` [kg, kg m, kg m²]; contact forces ``F``
             ``(n, n_c, 3)`` [N]; ``dF/d[q, v]`` ``(n, n_c, 3, 2 nq)``.
         """
-        n, nq = q.shape[0], self.nq
-        tau, J, M, F, JF = self._mapped("derivatives", n)(q.T, v.T, a.T)
-        tau = np.asarray(tau).T
-        # mapped outputs are horizontally stacked column blocks, column-major inside
-        J = np.asarray(J).reshape(nq, n, 2 * nq).transpose(1, 0, 2)
-        M = np.asarray(M).reshape(nq, n, nq).transpose(1, 0, 2)
-        F = np.asarray(F).T.reshape(n, self.n_contacts, 3)
-        JF = np.asarray(JF).reshape(3 * self.n_contacts, n, 2 * nq).transpose(1, 0, 2)
-        return tau, J, M, F, JF.reshape(n, self.n_contacts, 3, 2 * nq)
+        nq, nc = self.nq, self.n_contacts
+        shapes = [(1, nq), (2 * nq, nq), (nq, nq), (1, 3 * nc), (2 * nq, 3 * nc)]
+        tau, J, M, F, JF = self._call("derivatives", q, v, a, shapes)
+        n = q.shape[0]
+        return (
+            tau[:, 0],
+            J.transpose(0, 2, 1),
+            M.transpose(0, 2, 1),
+            F.reshape(n, nc, 3),
+            JF.transpose(0, 2, 1).reshape(n, nc, 3, 2 * nq),
+        )
