@@ -278,11 +278,15 @@ def solve_problem(
 def processes_for(problem, settings: JobSettings) -> int:
     """Processes that :func:`solve_problem` evaluates ``problem``'s dynamics with:
     ``settings.processes``, or if None :func:`default_processes` for problems with at
-    least :data:`MIN_PARALLEL_NODES` nodes (else 1: a worker's ~0.5 s start-up costs more
-    than it saves); 1 for dynamics whose model cannot be loaded by a worker."""
+    least :data:`MIN_PARALLEL_NODES` nodes evaluated by the Drake AutoDiff path (else 1: a
+    worker's ~0.5 s start-up costs more than it saves, and the default symbolic path
+    evaluates 50 nodes in ≈ 10 ms, less than sending them to a worker); 1 for dynamics
+    whose model cannot be loaded by a worker."""
     processes = settings.processes
     if processes is None:
-        processes = default_processes() if problem.traj.n_nodes >= MIN_PARALLEL_NODES else 1
+        big = problem.traj.n_nodes >= MIN_PARALLEL_NODES
+        slow = getattr(problem.dynamics, "multibody", "drake") == "drake"
+        processes = default_processes() if big and slow else 1
     if int(processes) != processes or processes < 1:
         raise ValueError(f"JobSettings.processes must be an integer >= 1, got {processes}")
     if processes > 1:

@@ -156,3 +156,19 @@ def test_solve_with_two_processes_takes_the_same_iterates(model, dynamics):
     assert out[1].iterations == out[2].iterations == 5 + 5  # soft stage + exact stage
     with pytest.raises(ValueError, match="JobSettings.processes"):
         solve_problem(problem, JobSettings(processes=0, progress=False))
+
+
+def test_default_processes_use_workers_only_for_the_drake_path(model, monkeypatch):
+    """On a machine with many CPUs the default (processes=None) starts a worker for the
+    Drake AutoDiff path, never for the symbolic path (50 nodes in ~10 ms: sending them to a
+    worker would cost more); an explicit number is always honoured."""
+    from runmad_drake import pipeline
+
+    monkeypatch.setattr(pipeline.os, "cpu_count", lambda: 8)
+    data = load_bundled("straight")
+    for path, expected in (("symbolic", 1), ("drake", 2)):
+        problem = build_running(
+            model, RunmadDynamics(model, path), data, RunningSettings(n_intervals=12)
+        )
+        assert pipeline.processes_for(problem, JobSettings(processes=None)) == expected
+        assert pipeline.processes_for(problem, JobSettings(processes=2)) == 2

@@ -68,12 +68,15 @@ class NodeWorkers:
         model: a model from :func:`runmad_drake.model.load_runmad` (the workers load the
             same one by its ``knee`` option; other models raise ``ValueError``).
         processes: total processes sharing a batch, >= 2 (this one included).
+        multibody: the evaluation path of the workers' multibody rows (``RunmadDynamics``'s
+            ``multibody``; the parent's, so that the rows are the serial ones; None: the
+            default of ``RunmadDynamics``).
 
     Raises:
         RuntimeError: a worker could not start.
     """
 
-    def __init__(self, model, processes: int) -> None:
+    def __init__(self, model, processes: int, multibody: str | None = None) -> None:
         if int(processes) < 2:
             raise ValueError(f"NodeWorkers needs processes >= 2, got {processes}")
         if not worker_loadable(model):
@@ -90,7 +93,7 @@ class NodeWorkers:
         code = (
             f"import sys; sys.path.insert(0, {package_root!r}); "
             "from runmad_drake.dynamics.parallel import _serve; "
-            f"sys.exit(_serve({model.knee!r}))"
+            f"sys.exit(_serve({model.knee!r}, {multibody!r}))"
         )
         env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
         try:
@@ -195,7 +198,7 @@ def _stop(procs: list[subprocess.Popen]) -> None:
             proc.wait()
 
 
-def _serve(knee: str) -> int:
+def _serve(knee: str, multibody: str | None = None) -> int:
     """Worker loop: read ``(q, qdot, qddot)`` batches from stdin, write the results.
 
     The replies go to a duplicate of the original stdout; file descriptor 1 itself is
@@ -208,7 +211,7 @@ def _serve(knee: str) -> int:
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
 
-    dynamics = RunmadDynamics(load_runmad(knee))
+    dynamics = RunmadDynamics(load_runmad(knee), multibody)
     try:
         _send(out, "ready")
         while True:

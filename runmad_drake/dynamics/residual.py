@@ -25,18 +25,27 @@ spatial forces at the contact points, projected onto the minimal coordinates wit
 ``v̇_full = G q̈ + Ġ q̇``). This is exact: the knee translations are holonomic
 functions of θ and Gᵀ removes the constraint forces (d'Alembert).
 
-Jacobian: ``∂/∂q̈ = Gᵀ M_full G`` (float mass matrix); ``∂/∂(q, q̇)`` of inverse dynamics
-and contact by one forward-mode ``AutoDiffXd`` pass through Drake per node with 66
-derivatives (positions and velocities seeded; the accelerations carry no derivatives and
-``M_full ∂v̇_full/∂(q, q̇)`` of the four knee rows is added in numpy); the contact points'
-kinematics and the 16 forces are computed in numpy from one pose/velocity query per
-contact body and enter as one AutoDiff spatial force per body; the muscle, passive and
-arm terms analytically from the sparse path Jacobian (including the Hessian of the
-muscle-path polynomials), vectorised over nodes. The sparsity pattern is fixed at
-construction. Cost (benchmarks/bench_residual.py): the AutoDiff inverse dynamics
-(kinematics + ID, ≈ 1.6–2 ms per node) is almost all of it; pydrake holds the GIL there,
-so threads do not help. ``residual`` (values only) uses one float inverse dynamics per
-node (≈ 0.25 ms per node in a batch).
+Jacobian: ``∂/∂q̈ = Gᵀ M_full G``; ``∂/∂(q, q̇)`` of inverse dynamics and contact by one
+of two paths (``RunmadDynamics(multibody=...)``), which agree to rounding (tested):
+
+* ``"symbolic"`` (default): the full plant's Newton–Euler equations with gravity and the
+  16 contact forces as a CasADi expression graph, differentiated by CasADi and compiled
+  once per model (:mod:`runmad_drake.dynamics.symbolic_multibody`); one call evaluates
+  ``tau_full``, ``∂tau_full/∂(q_full, v_full)``, ``M_full`` and the contact forces with
+  their Jacobian for all nodes (≈ 4 ms for 50 nodes), and numpy applies the knee map
+  (chain rule with ``G``, ``∂v_full/∂(q, q̇)`` and the knee rows of ``∂v̇_full/∂(q, q̇)``).
+* ``"drake"``: one forward-mode ``AutoDiffXd`` pass through Drake per node with 66
+  derivatives (positions and velocities seeded; the accelerations carry no derivatives and
+  ``M_full ∂v̇_full/∂(q, q̇)`` of the four knee rows is added in numpy); the contact
+  points' kinematics and the 16 forces are computed in numpy from one pose/velocity query
+  per contact body and enter as one AutoDiff spatial force per body (≈ 2.5 ms per node;
+  pydrake holds the GIL there, so threads do not help). This path also finds the
+  Jacobian's sparsity pattern, at construction.
+
+The muscle, passive and arm terms are analytic from the sparse path Jacobian (including
+the Hessian of the muscle-path polynomials), vectorised over nodes. ``residual`` (values
+only) uses the same path's values (symbolic: one call for all nodes; Drake: one float
+inverse dynamics per node, ≈ 0.25 ms per node).
 
 Where the toolbox differs from the paper, we follow the paper for the contact model (the
 two agree) and the toolbox's C code for the muscle (see
@@ -810,7 +819,7 @@ class RunmadDynamics:
             return
         self.close()
         if processes > 1:
-            self._workers = NodeWorkers(self.model, processes)
+            self._workers = NodeWorkers(self.model, processes, self.multibody)
 
     @property
     def processes(self) -> int:
@@ -869,8 +878,9 @@ class RunmadDynamics:
         """Scaled residual ``f(x, xdot, u)``, shape ``(n, 250)`` for ``(n, 250)`` inputs
         (``(250,)`` and ``(102,)`` for one node are accepted too).
 
-        Float Drake path only (one ``CalcInverseDynamics`` per node); the muscle, passive,
-        arm and activation terms are vectorised over the nodes.
+        Multibody values by the ``multibody`` path (symbolic: one call for all nodes;
+        Drake: one float ``CalcInverseDynamics`` per node); the muscle, passive, arm and
+        activation terms are vectorised over the nodes.
         """
         x, xdot, u = self._split(x, xdot, u)
         n = x.shape[0]
@@ -1014,8 +1024,9 @@ class RunmadDynamics:
         """Residual ``(n, 250)`` and Jacobian values ``(n, nnz)`` in ``jacobian_sparsity``
         order, for inputs ``x, xdot (n, 250)``, ``u (n, 102)``.
 
-        Per node one AutoDiffXd pass through Drake (66 derivatives) and one float mass
-        matrix; everything else is vectorised over the nodes.
+        The multibody rows by the ``multibody`` path (symbolic: one compiled call for all
+        nodes; Drake: one AutoDiffXd pass and one float mass matrix per node); everything
+        else is vectorised over the nodes.
         """
         x, xdot, u = self._split(x, xdot, u)
         n = x.shape[0]
