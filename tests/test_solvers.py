@@ -215,6 +215,43 @@ def test_backends_agree_on_small_program():
     assert r_c.details["num_evaluations"] <= r_c.details["casadi_n_call"]["n_call_nlp_f"] + 1
 
 
+def test_free_rows_are_not_passed_to_ipopt_and_change_nothing():
+    """A constraint row with both bounds infinite constrains nothing: the ipopt-mumps
+    backend leaves it out of IPOPT's problem (Drake's IpoptSolver passes it as an
+    inequality); both reach the same optimum as the program without that row."""
+    prog, x, _ = small_program()
+    ev = FunctionSparseEvaluator(
+        lambda z: (np.array([z[0] * z[1] - 0.05, np.sin(z[0]) + z[1] ** 3]),
+                   np.array([z[1], z[0], np.cos(z[0]), 3 * z[1] ** 2])),
+        2, 2, [0, 0, 1, 1], [0, 1, 0, 1],
+    )  # fmt: skip
+    add_sparse_constraint(prog, ev, [0.0, -np.inf], [np.inf, np.inf], x[:2], "half free")
+    nlp = AssembledNLP(prog)
+    assert nlp.ipopt_m == nlp.m - 1
+    assert np.array_equal(nlp.ipopt_rows, np.delete(np.arange(nlp.m), nlp.m - 1))
+    z = np.array([0.3, 0.9, -0.2, 0.5])
+    f, grad, g, jac = nlp.evaluate(z)
+    g_i, jac_i = nlp.for_ipopt(g, jac)
+    full = nlp.jacobian(z).toarray()
+    import scipy.sparse as sp
+
+    passed = sp.csc_matrix((jac_i, nlp.ipopt_jac_indices, nlp.ipopt_jac_indptr),
+                           shape=(nlp.ipopt_m, nlp.n)).toarray()  # fmt: skip
+    np.testing.assert_array_equal(passed, full[nlp.ipopt_rows])
+    np.testing.assert_array_equal(g_i, g[nlp.ipopt_rows])
+    opts = SolverOptions(tol=1e-9, constr_viol_tol=1e-9)
+    r_c = solve(prog, "ipopt-mumps", options=opts)
+    r_d = solve(prog, "ipopt", options=opts)
+    counts = expected_ipopt_counts(prog)
+    assert r_d.ipopt_report.n_ineq == counts["n_ineq"]
+    assert r_c.ipopt_report.n_ineq == counts["n_ineq"] - 1
+    assert r_c.ipopt_report.nnz_jac_ineq == counts["nnz_jac_ineq"] - 2
+    assert r_c.success and r_d.success
+    np.testing.assert_allclose(r_c.x, r_d.x, atol=1e-6)
+    assert abs(r_c.objective - r_d.objective) < 1e-8
+    assert r_c.constraint_violation < 1e-8
+
+
 def test_same_violation_at_same_point_all_backends():
     prog, _, _ = small_program()
     x = np.array([0.3, 0.9, -0.2, 0.5])

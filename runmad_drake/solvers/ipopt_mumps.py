@@ -326,6 +326,7 @@ class AssembledNLP:
         self._assemble_jacobian()
         self.lbg = np.concatenate([bl.lb for bl in blocks]) if blocks else np.zeros(0)
         self.ubg = np.concatenate([bl.ub for bl in blocks]) if blocks else np.zeros(0)
+        self._select_ipopt_rows()
         # costs
         self.lin_costs = [
             (self._idx(b), np.asarray(b.evaluator().a(), float), float(b.evaluator().b()))
@@ -414,6 +415,38 @@ class AssembledNLP:
         jcols = (ukey // max(self.m, 1)).astype(np.int64)
         self.jac_indices = self.jac_rows
         self.jac_indptr = np.searchsorted(jcols, np.arange(self.n + 1)).astype(np.int64)
+
+    def _select_ipopt_rows(self) -> None:
+        """Rows IPOPT sees: all but the *free* ones (both bounds infinite, e.g. the joint
+        rows of a soft-dynamics first stage). A free row constrains nothing, but IPOPT would
+        keep it as an inequality with an unbounded slack: a larger KKT system (measured at
+        N = 50 with 1350 free rows: +64 % linear-solver time per iteration) and line-search
+        infeasibility from ``g(x) − s`` on trial points."""
+        free = ~(np.isfinite(self.lbg) | np.isfinite(self.ubg))
+        #: Indices of the rows passed to IPOPT (``ipopt_m`` of them).
+        self.ipopt_rows = np.flatnonzero(~free)
+        self.ipopt_m = int(self.ipopt_rows.size)
+        if not free.any():
+            self._ipopt_nz = None
+            self.ipopt_jac_indptr, self.ipopt_jac_indices = self.jac_indptr, self.jac_indices
+            return
+        new_row = np.cumsum(~free) - 1
+        keep_nz = ~free[self.jac_rows]
+        #: Positions in the CSC data of the nonzeros of the passed rows.
+        self._ipopt_nz = np.flatnonzero(keep_nz)
+        count = np.concatenate([[0], np.cumsum(keep_nz)])
+        self.ipopt_jac_indptr = count[self.jac_indptr].astype(np.int64)
+        self.ipopt_jac_indices = new_row[self.jac_rows[keep_nz]].astype(np.int64)
+
+    def for_ipopt(self, g: np.ndarray, jac: np.ndarray | None = None):
+        """``g`` (m,) restricted to :attr:`ipopt_rows`, and (if given) the CSC Jacobian data
+        (nnz,) restricted to their nonzeros (structure ``ipopt_jac_indptr``,
+        ``ipopt_jac_indices``)."""
+        if self._ipopt_nz is None:
+            return g if jac is None else (g, jac)
+        if jac is None:
+            return g[self.ipopt_rows]
+        return g[self.ipopt_rows], jac[self._ipopt_nz]
 
     # ------------------------------------------------------------------ evaluation
     def _objective(self, x: np.ndarray, gradient: bool) -> tuple[float, np.ndarray | None]:
@@ -515,7 +548,11 @@ class AssembledNLP:
 
         IPOPT (default ``fixed_variable_treatment=make_parameter``) removes variables with
         ``lbx == ubx`` together with their Jacobian columns; rows with ``lbg == ubg`` are
-        equalities, the others inequalities.  Compare with :class:`IpoptReport` fields.
+        equalities, the others inequalities.  Free rows (both bounds infinite) are counted
+        as inequalities, as Drake's ``IpoptSolver`` passes them; the ``ipopt-mumps``
+        backend does not pass them (:meth:`for_ipopt`), so subtract them for it (the
+        problems solved by both backends in the tests have none).  Compare with
+        :class:`IpoptReport` fields.
 
         Returns:
             dict with ``n_variables``, ``n_eq``, ``n_ineq``, ``nnz_jac_eq``, ``nnz_jac_ineq``.
@@ -538,11 +575,21 @@ class AssembledNLP:
         data = self.evaluate(x)[3]
         return sp.csc_matrix((data, self.jac_indices, self.jac_indptr), shape=(self.m, self.n))
 
-    def primal_infeasibility(self, x: np.ndarray, g: np.ndarray) -> float:
-        """Max violation of the bounds on g (m,) and x (n,) (IPOPT's unscaled inf_pr)."""
+    def primal_infeasibility(
+        self,
+        x: np.ndarray,
+        g: np.ndarray,
+        lbg: np.ndarray | None = None,
+        ubg: np.ndarray | None = None,
+    ) -> float:
+        """Max violation of the bounds on g and x (n,) (IPOPT's unscaled inf_pr); ``g``
+        (m,) against :attr:`lbg`, :attr:`ubg`, or against ``lbg``, ``ubg`` of its size
+        (e.g. the rows passed to IPOPT)."""
+        lbg = self.lbg if lbg is None else lbg
+        ubg = self.ubg if ubg is None else ubg
         vals = [0.0]
         if g.size:
-            vals.append(float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0)))
+            vals.append(float(np.max(np.maximum(lbg - g, g - ubg), initial=0.0)))
         vals.append(float(np.max(np.maximum(self.lbx - x, x - self.ubx), initial=0.0)))
         return max(vals)
 
@@ -565,9 +612,10 @@ def _write(buffer: Any, values: np.ndarray) -> None:
 
 
 def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
-    """A casadi.Callback x (n) -> (f (1), g (m)) with a sparse Jacobian callback."""
-    n, m = nlp.n, nlp.m
-    sp_j = ca.Sparsity(m, n, nlp.jac_indptr.tolist(), nlp.jac_indices.tolist())
+    """A casadi.Callback x (n) -> (f (1), g (ipopt_m)) with a sparse Jacobian callback
+    (the rows of :attr:`AssembledNLP.ipopt_rows`)."""
+    n, m = nlp.n, nlp.ipopt_m
+    sp_j = ca.Sparsity(m, n, nlp.ipopt_jac_indptr.tolist(), nlp.ipopt_jac_indices.tolist())
     sp_grad = ca.Sparsity.dense(1, n)
 
     class JacCallback(ca.Callback):
@@ -588,8 +636,8 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
             return sp_grad if i == 0 else sp_j
 
         def eval(self, arg: list) -> list:
-            _, grad, _, jac = nlp.evaluate(np.asarray(arg[0]).ravel())
-            return [ca.DM(grad.reshape(1, -1)), ca.DM(sp_j, jac)]
+            _, grad, g, jac = nlp.evaluate(np.asarray(arg[0]).ravel())
+            return [ca.DM(grad.reshape(1, -1)), ca.DM(sp_j, nlp.for_ipopt(g, jac)[1])]
 
         def has_eval_buffer(self) -> bool:
             return True
@@ -597,9 +645,9 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
         def eval_buffer(self, arg: tuple, res: tuple) -> int:
             # copy-free: write straight into casadi's nonzero buffers (a DM of the
             # Jacobian costs ~12 ms per call at N = 50)
-            _, grad, _, jac = nlp.evaluate(np.frombuffer(arg[0], dtype=np.float64))
+            _, grad, g, jac = nlp.evaluate(np.frombuffer(arg[0], dtype=np.float64))
             _write(res[0], grad)
-            _write(res[1], jac)
+            _write(res[1], nlp.for_ipopt(g, jac)[1])
             return 0
 
     class NlpCallback(ca.Callback):
@@ -621,7 +669,7 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
 
         def eval(self, arg: list) -> list:
             f, g = nlp.evaluate_values(np.asarray(arg[0]).ravel())
-            return [ca.DM(f), ca.DM(g)]
+            return [ca.DM(f), ca.DM(nlp.for_ipopt(g))]
 
         def has_eval_buffer(self) -> bool:
             return True
@@ -629,7 +677,7 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
         def eval_buffer(self, arg: tuple, res: tuple) -> int:
             f, g = nlp.evaluate_values(np.frombuffer(arg[0], dtype=np.float64))
             _write(res[0], np.array([f]))
-            _write(res[1], g)
+            _write(res[1], nlp.for_ipopt(g))
             return 0
 
         def has_jacobian(self) -> bool:
@@ -649,7 +697,8 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
 
 
 def _make_iteration_callback(ca: Any, nlp: AssembledNLP, monitor: SolveMonitor) -> Any:
-    n, m = nlp.n, nlp.m
+    n, m = nlp.n, nlp.ipopt_m
+    lbg, ubg = nlp.lbg[nlp.ipopt_rows], nlp.ubg[nlp.ipopt_rows]
 
     class IterCallback(ca.Callback):
         def __init__(self) -> None:
@@ -690,7 +739,7 @@ def _make_iteration_callback(ca: Any, nlp: AssembledNLP, monitor: SolveMonitor) 
             rec = IterationRecord(
                 iter=self.count,
                 objective=float(np.asarray(arg[1]).ravel()[0]),
-                inf_pr=nlp.primal_infeasibility(x, g),
+                inf_pr=nlp.primal_infeasibility(x, g, lbg, ubg),
                 elapsed_s=t,
             )
             self.count += 1
@@ -750,7 +799,8 @@ def solve_ipopt_mumps(
     try:
         monitor.start()
         t0 = time.perf_counter()
-        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        rows = nlp.ipopt_rows
+        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg[rows], ubg=nlp.ubg[rows])
         wall = time.perf_counter() - t0
         try:
             with open(logpath, errors="replace") as fh:
