@@ -34,6 +34,7 @@ import platform
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -118,6 +119,9 @@ def run_one(
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
     multibody: str | None = None,
+    warm_start: str | None = None,
+    save_to: str | None = None,
+    start_label: str | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -128,7 +132,11 @@ def run_one(
     ``JobSettings.processes`` (None: the package default). ``impulse_band``,
     ``foot_impulse_band``: see :func:`build`. ``multibody``: ``RunmadDynamics``'s
     evaluation path of the multibody rows (None: the package default). Running problems
-    get the gait checks of ``runmad run`` (``gait_check``: "pass" or what failed)."""
+    get the gait checks of ``runmad run`` (``gait_check``: "pass" or what failed).
+    ``warm_start``: a saved result (``.npz``) to start from instead of ``init`` (the
+    package's warm start: resampled, moved onto the circle for curved running, small
+    barrier), recorded as ``start_label`` (default: the file's stem); ``save_to``: save
+    the solution there (for a later row's ``warm_start``)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import (
@@ -158,8 +166,15 @@ def run_one(
         options=opts,
     )
     t0 = time.perf_counter()
-    result, sr = solve_problem(problem, job)
+    start = None
+    if warm_start is not None:
+        from runmad_drake.io.results import Result
+
+        start = Result.load(warm_start)
+    result, sr = solve_problem(problem, job, initial_result=start)
     wall = time.perf_counter() - t0
+    if save_to is not None:
+        result.save(save_to, protect_success=False)
     gait = None
     if name in RUNNING_PROBLEMS and staged:
         failures = running_check_failures(physical_checks(result, model, dyn))
@@ -167,7 +182,7 @@ def run_one(
     row = {
         "problem": name,
         "solver": solver,
-        "init": init,
+        "init": init if warm_start is None else f"warm: {start_label or Path(warm_start).stem}",
         "seed": seed,
         "nodes": 1 if name == "standing" else nodes,
         "status": sr.status,
@@ -280,6 +295,12 @@ def final_stage_s_per_iteration(row: dict) -> float | None:
     return (row["wall_time_s"] - first["wall_time_s"]) / its if its > 0 else None
 
 
+def _start_text(r: dict) -> str:
+    """``random (seed 0)`` or ``warm: <result>``."""
+    init = str(r.get("init", "random"))
+    return f"random (seed {r['seed']})" if init == "random" else init
+
+
 def _capped(r: dict) -> bool:
     return not r["success"] and (r["iterations"] is None or r["iterations"] >= r["max_iter"])
 
@@ -287,18 +308,19 @@ def _capped(r: dict) -> bool:
 def markdown(rows: list[dict]) -> str:
     """The solve-time table of ``rows`` as Markdown, with a per-backend total."""
     head = (
-        "| problem | N | backend | multibody rows | processes | status | running gait | "
+        "| problem | start | N | backend | multibody rows | processes | status | running gait | "
         "iterations | stages | wall time [s] | "
         "s/iteration "
         "| s/iteration at N | linear solver [s] | evaluations [s] | overhead [s] | "
         "IPOPT other [s] | objective | max violation | peak RSS [MiB] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
         its = "" if r["iterations"] is None else str(r["iterations"])
         lines.append(
-            f"| {r['problem']} | {r['nodes']} | {r['solver']} | {r.get('multibody') or ''} | "
+            f"| {r['problem']} | {_start_text(r)} | {r['nodes']} | {r['solver']} | "
+            f"{r.get('multibody') or ''} | "
             f"{r.get('processes') or ''} | {r['status']} | {r.get('gait_check') or ''} | "
             f"{its}{' (cap)' if _capped(r) and its else ''} | "
             f"{stages_text(r) if its else _bands_text(r).strip()} | "
@@ -310,6 +332,8 @@ def markdown(rows: list[dict]) -> str:
         )
     foot = []
     reference = {r["problem"]: r for r in rows if r["solver"] == rows[0]["solver"]}
+    warm = [r for r in rows if str(r.get("init", "")).startswith("warm")]
+    rows = [r for r in rows if r not in warm]
     for solver in dict.fromkeys(r["solver"] for r in rows):
         mine = [r for r in rows if r["solver"] == solver]
         total = sum(r["wall_time_s"] for r in mine)
@@ -329,6 +353,15 @@ def markdown(rows: list[dict]) -> str:
             )
         ok = all(r["success"] for r in mine)
         foot.append(text + ("" if ok else "; not all converged"))
+    for w in warm:  # chained: the random-start rows before it, this row instead of its own
+        base = [r for r in rows if r["solver"] == w["solver"] and r["problem"] != w["problem"]]
+        total = sum(r["wall_time_s"] for r in base) + w["wall_time_s"]
+        names = " + ".join([r["problem"] for r in base] + [f"{w['problem']} ({_start_text(w)})"])
+        ok = all(r["success"] for r in [*base, w])
+        foot.append(
+            f"* {w['solver']}, chained ({names}): {total / 60:.1f} min"
+            + ("" if ok else "; not all converged")
+        )
     foot.append(f"* paper (MATLAB + IPOPT): {PAPER_TOTAL_MIN:.0f} min for all three")
     return head + "\n".join(lines) + "\n\n" + "\n".join(foot) + "\n"
 
@@ -438,6 +471,12 @@ def main(argv: list[str] | None = None) -> int:
         choices=("symbolic", "drake"),
         help="evaluation path of the multibody rows (default: the package's, symbolic)",
     )
+    ap.add_argument(
+        "--chain",
+        action="store_true",
+        help="also solve curved running warm-started from the straight row's solution "
+        "(uncapped backends)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -484,21 +523,31 @@ def main(argv: list[str] | None = None) -> int:
 
     caps = _caps(args.iteration_cap)
     rows = []
-    for solver in args.solvers.split(","):
-        for name in args.problems.split(","):
-            seed = SEEDS.get(name, 0) if args.seed is None else args.seed
+    problems = args.problems.split(",")
+    with tempfile.TemporaryDirectory(prefix="runmad_bench_") as tmp:
+        for solver in args.solvers.split(","):
             capped = solver in caps
-            max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
-            spec = {
-                "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
-                "max_iter": max_iter, "staged": not capped,
-                "coarse_nodes": None if capped else (args.coarse_nodes or None),
-                "processes": processes, "multibody": args.multibody,
-                **(bands if name in band_problems else {}),
-            }  # fmt: skip
-            row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
+            chain = args.chain and not capped and {"straight", "curved"} <= set(problems)
+            saved = os.path.join(tmp, f"straight_{solver}.npz")
+            todo = [(name, None) for name in problems] + ([("curved", saved)] if chain else [])
+            for name, warm in todo:
+                seed = SEEDS.get(name, 0) if args.seed is None else args.seed
+                max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
+                spec = {
+                    "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
+                    "max_iter": max_iter, "staged": not capped,
+                    "coarse_nodes": None if capped else (args.coarse_nodes or None),
+                    "processes": processes, "multibody": args.multibody,
+                    **(bands if name in band_problems else {}),
+                }  # fmt: skip
+                if warm is not None:
+                    spec["warm_start"] = warm
+                    spec["start_label"] = "the straight solution above"
+                elif chain and name == "straight":
+                    spec["save_to"] = saved
+                row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
     tag = args.tag or "solve_times"
     _write(tag, f"Solve times from random initial guesses, N = {args.nodes}", rows, markdown(rows))
     return 0

@@ -75,9 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--soft-rows",
-        choices=("joints", "all"),
-        default="joints",
-        help="multibody rows softened in the first stage of a random start",
+        choices=("auto", "joints", "all"),
+        default="auto",
+        help="multibody rows softened in the first stage of a random start (auto: the "
+        "problem's own, all rows for curved running)",
     )
     ap.add_argument("--max-iter", type=int, default=5000)
     ap.add_argument("--tol", type=float, default=5e-4)

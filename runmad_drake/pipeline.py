@@ -47,8 +47,9 @@ def model_hash(knee: str = "spline") -> str:
     return h.hexdigest()[:16]
 
 
-#: Penalty weight of the soft-dynamics first stage of random starts [1 / BW²].
-SOFT_START_WEIGHT = 10.0
+#: ``JobSettings.soft_start_weight`` / ``soft_start_rows`` value meaning "the problem's
+#: own recipe" (``Problem.soft_start_weight``, ``Problem.soft_start_rows``).
+AUTO = "auto"
 
 
 @dataclass
@@ -85,13 +86,16 @@ class JobSettings:
         soft_start_weight: for a start far from any solution -- a *random* start, or a
             static (standing) result starting a running problem -- of a trajectory problem
             (one with ``rebuild``), first solve a copy whose multibody rows are a quadratic
-            penalty of this weight instead of equalities
+            penalty of this weight [1 / BW²] instead of equalities
             (:func:`~runmad_drake.transcription.soft_dynamics.soften_multibody_rows`, at
             most ``soft_start_max_iter`` iterations), then the problem itself from that
-            solution (warm-start barrier). ``None`` switches it off.
+            solution (warm-start barrier). ``"auto"`` (default): the problem's
+            ``soft_start_weight`` (straight running 100, curved running 10); ``None``
+            switches the stage off.
         soft_start_max_iter: iteration limit of that first stage (at most ``max_iter``).
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
-            ``"all"`` (all 33 multibody rows) are softened.
+            ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
+            problem's ``soft_start_rows`` (straight running joints, curved running all).
         processes: processes evaluating the dynamics' AutoDiff node passes (this one and
             ``processes - 1`` workers, see
             :meth:`~runmad_drake.dynamics.residual.RunmadDynamics.set_processes`); same
@@ -114,9 +118,9 @@ class JobSettings:
     warm_barrier: bool = True
     restart_when_stalled: bool = True
     coarse_nodes: int | None = None
-    soft_start_weight: float | None = SOFT_START_WEIGHT
+    soft_start_weight: float | str | None = AUTO
     soft_start_max_iter: int = 1500
-    soft_start_rows: str = "joints"
+    soft_start_rows: str = AUTO
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
         default_factory=lambda: copy.deepcopy(FIRST_STAGE_IPOPT_OPTIONS)
@@ -310,7 +314,7 @@ def _solve_stages(
             problem, problem.rebuild(int(coarse)), _first_stage(rest), rest, initial_result, knee,
             "coarse", {"n_intervals": int(coarse)},
         )  # fmt: skip
-    soft = settings.soft_start_weight
+    soft, rows = soft_start_recipe(problem, settings)
     far_start = (initial_result is None and settings.init == "random") or is_static_start(
         problem, initial_result
     )
@@ -318,12 +322,11 @@ def _solve_stages(
         from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
 
         relaxed = problem.rebuild(problem.traj.n_intervals)
-        soften_multibody_rows(relaxed, soft, settings.soft_start_rows)
+        soften_multibody_rows(relaxed, soft, rows)
         rest = replace(settings, soft_start_weight=None)
         return _two_stages(
             problem, relaxed, replace(_first_stage(rest), max_iter=_stage_limit(settings)), rest,
-            initial_result, knee, "soft_start",
-            {"weight": float(soft), "rows": settings.soft_start_rows},
+            initial_result, knee, "soft_start", {"weight": float(soft), "rows": rows},
         )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:
@@ -363,6 +366,34 @@ def _solve_stages(
         sr2.details = {**sr2.details, "restarts": 1, "first_status": sr.status}
         sr = sr2
     return package_result(problem, sr, knee=knee), sr
+
+
+def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str]:
+    """The soft first stage's ``(weight [1 / BW²] or None (off), rows)`` for ``problem``:
+    ``settings``' values, ``"auto"`` resolved to the problem's own
+    (``Problem.soft_start_weight``, ``Problem.soft_start_rows``).
+
+    Raises:
+        ValueError: naming the field, for a weight that is not a number > 0, ``"auto"`` or
+            None, or rows other than ``"joints"``, ``"all"``, ``"auto"``.
+    """
+    weight, rows = settings.soft_start_weight, settings.soft_start_rows
+    if weight == AUTO:
+        weight = getattr(problem, "soft_start_weight", None)
+    elif weight is not None:
+        ok = isinstance(weight, int | float) and not isinstance(weight, bool)
+        if not (ok and math.isfinite(weight) and weight > 0):
+            raise ValueError(
+                "JobSettings.soft_start_weight must be a number > 0 [1/BW²], 'auto' or None "
+                f"(got {weight!r})"
+            )
+    if rows == AUTO:
+        rows = getattr(problem, "soft_start_rows", "joints")
+    if rows not in ("joints", "all"):
+        raise ValueError(
+            f"JobSettings.soft_start_rows must be 'joints', 'all' or 'auto' (got {rows!r})"
+        )
+    return (None if weight is None else float(weight)), rows
 
 
 def _first_stage(settings: JobSettings) -> JobSettings:

@@ -173,7 +173,7 @@ def test_random_start_solves_the_soft_problem_first(model, dynamics):
     )  # fmt: skip
     result, sr = solve_problem(problem, job)
     first = sr.details["soft_start"]
-    assert first["weight"] == 10.0 and first["iterations"] == 3
+    assert first["weight"] == 100.0 and first["iterations"] == 3  # straight running's own
     assert sr.iterations == 3 + 4
     assert result.n_nodes == 4
     # switched off: one stage from the same random guess
@@ -227,3 +227,34 @@ def test_first_stages_stop_at_the_acceptable_level_and_user_options_win():
     assert job.options == {"acceptable_iter": 3, "extra": {"mu_init": 0.5}}  # not mutated
     assert _first_stage(JobSettings(first_stage_options={})).options == {}
     assert _first_stage(JobSettings(solver="snopt")).options == {}
+
+
+def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
+    """``"auto"`` takes the problem's recipe (straight running: weight 100 on the joint
+    rows; curved running: weight 10 on all rows); explicit values win; None is off; bad
+    values name the field."""
+    from runmad_drake.pipeline import soft_start_recipe
+    from runmad_drake.problems.curved import CurvedSettings, build_curved
+
+    straight = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance=False))
+    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints")
+    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all")
+    given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints")
+    assert soft_start_recipe(curved, given) == (3.0, "joints")
+    assert soft_start_recipe(straight, JobSettings(soft_start_weight=None))[0] is None
+    for bad, field in (
+        (JobSettings(soft_start_weight=0.0), "soft_start_weight"),
+        (JobSettings(soft_start_weight="heavy"), "soft_start_weight"),
+        (JobSettings(soft_start_rows="pelvis"), "soft_start_rows"),
+    ):
+        with pytest.raises(ValueError, match=field):
+            soft_start_recipe(straight, bad)
+    # the recipe reaches the first stage: a 2-iteration soft stage of curved running
+    _, sr = solve_problem(
+        curved,
+        JobSettings(seed=1, max_iter=3, soft_start_max_iter=2, progress=False,
+                    restart_when_stalled=False),
+    )  # fmt: skip
+    assert sr.details["soft_start"]["weight"] == 10.0
+    assert sr.details["soft_start"]["rows"] == "all"

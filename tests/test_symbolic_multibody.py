@@ -160,3 +160,20 @@ def test_unknown_path_is_refused(model, monkeypatch):
         RunmadDynamics(model)
     monkeypatch.setenv("RUNMAD_DRAKE_MULTIBODY", "drake")
     assert RunmadDynamics(model).multibody == "drake"
+
+
+def test_unusable_cache_falls_back_to_the_virtual_machine(model, paths, tmp_path, monkeypatch):
+    """A cache folder that cannot be created (its parent is a file) gives a warning that
+    names the fix, and the virtual machine's (identical) numbers."""
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("RUNMAD_DRAKE_CACHE", str(blocker / "cache"))
+    cp = model.contact_points
+    bodies = [int(model.plant.GetBodyByName(b).index()) for b in cp.bodies]
+    with pytest.warns(RuntimeWarning, match="RUNMAD_DRAKE_CACHE"):
+        sm = SymbolicMultibody(model.plant, (bodies, cp.positions))
+    assert not sm.compiled
+    sym, drake = paths
+    q, qd, qdd = _states(drake, 6, 2)
+    qf, vf, af = drake._full_state_batch(q, qd, qdd, drake._knee_terms(q))
+    _close(sm.values(qf, vf, af)[0], sym.symbolic_multibody.values(qf, vf, af)[0])

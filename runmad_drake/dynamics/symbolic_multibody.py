@@ -41,6 +41,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,10 @@ __all__ = ["SymbolicMultibody", "cache_directory", "TreeJoint"]
 
 #: Bump when the generated expressions change (part of the compiled library's cache key).
 _FORMAT_VERSION = 1
+#: C compiler optimisation of the generated code: ``-O1`` compiles in ≈ 20 s (4.7 MB of
+#: straight-line C, ≈ 193 000 operations for the value and Jacobians of one node); ``-O2``
+#: had not finished after 2 min and 2 GB of compiler memory.
+COMPILER_FLAGS = ("-O1",)
 
 
 def cache_directory() -> Path:
@@ -271,34 +276,59 @@ class SymbolicMultibody:
     # ------------------------------------------------------------------ compilation
     def _compile(self) -> None:
         """Replace the functions by compiled ones (cached library), if a C compiler is
-        available; otherwise keep the virtual machine."""
+        available and the cache folder writable; otherwise keep the virtual machine (same
+        numbers, ≈ 10x slower) and say why in a warning."""
         import casadi as ca
 
         cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
         if cc is None:
+            warnings.warn(
+                "no C compiler (cc/gcc, or $CC) found: the multibody rows run in CasADi's "
+                "virtual machine (slower); install gcc for the compiled path",
+                RuntimeWarning,
+                stacklevel=3,
+            )
             return
         source_key = hashlib.sha256()
         source_key.update(str(_FORMAT_VERSION).encode())
         source_key.update(ca.__version__.encode())
+        source_key.update(" ".join((cc, *COMPILER_FLAGS)).encode())
         for fun in (self._values, self._derivatives):
             source_key.update(fun.serialize().encode())
         lib = cache_directory() / f"runmad_id_{source_key.hexdigest()[:16]}.so"
-        if not lib.exists():
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-                gen = ca.CodeGenerator("runmad_id.c", {"with_header": False})
-                gen.add(self._values)
-                gen.add(self._derivatives)
-                c_file = gen.generate(tmp + os.sep)
-                so_tmp = os.path.join(tmp, "lib.so")
-                cmd = [cc, "-O1", "-fPIC", "-shared", c_file, "-o", so_tmp, "-lm"]
-                done = subprocess.run(cmd, capture_output=True, text=True)
-                if done.returncode != 0:
-                    return
-                os.replace(so_tmp, lib)  # atomic: a half-written library is never loaded
+        try:
+            if not lib.exists():
+                self._build_library(cc, lib)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            detail = getattr(exc, "stderr", None) or exc
+            warnings.warn(
+                f"could not build the compiled multibody library {lib} ({detail}); the "
+                "multibody rows run in CasADi's virtual machine (slower). Set "
+                "RUNMAD_DRAKE_CACHE to a writable folder to fix this.",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return
         self._values = ca.external("runmad_id", str(lib))
         self._derivatives = ca.external("runmad_id_jac", str(lib))
         self.compiled = True
+
+    def _build_library(self, cc: str, lib: Path) -> None:
+        """Generate the C code of both functions and compile it to ``lib`` (written under
+        a temporary name and renamed: a half-written library is never loaded, and two
+        processes building at once both end with a complete file)."""
+        import casadi as ca
+
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+            gen = ca.CodeGenerator("runmad_id.c", {"with_header": False})
+            gen.add(self._values)
+            gen.add(self._derivatives)
+            c_file = gen.generate(tmp + os.sep)
+            so_tmp = os.path.join(tmp, "lib.so")
+            cmd = [cc, *COMPILER_FLAGS, "-fPIC", "-shared", c_file, "-o", so_tmp, "-lm"]
+            subprocess.run(cmd, check=True, capture_output=True, text=True)
+            os.replace(so_tmp, lib)
 
     def _mapped(self, which: str, n: int):
         """``(buffer, evaluate)`` of the function mapped over ``n`` nodes (cached): CasADi

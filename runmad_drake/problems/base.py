@@ -27,6 +27,10 @@ class Problem:
         data_guess: ``problem ↦ z0`` initial guess from the tracking data, or ``None``.
         rebuild: ``n_intervals ↦`` the same problem at another number of intervals (for
             coarse-to-fine solves, see ``JobSettings.coarse_nodes``), or ``None``.
+        soft_start_weight: the soft first stage's penalty weight [1 / BW²] this problem is
+            meant to be cold-started with (``JobSettings.soft_start_weight = "auto"``).
+        soft_start_rows: the multibody rows that stage softens, ``"joints"`` or ``"all"``
+            (``JobSettings.soft_start_rows = "auto"``).
     """
 
     name: str
@@ -40,6 +44,8 @@ class Problem:
     data: object | None = None
     data_guess: object | None = None
     rebuild: object | None = None
+    soft_start_weight: float = 100.0
+    soft_start_rows: str = "joints"
 
     @property
     def prog(self):

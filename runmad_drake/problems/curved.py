@@ -80,6 +80,15 @@ RADIUS_RANGE = (2.0, 50.0)
 I_ROT, I_TX, I_TZ = curve_mod.I_ROT, curve_mod.I_TX, curve_mod.I_TZ
 
 
+#: Soft first stage of a cold start of curved running (``JobSettings`` "auto"): penalty
+#: weight [1 / BW²] and softened rows. Measured at N = 50 from a random guess (seed 0,
+#: session 5): with the joint rows softened the first stage stalled at objective 4768 (a
+#: feasible point far from running); with all 33 multibody rows softened it reached 43 and
+#: the exact problem converged near 54 (session 2, via N = 25: 53.48).
+SOFT_START_WEIGHT = 10.0
+SOFT_START_ROWS = "all"
+
+
 @dataclass
 class CurvedSettings:
     """Settings of the curved-running problem (validated by :meth:`validate`).
@@ -396,6 +405,8 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         rebuild=lambda n: build_curved(
             model, dynamics, data, replace(settings, n_intervals=n), curved_data
         ),
+        soft_start_weight=SOFT_START_WEIGHT,
+        soft_start_rows=SOFT_START_ROWS,
     )
 
 

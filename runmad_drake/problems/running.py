@@ -42,6 +42,16 @@ MIN_ANGLE_VARIANCE = np.deg2rad(2.0) ** 2
 MIN_GRF_VARIANCE = 0.0004
 
 
+#: Soft first stage of a cold start of straight running (``JobSettings`` "auto"): penalty
+#: weight [1 / BW²] and softened rows. Measured at N = 50 from a random guess (seed 0,
+#: with the impulse bands, ``benchmarks/results/random_starts.md``, session 5): weight 10
+#: converged to a gait with 80 % right-foot stance (objective 90.2), weight 100 to running
+#: (objective 7.15, every check passed): the stronger penalty leaves the exact stage a
+#: start with residual torques below 0.4 BW·m instead of 2.1.
+SOFT_START_WEIGHT = 100.0
+SOFT_START_ROWS = "joints"
+
+
 @dataclass
 class RunningSettings:
     """Settings of the straight-running problem (defaults: toolbox running3D.m).
@@ -162,6 +172,8 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
         data,
         data_guess,
         rebuild=lambda n: build_running(model, dynamics, data, replace(settings, n_intervals=n)),
+        soft_start_weight=SOFT_START_WEIGHT,
+        soft_start_rows=SOFT_START_ROWS,
     )
 
 
