@@ -122,6 +122,7 @@ def run_one(
     warm_start: str | None = None,
     save_to: str | None = None,
     start_label: str | None = None,
+    stage_wall_limit_s: float | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -136,7 +137,9 @@ def run_one(
     ``warm_start``: a saved result (``.npz``) to start from instead of ``init`` (the
     package's warm start: resampled, moved onto the circle for curved running, small
     barrier), recorded as ``start_label`` (default: the file's stem); ``save_to``: save
-    the solution there (for a later row's ``warm_start``)."""
+    the solution there (for a later row's ``warm_start``). ``stage_wall_limit_s``: IPOPT's
+    ``max_wall_time`` for each stage (a stage that reaches it ends with
+    ``Maximum_WallTime_Exceeded`` and its last iterate)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import (
@@ -153,6 +156,8 @@ def run_one(
     problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band)
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
+    if stage_wall_limit_s is not None:
+        opts["max_wall_time_s"] = float(stage_wall_limit_s)
     job = JobSettings(
         solver=solver,
         init=init,
@@ -191,6 +196,7 @@ def run_one(
         "max_iter": max_iter,
         "staged": staged,
         "processes": processes_for(problem, job),
+        "stage_wall_limit_s": stage_wall_limit_s,
         "multibody": dyn.multibody,
         "gait_check": gait,
         "coarse_nodes": coarse_nodes if staged else None,
@@ -477,6 +483,13 @@ def main(argv: list[str] | None = None) -> int:
         help="also solve curved running warm-started from the straight row's solution "
         "(uncapped backends)",
     )
+    ap.add_argument(
+        "--stage-wall-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="uncapped runs: wall-time limit of each IPOPT stage [s] (IPOPT max_wall_time)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -540,6 +553,8 @@ def main(argv: list[str] | None = None) -> int:
                     "processes": processes, "multibody": args.multibody,
                     **(bands if name in band_problems else {}),
                 }  # fmt: skip
+                if not capped and args.stage_wall_limit is not None:
+                    spec["stage_wall_limit_s"] = args.stage_wall_limit
                 if warm is not None:
                     spec["warm_start"] = warm
                     spec["start_label"] = "the straight solution above"
