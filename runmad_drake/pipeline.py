@@ -96,11 +96,12 @@ class JobSettings:
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
-        processes: processes evaluating the dynamics' AutoDiff node passes (this one and
+        processes: processes evaluating the dynamics' node passes (this one and
             ``processes - 1`` workers, see
             :meth:`~runmad_drake.dynamics.residual.RunmadDynamics.set_processes`); same
-            result as serial. ``None``: :func:`default_processes` for problems with at
-            least :data:`MIN_PARALLEL_NODES` nodes, else 1.
+            result as serial. ``None``: :func:`processes_for` (1 on the default symbolic
+            multibody path; :func:`default_processes` on the Drake AutoDiff path for
+            problems with at least :data:`MIN_PARALLEL_NODES` nodes).
         first_stage_options: :class:`~runmad_drake.solvers.SolverOptions` fields for the
             first stages (coarse N, soft dynamics; default
             :data:`FIRST_STAGE_IPOPT_OPTIONS`); ``options`` given by the user win.
@@ -324,9 +325,15 @@ def _solve_stages(
         relaxed = problem.rebuild(problem.traj.n_intervals)
         soften_multibody_rows(relaxed, soft, rows)
         rest = replace(settings, soft_start_weight=None)
+        # the stage's iteration limit is deliberate: no restart when it reaches it (measured
+        # on curved running from a random guess: the restart spent 1500 more iterations and
+        # left the soft solution worse, 44.1 -> 54)
+        first = replace(
+            _first_stage(rest), max_iter=_stage_limit(settings), restart_when_stalled=False
+        )
         return _two_stages(
-            problem, relaxed, replace(_first_stage(rest), max_iter=_stage_limit(settings)), rest,
-            initial_result, knee, "soft_start", {"weight": float(soft), "rows": rows},
+            problem, relaxed, first, rest, initial_result, knee, "soft_start",
+            {"weight": float(soft), "rows": rows},
         )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:

@@ -258,3 +258,23 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     )  # fmt: skip
     assert sr.details["soft_start"]["weight"] == 10.0
     assert sr.details["soft_start"]["rows"] == "all"
+
+
+def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypatch):
+    """The soft stage's iteration limit is deliberate: its settings never restart a
+    stalled solve (the job's restart applies to the exact stage only)."""
+    from runmad_drake import pipeline
+
+    seen = {}
+
+    def capture(problem, first_problem, first_settings, settings, *rest):
+        seen["first"], seen["rest"] = first_settings, settings
+        raise StopIteration
+
+    monkeypatch.setattr(pipeline, "_two_stages", capture)
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
+    with pytest.raises(StopIteration):
+        solve_problem(problem, JobSettings(progress=False, restart_when_stalled=True))
+    assert seen["first"].restart_when_stalled is False
+    assert seen["first"].max_iter == JobSettings().soft_start_max_iter
+    assert seen["rest"].restart_when_stalled is True
