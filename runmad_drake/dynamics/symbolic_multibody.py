@@ -18,8 +18,10 @@ the centre of mass [kg m²]).
 
 Newton–Euler here works in the world frame: a forward pass gives every body's pose,
 angular velocity and acceleration, origin velocity and acceleration; each body needs the
-force ``f = m (a_c − g) − f_ext`` and the moment about the world origin
-``n = I_c α + ω × I_c ω + p_c × f − Σ p_Q × F_Q``; a backward pass sums them over each
+force ``f = m (a_c − g) − Σ F_Q`` and the moment about the world origin
+``n = I_c α + ω × I_c ω + p_c × m (a_c − g) − Σ p_Q × F_Q`` (``p_c``, ``a_c``: its centre of
+mass position and acceleration; ``F_Q`` the contact forces at its points ``p_Q``, all in
+W); a backward pass sums them over each
 joint's outboard subtree, and the joint's generalized force is ``â_W · (n_sub − p_M × f_sub)``
 (revolute, moment about a point on the axis) or ``â_W · f_sub`` (prismatic). The contact
 forces are applied at the contact points themselves.

@@ -83,8 +83,9 @@ I_ROT, I_TX, I_TZ = curve_mod.I_ROT, curve_mod.I_TX, curve_mod.I_TZ
 #: Soft first stage of a cold start of curved running (``JobSettings`` "auto"): penalty
 #: weight [1 / BW²] and softened rows. Measured at N = 50 from a random guess (seed 0,
 #: session 5): with the joint rows softened the first stage stalled at objective 4768 (a
-#: feasible point far from running); with all 33 multibody rows softened it reached 43 and
-#: the exact problem converged near 54 (session 2, via N = 25: 53.48).
+#: feasible point far from running); with all 33 multibody rows softened it reached 44.08
+#: in 1500 iterations and the exact problem converged in 378 more to 41.65, a running gait
+#: (``benchmarks/results/solve_times.md``; the known warm-started optima: 53–64).
 SOFT_START_WEIGHT = 10.0
 SOFT_START_ROWS = "all"
 
