@@ -364,13 +364,13 @@ class RunmadDynamics:
     def position_map_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``G = ∂q_full/∂q`` ``(37, 33)`` at ``q`` (33,)."""
         q2 = np.asarray(q, dtype=float).reshape(1, N_Q)
-        return self._position_map_jacobian(self._knee_terms(q2), 0)
+        return self._position_map_jacobians(self._knee_terms(q2))[0]
 
-    def _position_map_jacobian(self, kn: list[_KneeTerm], k: int) -> np.ndarray:
-        """``G`` ``(37, 33)`` of node ``k`` of a batch's knee terms."""
-        G = self._G0.copy()
+    def _position_map_jacobians(self, kn: list[_KneeTerm]) -> np.ndarray:
+        """``G`` ``(n, 37, 33)`` of every node of a batch's knee terms."""
+        G = np.broadcast_to(self._G0, (kn[0].d1.size, *self._G0.shape)).copy()
         for t in kn:
-            G[t.full, t.dof] = t.d1[k]
+            G[:, t.full, t.dof] = t.d1
         return G
 
     def project(self, q: np.ndarray, tau_full: np.ndarray) -> np.ndarray:
@@ -408,7 +408,7 @@ class RunmadDynamics:
             self.plant.SetVelocities(self.context, vf[0])
             p, pd, _ = self._contact_kinematics_float()
             return ContactKinematics(p, pd, None, None)
-        self._set_ad_state(qf, vf, qd2, kn, 0)
+        self._set_ad_state(qf[0], vf[0], self._state_seeds(kn, qd2)[0])
         ck, _, _ = self._contact_kinematics_ad()
         return ck
 
@@ -428,25 +428,34 @@ class RunmadDynamics:
             pd[idx] = V.translational() + np.cross(V.rotational(), r)
         return p, pd, lever
 
-    def _set_ad_state(
-        self, qf: np.ndarray, vf: np.ndarray, qdot: np.ndarray, kn: list[_KneeTerm], k: int
-    ) -> None:
-        """Set the AutoDiff context to node ``k`` seeded with d/d[q, qdot] (66 derivatives).
+    def _state_seeds(self, kn: list[_KneeTerm], qdot: np.ndarray) -> np.ndarray:
+        """``∂[q_full, v_full]/∂[q, qdot]`` ``(n, 74, 66)`` of a batch: identity rows for
+        the 33 DOFs, the knee translations' ``f'(θ)`` and ``f''(θ) θ̇`` (the chain rule both
+        multibody paths apply).
 
         Args:
-            qf, vf: ``(n, 37)`` full positions and velocities of the batch.
-            qdot: ``(n, 33)`` minimal rates (for ``∂v_full/∂θ`` of the knee rows).
-            kn: the batch's knee terms; k: node index.
+            kn: the batch's knee terms; qdot: ``(n, 33)`` minimal rates.
         """
-        gq = self._seed_q0.copy()
-        gv = self._seed_v0.copy()
+        n, nf = qdot.shape[0], self.nq_full
+        seed = np.zeros((n, 2 * nf, 2 * N_Q))
+        seed[:, :nf] = self._seed_q0
+        seed[:, nf:] = self._seed_v0
         for t in kn:
-            d1 = t.d1[k]
-            gq[t.full, t.dof] = d1
-            gv[t.full, t.dof] = t.d2[k] * qdot[k, t.dof]
-            gv[t.full, N_Q + t.dof] = d1
-        self.plant_ad.SetPositions(self.context_ad, InitializeAutoDiff(qf[k], gq)[:, 0])
-        self.plant_ad.SetVelocities(self.context_ad, InitializeAutoDiff(vf[k], gv)[:, 0])
+            seed[:, t.full, t.dof] = t.d1
+            seed[:, nf + t.full, t.dof] = t.d2 * qdot[:, t.dof]
+            seed[:, nf + t.full, N_Q + t.dof] = t.d1
+        return seed
+
+    def _set_ad_state(self, qf: np.ndarray, vf: np.ndarray, seed: np.ndarray) -> None:
+        """Set the AutoDiff context to one node seeded with d/d[q, qdot] (66 derivatives).
+
+        Args:
+            qf, vf: ``(37,)`` full positions and velocities of the node.
+            seed: its ``(74, 66)`` row of :meth:`_state_seeds`.
+        """
+        nf = self.nq_full
+        self.plant_ad.SetPositions(self.context_ad, InitializeAutoDiff(qf, seed[:nf])[:, 0])
+        self.plant_ad.SetVelocities(self.context_ad, InitializeAutoDiff(vf, seed[nf:])[:, 0])
 
     def _contact_kinematics_ad(self) -> tuple[ContactKinematics, np.ndarray, np.ndarray]:
         """Contact kinematics and lever arms from the AutoDiff context (already set).
@@ -616,34 +625,26 @@ class RunmadDynamics:
         return self._project_batch(tau_full, kn)
 
     def _multibody_ad_node(
-        self,
-        qf: np.ndarray,
-        vf: np.ndarray,
-        af: np.ndarray,
-        qdot: np.ndarray,
-        qddot: np.ndarray,
-        kn: list[_KneeTerm],
-        k: int,
+        self, qf: np.ndarray, vf: np.ndarray, af: np.ndarray, seed: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Multibody imbalance of node ``k`` and its derivatives.
+        """Full-plant inverse dynamics of one node and its derivatives by Drake.
 
         One AutoDiffXd inverse dynamics with 66 derivatives ``d/d[q, qdot]`` (the
-        accelerations carry no derivatives: ``∂ID/∂v̇_full = M_full`` is applied in numpy
-        to ``∂v̇_full/∂[q, qdot]`` of the four knee rows); contact forces as one AutoDiff
-        spatial force per contact body, with their derivatives from numpy.
+        accelerations carry no derivatives: ``∂ID/∂v̇_full = M_full``, returned for
+        :meth:`_minimal_rows`); contact forces as one AutoDiff spatial force per contact
+        body, with their derivatives from numpy.
 
         Args:
-            qf, vf, af: ``(n, 37)`` full positions, velocities, accelerations.
-            qdot, qddot: ``(n, 33)`` minimal rates and accelerations.
-            kn: the batch's knee terms (with third derivatives); k: node index.
+            qf, vf, af: ``(37,)`` full positions, velocities, accelerations of the node.
+            seed: its ``(74, 66)`` row of :meth:`_state_seeds`.
 
         Returns:
-            ``tau`` ``(33,)`` [N·m, N], ``d tau/d[q, qdot]`` ``(33, 66)``,
-            ``d tau/d qddot = Gᵀ M G`` ``(33, 33)``, and the contact point forces ``F``
-            ``(16, 3)`` [N] with ``dF/d[q, qdot]`` ``(16, 3, 66)``.
+            ``tau_full`` ``(37,)`` [N·m, N], ``∂tau_full/∂[q, qdot]`` at fixed ``v̇_full``
+            ``(37, 66)``, the float mass matrix ``M_full`` ``(37, 37)``, and the contact
+            point forces ``F`` ``(16, 3)`` [N] with ``dF/d[q, qdot]`` ``(16, 3, 66)``.
         """
         nd = 2 * N_Q
-        self._set_ad_state(qf, vf, qdot, kn, k)
+        self._set_ad_state(qf, vf, seed)
         plant, ctx, forces = self.plant_ad, self.context_ad, self._forces_ad
         plant.CalcForceElementsContribution(ctx, forces)
         ck, lever, dlever = self._contact_kinematics_ad()
@@ -666,31 +667,10 @@ class RunmadDynamics:
                 world,
                 forces,
             )
-        tau_full_ad = plant.CalcInverseDynamics(
-            ctx, InitializeAutoDiff(af[k], self._no_grad), forces
-        )
-        tau_full = ExtractValue(tau_full_ad)[:, 0]
-        dtau_full = ExtractGradient(tau_full_ad)  # (37, 66)
-        # mass matrix at the same q (float): ∂/∂q̈ and the knee rows of ∂v̇_full/∂[q, q̇]
-        self.plant.SetPositions(self.context, qf[k])
+        tau_full_ad = plant.CalcInverseDynamics(ctx, InitializeAutoDiff(af, self._no_grad), forces)
+        self.plant.SetPositions(self.context, qf)
         M = self.plant.CalcMassMatrix(self.context)
-        ga = np.zeros((len(kn), nd))
-        cols = np.empty(len(kn), dtype=np.intp)
-        for j, t in enumerate(kn):
-            thd, thdd = qdot[k, t.dof], qddot[k, t.dof]
-            ga[j, t.dof] = t.d2[k] * thdd + t.d3[k] * thd * thd
-            ga[j, N_Q + t.dof] = 2.0 * t.d2[k] * thd
-            cols[j] = t.full
-        dtau_full += M[:, cols] @ ga
-        tau = tau_full[self.full_index].copy()
-        dtau = dtau_full[self.full_index].copy()
-        for t in kn:
-            d1 = t.d1[k]
-            tau[t.dof] += d1 * tau_full[t.full]
-            dtau[t.dof] += d1 * dtau_full[t.full]
-            dtau[t.dof, t.dof] += t.d2[k] * tau_full[t.full]
-        G = self._position_map_jacobian(kn, k)
-        return tau, dtau, G.T @ M @ G, F, dF
+        return ExtractValue(tau_full_ad)[:, 0], ExtractGradient(tau_full_ad), M, F, dF
 
     def _multibody_ad(self, q, qdot, qddot):
         """Multibody imbalance (33,) and its derivatives for one node by the Drake path:
@@ -728,45 +708,63 @@ class RunmadDynamics:
 
         One call evaluates all nodes: the full plant's ``tau_full``, ``∂tau_full/∂[q_full,
         v_full]``, ``M_full`` and the contact forces with their Jacobian; the knee map
-        then turns them into the minimal coordinates' rows exactly as the Drake path's
-        seeds do (chain rule with ``∂q_full/∂q``, ``∂v_full/∂[q, q̇]`` and the four knee
-        rows of ``∂v̇_full/∂[q, q̇]``).
+        then turns them into the minimal coordinates' rows by the same chain rule as the
+        Drake path (:meth:`_state_seeds`, :meth:`_minimal_rows`).
         """
         q, qdot, qddot = (np.asarray(a, dtype=float).reshape(-1, N_Q) for a in (q, qdot, qddot))
         n, nf, nd = q.shape[0], self.nq_full, 2 * N_Q
         kn = self._knee_terms(q, third=True)
         qf, vf, af = self._full_state_batch(q, qdot, qddot, kn)
         tau_full, J, M, F, JF = self.symbolic_multibody.derivatives(qf, vf, af)
-        # seeds d[q_full, v_full]/d[q, qdot] (n, 74, 66), as in _set_ad_state
-        seed = np.zeros((n, 2 * nf, nd))
-        seed[:, :nf] = self._seed_q0
-        seed[:, nf:] = self._seed_v0
-        ga = np.zeros((n, len(kn), nd))
+        seed = self._state_seeds(kn, qdot)
+        dF = (JF.reshape(n, -1, 2 * nf) @ seed).reshape(n, self.n_contacts, 3, nd)
+        tau, D = self._minimal_rows(tau_full, J @ seed, M, kn, qdot, qddot)
+        grf = np.einsum("fc,ncx->nfx", self._foot_sum, F).reshape(n, 6)
+        dgrf = np.einsum("fc,ncxd->nfxd", self._foot_sum, dF).reshape(n, 6, nd)
+        return tau, D, grf / constants.BODY_WEIGHT, dgrf / constants.BODY_WEIGHT
+
+    def _minimal_rows(
+        self,
+        tau_full: np.ndarray,
+        dtau_full: np.ndarray,
+        M: np.ndarray,
+        kn: list[_KneeTerm],
+        qdot: np.ndarray,
+        qddot: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The 33 minimal rows and their derivatives from the full plant's, for a batch
+        (both multibody paths): ``tau = Gᵀ tau_full``, ``∂tau/∂[q, qdot]`` by the chain
+        rule (``∂Gᵀ/∂θ`` and the knee rows' ``∂v̇_full/∂[q, qdot]`` through ``M_full``),
+        ``∂tau/∂qddot = Gᵀ M_full G``.
+
+        Args:
+            tau_full: ``(n, 37)`` [N·m, N]; dtau_full: ``(n, 37, 66)`` ``∂/∂[q, qdot]`` at
+                fixed ``v̇_full``; M: ``(n, 37, 37)`` mass matrices; kn: knee terms with
+                third derivatives; qdot, qddot: ``(n, 33)``.
+
+        Returns:
+            ``tau`` ``(n, 33)`` and ``D`` ``(n, 33, 99)`` = ``d tau/d[q, qdot, qddot]``.
+        """
+        n, nd = tau_full.shape[0], 2 * N_Q
+        ga = np.zeros((n, len(kn), nd))  # ∂v̇_full/∂[q, qdot] of the knee rows
         cols = np.empty(len(kn), dtype=np.intp)
         for j, t in enumerate(kn):
             thd, thdd = qdot[:, t.dof], qddot[:, t.dof]
-            seed[:, t.full, t.dof] = t.d1
-            seed[:, nf + t.full, t.dof] = t.d2 * thd
-            seed[:, nf + t.full, N_Q + t.dof] = t.d1
             ga[:, j, t.dof] = t.d2 * thdd + t.d3 * thd * thd
             ga[:, j, N_Q + t.dof] = 2.0 * t.d2 * thd
             cols[j] = t.full
-        dtau_full = J @ seed + M[:, :, cols] @ ga  # (n, 37, 66)
+        dtau_full = dtau_full + M[:, :, cols] @ ga
         tau = tau_full[:, self.full_index]
         dtau = dtau_full[:, self.full_index]
-        G = np.broadcast_to(self._G0, (n, nf, N_Q)).copy()
         for t in kn:
             tau[:, t.dof] += t.d1 * tau_full[:, t.full]
             dtau[:, t.dof] += t.d1[:, None] * dtau_full[:, t.full]
             dtau[:, t.dof, t.dof] += t.d2 * tau_full[:, t.full]
-            G[:, t.full, t.dof] = t.d1
+        G = self._position_map_jacobians(kn)
         D = np.empty((n, N_Q, 3 * N_Q))
         D[:, :, :nd] = dtau
         D[:, :, nd:] = G.transpose(0, 2, 1) @ M @ G
-        dF = (JF.reshape(n, -1, 2 * nf) @ seed).reshape(n, self.n_contacts, 3, nd)
-        grf = np.einsum("fc,ncx->nfx", self._foot_sum, F).reshape(n, 6)
-        dgrf = np.einsum("fc,ncxd->nfxd", self._foot_sum, dF).reshape(n, 6, nd)
-        return tau, D, grf / constants.BODY_WEIGHT, dgrf / constants.BODY_WEIGHT
+        return tau, D
 
     def multibody_drake_batch(
         self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray
@@ -788,16 +786,12 @@ class RunmadDynamics:
         n = q.shape[0]
         kn = self._knee_terms(q, third=True)
         qf, vf, af = self._full_state_batch(q, qdot, qddot, kn)
-        tau = np.empty((n, N_Q))
-        D = np.empty((n, N_Q, 3 * N_Q))
-        grf = np.empty((n, 6))
-        dgrf = np.empty((n, 6, 2 * N_Q))
-        for k in range(n):
-            tau[k], D[k, :, : 2 * N_Q], D[k, :, 2 * N_Q :], F, dF = self._multibody_ad_node(
-                qf, vf, af, qdot, qddot, kn, k
-            )
-            grf[k], dgrf[k] = self._foot_forces(F, dF)
-        return tau, D, grf, dgrf
+        seed = self._state_seeds(kn, qdot)
+        nodes = [self._multibody_ad_node(qf[k], vf[k], af[k], seed[k]) for k in range(n)]
+        tau_full, dtau_full, M, F, dF = (np.stack(parts) for parts in zip(*nodes, strict=True))
+        feet = [self._foot_forces(F[k], dF[k]) for k in range(n)]
+        grf, dgrf = (np.stack(parts) for parts in zip(*feet, strict=True))
+        return (*self._minimal_rows(tau_full, dtau_full, M, kn, qdot, qddot), grf, dgrf)
 
     def set_processes(self, processes: int) -> None:
         """Evaluate the AutoDiff node passes of :meth:`residual_and_jacobian` in

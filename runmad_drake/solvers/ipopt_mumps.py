@@ -426,6 +426,8 @@ class AssembledNLP:
         #: Indices of the rows passed to IPOPT (``ipopt_m`` of them).
         self.ipopt_rows = np.flatnonzero(~free)
         self.ipopt_m = int(self.ipopt_rows.size)
+        #: Bounds of those rows.
+        self.ipopt_lbg, self.ipopt_ubg = self.lbg[self.ipopt_rows], self.ubg[self.ipopt_rows]
         if not free.any():
             self._ipopt_nz = None
             self.ipopt_jac_indptr, self.ipopt_jac_indices = self.jac_indptr, self.jac_indices
@@ -698,7 +700,6 @@ def _make_callbacks(ca: Any, nlp: AssembledNLP) -> Any:
 
 def _make_iteration_callback(ca: Any, nlp: AssembledNLP, monitor: SolveMonitor) -> Any:
     n, m = nlp.n, nlp.ipopt_m
-    lbg, ubg = nlp.lbg[nlp.ipopt_rows], nlp.ubg[nlp.ipopt_rows]
 
     class IterCallback(ca.Callback):
         def __init__(self) -> None:
@@ -739,7 +740,7 @@ def _make_iteration_callback(ca: Any, nlp: AssembledNLP, monitor: SolveMonitor) 
             rec = IterationRecord(
                 iter=self.count,
                 objective=float(np.asarray(arg[1]).ravel()[0]),
-                inf_pr=nlp.primal_infeasibility(x, g, lbg, ubg),
+                inf_pr=nlp.primal_infeasibility(x, g, nlp.ipopt_lbg, nlp.ipopt_ubg),
                 elapsed_s=t,
             )
             self.count += 1
@@ -799,8 +800,7 @@ def solve_ipopt_mumps(
     try:
         monitor.start()
         t0 = time.perf_counter()
-        rows = nlp.ipopt_rows
-        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg[rows], ubg=nlp.ubg[rows])
+        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.ipopt_lbg, ubg=nlp.ipopt_ubg)
         wall = time.perf_counter() - t0
         try:
             with open(logpath, errors="replace") as fh:
