@@ -5,12 +5,15 @@ Usage::
     # the three problems from random guesses (fixed seeds) with each backend
     python benchmarks/solve_times.py [--nodes 50] [--solvers ipopt-mumps,ipopt,snopt] \
         [--problems standing,straight,curved] [--max-iter 5000] \
-        [--iteration-cap ipopt=30,snopt=30] [--tag solve_times]
+        [--iteration-cap ipopt=30,snopt=30] [--jobs 2] [--tag solve_times]
     # s/iteration of straight running versus N (first iterations from the data guess)
     python benchmarks/solve_times.py --scaling 25,50,100 [--scaling-iterations 40]
 
 Every solve runs in a fresh subprocess (``--one``), so the peak memory (max RSS) is the
-solve's own. Per run: wall time, iterations, s/iteration, and the split of the time into
+solve's own. ``--jobs K`` runs K of an uncapped backend's solves at a time (each with
+``cpu_count / K`` BLAS threads); the table then gives both the sum of the solve times and
+the wall clock of the group. Per run: wall time, iterations, s/iteration, and the split
+of the time into
 
 * *linear solver*: IPOPT's ``StdAugSystemSolverMultiSolve`` (MUMPS or SPRAL
   factorisations and back-solves, including the limited-memory low-rank updates);
@@ -236,19 +239,51 @@ def timeout_row(spec: dict, timeout_s: float) -> dict:
     }  # fmt: skip
 
 
-def run_subprocess(spec: dict, timeout_s: float | None = None) -> dict:
+def run_subprocess(
+    spec: dict, timeout_s: float | None = None, env: dict[str, str] | None = None
+) -> dict:
     """Run ``solve_times.py --one <spec as JSON>`` (the keyword arguments of
-    :func:`run_one`) in a fresh interpreter and return its JSON row (a :func:`timeout_row`
-    if it runs longer than ``timeout_s``)."""
+    :func:`run_one`) in a fresh interpreter (environment ``env``, default this one's) and
+    return its JSON row (a :func:`timeout_row` if it runs longer than ``timeout_s``)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--one", json.dumps(spec)]
     try:
-        out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=timeout_s)
+        out = subprocess.run(
+            cmd, check=True, capture_output=True, text=True, timeout=timeout_s, env=env
+        )
     except subprocess.TimeoutExpired:
         return timeout_row(spec, float(timeout_s))
     for line in reversed(out.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
     raise RuntimeError(f"no result from {' '.join(cmd)}:\n{out.stdout}\n{out.stderr}")
+
+
+def _threads(jobs: int) -> int:
+    """BLAS threads per solve when ``jobs`` solves share this machine's cores."""
+    return max(1, (os.cpu_count() or 1) // jobs)
+
+
+def run_concurrently(
+    specs: list[dict], jobs: int, timeout_s: float | None = None
+) -> tuple[list[dict], float]:
+    """Run the :func:`run_subprocess` solves ``specs`` ``jobs`` at a time (each with
+    ``cpu_count // jobs`` BLAS threads, ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS``,
+    unless set) and return their rows in the order of ``specs`` and the wall time from
+    the first start to the last end [s]. The longest (running) problems start first."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    env = dict(os.environ)
+    for key in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        env.setdefault(key, str(_threads(jobs)))
+    order = sorted(range(len(specs)), key=lambda i: specs[i]["name"] == "standing")
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {i: pool.submit(run_subprocess, specs[i], timeout_s, env) for i in order}
+        rows = [futures[i].result() for i in range(len(specs))]
+    wall = time.perf_counter() - t0
+    for row in rows:
+        print(json.dumps(row), flush=True)
+    return rows, wall
 
 
 def _fmt(v, spec: str = ".1f") -> str:
@@ -311,8 +346,10 @@ def _capped(r: dict) -> bool:
     return not r["success"] and (r["iterations"] is None or r["iterations"] >= r["max_iter"])
 
 
-def markdown(rows: list[dict]) -> str:
-    """The solve-time table of ``rows`` as Markdown, with a per-backend total."""
+def markdown(rows: list[dict], concurrent: dict[str, dict] | None = None) -> str:
+    """The solve-time table of ``rows`` as Markdown, with a per-backend total (the sum of
+    the solves' wall times, and, for a backend in ``concurrent`` (``{solver: {"jobs",
+    "wall_s", "blas_threads"}}``), the wall clock of its solves run side by side)."""
     head = (
         "| problem | start | N | backend | multibody rows | processes | status | running gait | "
         "iterations | stages | wall time [s] | "
@@ -358,6 +395,12 @@ def markdown(rows: list[dict]) -> str:
                 f"~{est / 60:.0f} min for {', '.join(r['problem'] for r in known) or 'none'})"
             )
         ok = all(r["success"] for r in mine)
+        side = (concurrent or {}).get(solver)
+        if side:
+            text += (
+                f" one after the other; **{side['wall_s'] / 60:.1f} min wall clock** with "
+                f"{side['jobs']} solves at a time ({side['blas_threads']} BLAS thread each)"
+            )
         foot.append(text + ("" if ok else "; not all converged"))
     for w in warm:  # chained: the random-start rows before it, this row instead of its own
         base = [r for r in rows if r["solver"] == w["solver"] and r["problem"] != w["problem"]]
@@ -401,12 +444,13 @@ def _meta() -> dict:
     }
 
 
-def _write(tag: str, title: str, rows: list[dict], table: str) -> None:
+def _write(tag: str, title: str, rows: list[dict], table: str, extra: dict | None = None) -> None:
     from runmad_drake.io.atomic import atomic_write_text
 
     RESULTS.mkdir(exist_ok=True)
     meta = _meta()
-    atomic_write_text(RESULTS / f"{tag}.json", json.dumps({"meta": meta, "rows": rows}, indent=1))
+    doc = {"meta": meta, "rows": rows, **(extra or {})}
+    atomic_write_text(RESULTS / f"{tag}.json", json.dumps(doc, indent=1))
     atomic_write_text(RESULTS / f"{tag}.md", f"# {title}\n\n{json.dumps(meta)}\n\n{table}")
     print(table)
 
@@ -490,6 +534,14 @@ def main(argv: list[str] | None = None) -> int:
         metavar="S",
         help="uncapped runs: wall-time limit of each IPOPT stage [s] (IPOPT max_wall_time)",
     )
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="uncapped backends: solve this many problems at a time, each in its own "
+        "process with cpu_count/jobs BLAS threads (the table's total then also gives the "
+        "wall clock of the group)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -509,6 +561,8 @@ def main(argv: list[str] | None = None) -> int:
         except argparse.ArgumentTypeError as exc:
             ap.error(str(exc))
         bands[key] = None if band is None else list(band)
+    if args.jobs < 1:
+        ap.error(f"--jobs must be >= 1 (got {args.jobs})")
     processes = args.processes or None
     band_problems = [p for p in args.band_problems.split(",") if p]
     for p in band_problems:
@@ -536,14 +590,15 @@ def main(argv: list[str] | None = None) -> int:
 
     caps = _caps(args.iteration_cap)
     rows = []
+    concurrent: dict[str, dict] = {}
     problems = args.problems.split(",")
     with tempfile.TemporaryDirectory(prefix="runmad_bench_") as tmp:
         for solver in args.solvers.split(","):
             capped = solver in caps
             chain = args.chain and not capped and {"straight", "curved"} <= set(problems)
             saved = os.path.join(tmp, f"straight_{solver}.npz")
-            todo = [(name, None) for name in problems] + ([("curved", saved)] if chain else [])
-            for name, warm in todo:
+            specs = []
+            for name in problems:
                 seed = SEEDS.get(name, 0) if args.seed is None else args.seed
                 max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
                 spec = {
@@ -555,16 +610,28 @@ def main(argv: list[str] | None = None) -> int:
                 }  # fmt: skip
                 if not capped and args.stage_wall_limit is not None:
                     spec["stage_wall_limit_s"] = args.stage_wall_limit
-                if warm is not None:
-                    spec["warm_start"] = warm
-                    spec["start_label"] = "the straight solution above"
-                elif chain and name == "straight":
+                if chain and name == "straight":
                     spec["save_to"] = saved
-                row = run_subprocess(spec, timeout_s=args.timeout if capped else None)
-                rows.append(row)
-                print(json.dumps(row), flush=True)
+                specs.append(spec)
+            timeout = args.timeout if capped else None
+            jobs = 1 if capped else args.jobs
+            if jobs > 1:
+                new_rows, wall = run_concurrently(specs, jobs, timeout)
+                concurrent[solver] = {"jobs": jobs, "wall_s": wall, "blas_threads": _threads(jobs)}
+            else:
+                new_rows = []
+                for spec in specs:
+                    new_rows.append(run_subprocess(spec, timeout_s=timeout))
+                    print(json.dumps(new_rows[-1]), flush=True)
+            rows.extend(new_rows)
+            if chain:
+                warm = {**specs[problems.index("curved")], "warm_start": saved,
+                        "start_label": "the straight solution above"}  # fmt: skip
+                rows.append(run_subprocess(warm))
+                print(json.dumps(rows[-1]), flush=True)
     tag = args.tag or "solve_times"
-    _write(tag, f"Solve times from random initial guesses, N = {args.nodes}", rows, markdown(rows))
+    title = f"Solve times from random initial guesses, N = {args.nodes}"
+    _write(tag, title, rows, markdown(rows, concurrent), {"concurrent": concurrent})
     return 0
 
 

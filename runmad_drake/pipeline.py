@@ -34,6 +34,7 @@ from runmad_drake.dynamics import layout
 from runmad_drake.io.atomic import atomic_write_text
 from runmad_drake.io.results import Result, SolverInfo
 from runmad_drake.model.paths import SDF_PATH, SIDECAR_PATH
+from runmad_drake.problems.base import DEFAULT_SOFT_START_MAX_ITER
 from runmad_drake.solvers import SolverOptions, solve
 from runmad_drake.transcription.initial_guess import guess_from_trajectory, random_guess
 
@@ -92,7 +93,9 @@ class JobSettings:
             solution (warm-start barrier). ``"auto"`` (default): the problem's
             ``soft_start_weight`` (straight running 100, curved running 10); ``None``
             switches the stage off.
-        soft_start_max_iter: iteration limit of that first stage (at most ``max_iter``).
+        soft_start_max_iter: iteration limit of that first stage (an integer >= 1, at
+            most ``max_iter``); ``"auto"`` (default): the problem's ``soft_start_max_iter``
+            (straight running 800, curved running 1100).
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
@@ -120,7 +123,7 @@ class JobSettings:
     restart_when_stalled: bool = True
     coarse_nodes: int | None = None
     soft_start_weight: float | str | None = AUTO
-    soft_start_max_iter: int = 1500
+    soft_start_max_iter: int | str = AUTO
     soft_start_rows: str = AUTO
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
@@ -315,7 +318,7 @@ def _solve_stages(
             problem, problem.rebuild(int(coarse)), _first_stage(rest), rest, initial_result, knee,
             "coarse", {"n_intervals": int(coarse)},
         )  # fmt: skip
-    soft, rows = soft_start_recipe(problem, settings)
+    soft, rows, soft_iterations = soft_start_recipe(problem, settings)
     far_start = (initial_result is None and settings.init == "random") or is_static_start(
         problem, initial_result
     )
@@ -329,7 +332,9 @@ def _solve_stages(
         # on curved running from a random guess: the restart spent 1500 more iterations and
         # left the soft solution worse, 44.1 -> 54)
         first = replace(
-            _first_stage(rest), max_iter=_stage_limit(settings), restart_when_stalled=False
+            _first_stage(rest),
+            max_iter=_stage_limit(soft_iterations, settings.max_iter),
+            restart_when_stalled=False,
         )
         return _two_stages(
             problem, relaxed, first, rest, initial_result, knee, "soft_start",
@@ -375,16 +380,25 @@ def _solve_stages(
     return package_result(problem, sr, knee=knee), sr
 
 
-def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str]:
-    """The soft first stage's ``(weight [1 / BW²] or None (off), rows)`` for ``problem``:
-    ``settings``' values, ``"auto"`` resolved to the problem's own
-    (``Problem.soft_start_weight``, ``Problem.soft_start_rows``).
+def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str, int]:
+    """The soft first stage's ``(weight [1 / BW²] or None (off), rows, iteration limit)``
+    for ``problem``: ``settings``' values, ``"auto"`` resolved to the problem's own
+    (``Problem.soft_start_weight``, ``soft_start_rows``, ``soft_start_max_iter``).
 
     Raises:
         ValueError: naming the field, for a weight that is not a number > 0, ``"auto"`` or
-            None, or rows other than ``"joints"``, ``"all"``, ``"auto"``.
+            None, rows other than ``"joints"``, ``"all"``, ``"auto"``, or an iteration
+            limit that is not an integer >= 1 or ``"auto"``.
     """
     weight, rows = settings.soft_start_weight, settings.soft_start_rows
+    iterations = settings.soft_start_max_iter
+    if iterations == AUTO:
+        iterations = getattr(problem, "soft_start_max_iter", DEFAULT_SOFT_START_MAX_ITER)
+    elif isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(
+            "JobSettings.soft_start_max_iter must be an integer >= 1 or 'auto' "
+            f"(got {iterations!r})"
+        )
     if weight == AUTO:
         weight = getattr(problem, "soft_start_weight", None)
     elif weight is not None:
@@ -400,7 +414,7 @@ def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str
         raise ValueError(
             f"JobSettings.soft_start_rows must be 'joints', 'all' or 'auto' (got {rows!r})"
         )
-    return (None if weight is None else float(weight)), rows
+    return (None if weight is None else float(weight)), rows, int(iterations)
 
 
 def _first_stage(settings: JobSettings) -> JobSettings:
@@ -418,12 +432,12 @@ def _first_stage(settings: JobSettings) -> JobSettings:
     return replace(settings, options=options)
 
 
-def _stage_limit(settings: JobSettings) -> int:
-    """Iteration limit of the soft first stage: ``soft_start_max_iter``, at most the
-    job's ``max_iter``."""
-    if settings.max_iter is None:
-        return int(settings.soft_start_max_iter)
-    return int(min(settings.soft_start_max_iter, settings.max_iter))
+def _stage_limit(stage_max_iter: int, job_max_iter: int | None) -> int:
+    """Iteration limit of the soft first stage: its own limit, at most the job's
+    ``max_iter``."""
+    if job_max_iter is None:
+        return int(stage_max_iter)
+    return int(min(stage_max_iter, job_max_iter))
 
 
 def _two_stages(

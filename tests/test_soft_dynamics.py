@@ -231,22 +231,27 @@ def test_first_stages_stop_at_the_acceptable_level_and_user_options_win():
 
 def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     """``"auto"`` takes the problem's recipe (straight running: weight 100 on the joint
-    rows; curved running: weight 10 on all rows); explicit values win; None is off; bad
-    values name the field."""
+    rows, 800 iterations; curved running: weight 10 on all rows, 1100 iterations);
+    explicit values win; None is off; bad values name the field."""
     from runmad_drake.pipeline import soft_start_recipe
+    from runmad_drake.problems import running
     from runmad_drake.problems.curved import CurvedSettings, build_curved
 
     straight = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance=False))
-    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints")
-    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all")
-    given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints")
-    assert soft_start_recipe(curved, given) == (3.0, "joints")
+    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 800)
+    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all", 1100)
+    assert running.SOFT_START_MAX_ITER == 800
+    given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints", soft_start_max_iter=7)
+    assert soft_start_recipe(curved, given) == (3.0, "joints", 7)
     assert soft_start_recipe(straight, JobSettings(soft_start_weight=None))[0] is None
     for bad, field in (
         (JobSettings(soft_start_weight=0.0), "soft_start_weight"),
         (JobSettings(soft_start_weight="heavy"), "soft_start_weight"),
         (JobSettings(soft_start_rows="pelvis"), "soft_start_rows"),
+        (JobSettings(soft_start_max_iter=0), "soft_start_max_iter"),
+        (JobSettings(soft_start_max_iter=2.5), "soft_start_max_iter"),
+        (JobSettings(soft_start_max_iter="long"), "soft_start_max_iter"),
     ):
         with pytest.raises(ValueError, match=field):
             soft_start_recipe(straight, bad)
@@ -258,6 +263,7 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     )  # fmt: skip
     assert sr.details["soft_start"]["weight"] == 10.0
     assert sr.details["soft_start"]["rows"] == "all"
+    assert sr.details["soft_start"]["iterations"] == 2
 
 
 def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypatch):
@@ -276,5 +282,5 @@ def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypat
     with pytest.raises(StopIteration):
         solve_problem(problem, JobSettings(progress=False, restart_when_stalled=True))
     assert seen["first"].restart_when_stalled is False
-    assert seen["first"].max_iter == JobSettings().soft_start_max_iter
+    assert seen["first"].max_iter == problem.soft_start_max_iter == 800
     assert seen["rest"].restart_when_stalled is True

@@ -157,6 +157,9 @@ def test_column_coloring_and_compressed_autodiff_jacobian():
         ({"print_level": 13}, r"print_level must be an integer in \[0, 12\]"),
         ({"mu_strategy": "fast"}, r"mu_strategy must be one of"),
         ({"mumps_pivot_order": 9}, r"mumps_pivot_order must be an integer in \[0, 7\]"),
+        ({"limited_memory_aug_solver": "dense"}, r"limited_memory_aug_solver must be one of"),
+        ({"mumps_pivtol": 1.0}, r"mumps_pivtol must be in \(0, 1\)"),
+        ({"mumps_pivtol": 0.0}, r"mumps_pivtol must be a finite number > 0"),
         ({"max_wall_time_s": 0.0}, r"max_wall_time_s must be a finite number > 0"),
         ({"hessian_approximation": "bfgs"}, r"hessian_approximation must be one of"),
         ({"extra": {"warm_start_init_point": True}}, r"extra\['warm_start_init_point'\]"),
@@ -171,12 +174,13 @@ def test_options_validation(kwargs, match):
 def test_options_dicts():
     o = SolverOptions(tol=1e-7, constr_viol_tol=1e-6, extra={"mu_init": 0.01})
     d = o.ipopt_options("ipopt-mumps")
-    assert d["linear_solver"] == "mumps" and d["mumps_pivot_order"] == 4
+    assert d["linear_solver"] == "mumps" and d["mumps_pivot_order"] == 5
+    assert d["mumps_pivtol"] == 1e-10 and d["limited_memory_aug_solver"] == "extended"
     assert d["hessian_approximation"] == "limited-memory" and d["mu_init"] == 0.01
     assert "spral_scaling" not in d
     d = o.ipopt_options("ipopt")
     assert d["linear_solver"] == "spral" and d["spral_scaling"] == "none"
-    assert "mumps_pivot_order" not in d
+    assert "mumps_pivot_order" not in d and "limited_memory_aug_solver" not in d
     s = o.snopt_options()
     assert s["Major optimality tolerance"] == 1e-7 and s["Major feasibility tolerance"] == 1e-6
     with pytest.raises(ValueError):

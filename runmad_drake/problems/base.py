@@ -9,6 +9,10 @@ import numpy as np
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import Trajectory
 
+#: Iteration limit of a soft first stage (``JobSettings.soft_start_weight``) for a
+#: problem that does not set its own (``Problem.soft_start_max_iter``).
+DEFAULT_SOFT_START_MAX_ITER = 1500
+
 
 @dataclass
 class Problem:
@@ -31,6 +35,8 @@ class Problem:
             meant to be cold-started with (``JobSettings.soft_start_weight = "auto"``).
         soft_start_rows: the multibody rows that stage softens, ``"joints"`` or ``"all"``
             (``JobSettings.soft_start_rows = "auto"``).
+        soft_start_max_iter: that stage's iteration limit
+            (``JobSettings.soft_start_max_iter = "auto"``).
     """
 
     name: str
@@ -46,6 +52,7 @@ class Problem:
     rebuild: object | None = None
     soft_start_weight: float = 100.0
     soft_start_rows: str = "joints"
+    soft_start_max_iter: int = DEFAULT_SOFT_START_MAX_ITER
 
     @property
     def prog(self):

@@ -88,6 +88,11 @@ I_ROT, I_TX, I_TZ = curve_mod.I_ROT, curve_mod.I_TX, curve_mod.I_TZ
 #: (``benchmarks/results/solve_times.md``; the known warm-started optima: 53–64).
 SOFT_START_WEIGHT = 10.0
 SOFT_START_ROWS = "all"
+#: Its iteration limit. Measured (same seed, session 6, MUMPS pivot tolerance 1e-6):
+#: stopped at 1500 iterations (soft objective 44.08) the exact stage converged in 378
+#: more to 41.65; at 1100 (45.68) in 444 to 41.52, a running gait (every check passed);
+#: at 800 (71) it did not recover (objective 2500, violation 12 after 470 iterations).
+SOFT_START_MAX_ITER = 1100
 
 
 @dataclass
@@ -408,6 +413,7 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         ),
         soft_start_weight=SOFT_START_WEIGHT,
         soft_start_rows=SOFT_START_ROWS,
+        soft_start_max_iter=SOFT_START_MAX_ITER,
     )
 
 

@@ -2,7 +2,8 @@
 
 One flat, validated dataclass, :class:`SolverOptions`, holds the settings that matter for
 our trajectory optimisation problems, with defaults that suit them (limited-memory Hessian,
-``spral_scaling=none`` for Drake's IPOPT, PORD ordering for MUMPS).  Anything else is passed
+``spral_scaling=none`` for Drake's IPOPT, METIS ordering and a small pivot tolerance for
+MUMPS).  Anything else is passed
 through unchanged with :attr:`SolverOptions.extra` (IPOPT, both backends) and
 :attr:`SolverOptions.snopt_extra` (SNOPT).
 
@@ -26,6 +27,7 @@ _HESSIAN = ("limited-memory", "exact")
 _MU_STRATEGY = ("monotone", "adaptive")
 _NLP_SCALING = ("gradient-based", "none", "equilibration-based", "user-scaling")
 _SPRAL_SCALING = ("none", "mc64", "mc77", "matching", "auction")
+_LOW_RANK_SOLVERS = ("sherman-morrison", "extended")
 _LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso")
 
 OptionValue = float | int | str
@@ -90,6 +92,12 @@ class SolverOptions:
         hessian_approximation: ``"limited-memory"`` (L-BFGS; our default) or ``"exact"``
             (needs Hessians, which our evaluators do not provide).
         limited_memory_max_history: L-BFGS history length, >= 1 (IPOPT default 6).
+        limited_memory_aug_solver: how IPOPT solves with the L-BFGS low-rank term,
+            ``"sherman-morrison"`` (IPOPT's default: extra back-solves per iteration) or
+            ``"extended"`` (the low-rank vectors become extra rows of one factorised
+            system); None = backend default (``"extended"`` for ``ipopt-mumps``: measured
+            at N = 50, 40 iterations each, straight running's soft stage 16 % and exact
+            problem 7 % less time per iteration; IPOPT's default for Drake's IPOPT).
         mu_strategy: barrier update, ``"monotone"`` (IPOPT default) or ``"adaptive"``.
         nlp_scaling_method: ``"gradient-based"`` (IPOPT default), ``"none"``,
             ``"equilibration-based"`` or ``"user-scaling"``.
@@ -98,9 +106,18 @@ class SolverOptions:
         spral_scaling: Drake IPOPT (SPRAL) ``spral_scaling``; ``"none"`` was measured
             1.7x faster per iteration than SPRAL's default on our structure.
         mumps_pivot_order: MUMPS ``ICNTL(7)`` ordering, 0..7 (0 AMD, 2 AMF, 4 PORD,
-            5 METIS, 6 QAMD, 7 automatic).  Default 4 (PORD): measured 2.5x faster per
-            iteration than automatic at N = 50 on our structure.
+            5 METIS, 6 QAMD, 7 automatic).  Default 5 (METIS): measured 2.5x faster per
+            iteration than automatic (which picks AMF) at N = 50 on our structure. The
+            MUMPS in the casadi wheel has no PORD: 4 falls back to METIS (its log says
+            "pivot_order 5"; same factor, same iterates).
         mumps_mem_percent: MUMPS workspace increase in percent (IPOPT default 1000), >= 0.
+        mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT default 1e-6):
+            a pivot smaller than this times its column's largest entry is delayed, which
+            adds fill. IPOPT raises it (up to ``mumps_pivtolmax``, 0.1) when a solve is
+            inaccurate. Default 1e-10: measured on the soft first stage of straight running
+            from a random guess (N = 50), the factor grew from 1.87 to 2.3-3.3 million
+            entries after iteration 450 with 1e-6 and stayed at 1.87 million with 1e-10
+            (35 % less time per iteration in that phase).
         print_timing_statistics: ask IPOPT to print its timing statistics (output file).
         extra: further IPOPT options passed through verbatim (override the above).
 
@@ -133,12 +150,14 @@ class SolverOptions:
     print_level: int = 0
     hessian_approximation: str = "limited-memory"
     limited_memory_max_history: int = 6
+    limited_memory_aug_solver: str | None = None
     mu_strategy: str = "monotone"
     nlp_scaling_method: str = "gradient-based"
     linear_solver: str | None = None
     spral_scaling: str = "none"
-    mumps_pivot_order: int = 4
+    mumps_pivot_order: int = 5
     mumps_mem_percent: int = 1000
+    mumps_pivtol: float = 1e-10
     print_timing_statistics: bool = False
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT
@@ -166,6 +185,10 @@ class SolverOptions:
         _check_int("print_level", self.print_level, 0, 12)
         _check_choice("hessian_approximation", self.hessian_approximation, _HESSIAN)
         _check_int("limited_memory_max_history", self.limited_memory_max_history, 1)
+        if self.limited_memory_aug_solver is not None:
+            _check_choice(
+                "limited_memory_aug_solver", self.limited_memory_aug_solver, _LOW_RANK_SOLVERS
+            )
         _check_choice("mu_strategy", self.mu_strategy, _MU_STRATEGY)
         _check_choice("nlp_scaling_method", self.nlp_scaling_method, _NLP_SCALING)
         if self.linear_solver is not None:
@@ -173,6 +196,11 @@ class SolverOptions:
         _check_choice("spral_scaling", self.spral_scaling, _SPRAL_SCALING)
         _check_int("mumps_pivot_order", self.mumps_pivot_order, 0, 7)
         _check_int("mumps_mem_percent", self.mumps_mem_percent, 0)
+        _check_positive("mumps_pivtol", self.mumps_pivtol)
+        if not self.mumps_pivtol < 1:
+            raise ValueError(
+                f"SolverOptions.mumps_pivtol must be in (0, 1) (got {self.mumps_pivtol!r})"
+            )
         if not isinstance(self.print_timing_statistics, bool):
             raise ValueError(
                 "SolverOptions.print_timing_statistics must be a bool "
@@ -225,11 +253,17 @@ class SolverOptions:
             o["max_wall_time"] = float(self.max_wall_time_s)
         if self.print_timing_statistics:
             o["print_timing_statistics"] = "yes"
+        low_rank = self.limited_memory_aug_solver
+        if backend == "ipopt-mumps":
+            low_rank = low_rank or "extended"
+        if low_rank is not None and self.hessian_approximation == "limited-memory":
+            o["limited_memory_aug_solver"] = low_rank
         if backend == "ipopt-mumps":
             o["linear_solver"] = self.linear_solver or "mumps"
             if o["linear_solver"] == "mumps":
                 o["mumps_pivot_order"] = int(self.mumps_pivot_order)
                 o["mumps_mem_percent"] = int(self.mumps_mem_percent)
+                o["mumps_pivtol"] = float(self.mumps_pivtol)
         else:
             o["linear_solver"] = self.linear_solver or "spral"
             if o["linear_solver"] == "spral":
