@@ -69,3 +69,80 @@ def test_validation(model):
     kin = C.SphereKinematics(model)
     with pytest.raises(ValueError, match="clearance"):
         C.ClearanceEvaluator(kin, C.default_pairs(), -0.01)
+    pairs = C.ClearanceEvaluator(kin, C.default_pairs(kin.spheres), C.DEFAULT_CLEARANCE)
+    groups = C.default_groups(kin.spheres, C.default_pairs(kin.spheres))
+    with pytest.raises(ValueError, match="sharpness"):
+        C.SegmentClearanceEvaluator(pairs, groups, 0.0)
+    with pytest.raises(ValueError, match="exactly once"):
+        C.SegmentClearanceEvaluator(pairs, groups[1:])
+    with pytest.raises(ValueError, match="clearance rows"):
+        C.add_clearance_constraints(None, model, rows="pairs")
+
+
+@pytest.fixture(scope="module")
+def seg(ev):
+    groups = C.default_groups(ev.kin.spheres, [tuple(p) for p in ev.pairs])
+    return C.SegmentClearanceEvaluator(ev, groups)
+
+
+def test_segment_groups(seg):
+    """15 segment pairs per node: 9 leg pairs of 3 × 3 spheres, per arm upper arm (2),
+    forearm (2) and hand (1) against the 4 trunk spheres."""
+    sizes = [len(g) for g in seg.groups]
+    assert sizes == [9] * 9 + [8, 8, 4] * 2
+    names = {(seg.pairs.kin.spheres[i].name[:7], seg.pairs.kin.spheres[j].name[:7])
+             for g in seg.groups for i, j in seg.pairs.pairs[g[:1]]}  # fmt: skip
+    assert ("thigh_r", "thigh_l") in names and ("foot_r_", "shank_l") in names
+
+
+def _normalised_gaps(seg, q):
+    return seg.pairs.value(q) / (2.0 * seg.pairs.min_dist)
+
+
+def test_segment_rows_bound_the_closest_pair(model, seg):
+    """Independent check of the smooth minimum: for every group
+    ``min h − log(n)/κ ≤ KS ≤ min h`` with ``h = g / (2 d)`` from the per-pair rows, at
+    random poses, the default pose and crossed legs; so ``KS ≥ 0`` ⇒ every ``g ≥ 0``."""
+    rng = np.random.default_rng(3)
+    poses = [model.dofs.default + 0.3 * rng.standard_normal(33) for _ in range(20)]
+    crossed = model.dofs.default.copy()
+    for name in ("hip_adduction_r", "hip_adduction_l"):
+        crossed[model.dof_names.index(name)] = np.deg2rad(25)
+    for q in [*poses, model.dofs.default, crossed]:
+        ks = seg.value(q)
+        h = _normalised_gaps(seg, q)
+        for r, g in enumerate(seg.groups):
+            slack = np.log(len(g)) / seg.sharpness
+            assert h[g].min() - slack - 1e-15 <= ks[r] <= h[g].min() + 1e-15
+            assert (ks[r] >= 0) <= (seg.pairs.value(q)[g].min() >= 0)
+    assert seg.value(model.dofs.default).min() > 0
+    assert seg.value(crossed).min() < 0
+    # a clearly closest pair: the smooth minimum is that pair's gap
+    h = _normalised_gaps(seg, crossed)
+    r = int(np.argmin(seg.value(crossed)))
+    hg = np.sort(h[seg.groups[r]])
+    gap = hg[1] - hg[0]
+    assert gap > 0.01  # m
+    bound = np.log1p((hg.size - 1) * np.exp(-seg.sharpness * gap)) / seg.sharpness
+    assert 0 <= hg[0] - seg.value(crossed)[r] <= bound + 1e-15 and bound < 1e-9
+
+
+def test_segment_jacobian_fd(model, seg):
+    """Central differences of KS, step 1e-6: KS is smooth (log-sum-exp of smooth h,
+    curvature ≲ κ |∂h/∂q|² ≈ 1e3 m/rad²), so the FD error is ≲ κ h_step² ≈ 1e-9 plus
+    rounding 1e-16/1e-6; tolerance 1e-7 [m/rad]. No entries outside the sparsity."""
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        q = model.dofs.default + 0.2 * rng.standard_normal(33)
+        _, data = seg.value_and_jacobian(q)
+        J = np.zeros((seg.num_outputs, 33))
+        np.add.at(J, seg.sparsity, data)
+        Jfd = np.zeros_like(J)
+        for k in range(33):
+            e = np.zeros(33)
+            e[k] = FD_STEP
+            Jfd[:, k] = (seg.value(q + e) - seg.value(q - e)) / (2 * FD_STEP)
+        assert np.abs(J - Jfd).max() < 1e-7
+        mask = np.zeros_like(J, dtype=bool)
+        mask[seg.sparsity] = True
+        assert np.abs(Jfd[~mask]).max() < 1e-7

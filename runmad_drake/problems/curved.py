@@ -119,6 +119,9 @@ class CurvedSettings:
             lateral GRF (see module docstring).
         clearance: add the clearance (no-interpenetration) constraints.
         clearance_m: minimum surface distance of the spheres [m] (≥ 0, ≤ 0.1).
+        clearance_rows: ``"segments"`` (default: one smooth-minimum row per segment pair,
+            15 per node) or ``"spheres"`` (one row per sphere pair, 121 per node); see
+            :mod:`runmad_drake.transcription.clearance`.
         position_margin: the pelvis tx/tz bounds are the bounding box of the arc plus
             this margin [m].
         vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
@@ -145,6 +148,7 @@ class CurvedSettings:
     grf_centripetal: bool = True
     clearance: bool = True
     clearance_m: float = clearance_mod.DEFAULT_CLEARANCE
+    clearance_rows: str = "segments"
     position_margin: float = 1.0
     vertical_impulse_band: tuple[float, float] | None = None
     foot_impulse_band: tuple[float, float] | None = None
@@ -196,6 +200,11 @@ class CurvedSettings:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (math.isfinite(self.clearance_m) and 0 <= self.clearance_m <= 0.1):
             raise ValueError(f"clearance_m must be in [0, 0.1] m, got {self.clearance_m}")
+        if self.clearance_rows not in clearance_mod.ROW_LAYOUTS:
+            raise ValueError(
+                f"clearance_rows must be one of {clearance_mod.ROW_LAYOUTS}, "
+                f"got {self.clearance_rows!r}"
+            )
         if not (math.isfinite(self.position_margin) and 0 < self.position_margin <= 10):
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
         check_band("vertical_impulse_band", self.vertical_impulse_band)
@@ -392,7 +401,9 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
     )
     clr = None
     if settings.clearance:
-        clr = clearance_mod.add_clearance_constraints(traj, model, settings.clearance_m)
+        clr = clearance_mod.add_clearance_constraints(
+            traj, model, settings.clearance_m, rows=settings.clearance_rows
+        )
     return CurvedProblem(
         f"curved_{settings.mode}",
         traj,
@@ -633,7 +644,7 @@ def curve_report(problem: CurvedProblem, z: np.ndarray) -> dict:
     measured (position, velocity, pelvis_rotation) [rad] and ``rotation_error`` (max abs
     difference to θ) [rad]; ``circle`` fit of the pelvis (tx, tz) over the N + 1 nodes
     (``centre`` [m], ``radius`` [m], ``radius_error`` relative); ``min_leg_distance``
-    [m] and ``min_clearance_g`` (min of all clearance rows [m²]);
+    [m] and ``min_clearance_g`` (min over nodes and sphere pairs of ``g`` [m²]);
     ``inward_impulse`` ∫ F_inward dt [N s] against ``centripetal_impulse`` m v²/r T;
     ``mean_pelvis_obliquity`` and ``mean_lumbar_bending`` [rad].
     """

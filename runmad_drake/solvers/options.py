@@ -2,8 +2,8 @@
 
 One flat, validated dataclass, :class:`SolverOptions`, holds the settings that matter for
 our trajectory optimisation problems, with defaults that suit them (limited-memory Hessian,
-``spral_scaling=none`` for Drake's IPOPT, METIS ordering and a small pivot tolerance for
-MUMPS).  Anything else is passed
+``spral_scaling=none`` for Drake's IPOPT, METIS ordering and the extended low-rank
+system for MUMPS).  Anything else is passed
 through unchanged with :attr:`SolverOptions.extra` (IPOPT, both backends) and
 :attr:`SolverOptions.snopt_extra` (SNOPT).
 
@@ -111,13 +111,16 @@ class SolverOptions:
             MUMPS in the casadi wheel has no PORD: 4 falls back to METIS (its log says
             "pivot_order 5"; same factor, same iterates).
         mumps_mem_percent: MUMPS workspace increase in percent (IPOPT default 1000), >= 0.
-        mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT default 1e-6):
-            a pivot smaller than this times its column's largest entry is delayed, which
-            adds fill. IPOPT raises it (up to ``mumps_pivtolmax``, 0.1) when a solve is
-            inaccurate. Default 1e-10: measured on the soft first stage of straight running
-            from a random guess (N = 50), the factor grew from 1.87 to 2.3-3.3 million
-            entries after iteration 450 with 1e-6 and stayed at 1.87 million with 1e-10
-            (35 % less time per iteration in that phase).
+        mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT's default
+            1e-6, kept): a pivot smaller than this times its column's largest entry is
+            delayed, which adds fill; IPOPT raises it (up to ``mumps_pivtolmax``, 0.1) when
+            a solve is inaccurate. Measured on straight running from a random guess
+            (N = 50): with 1e-6 the soft stage's factor grows from 1.87 to 2.3-3.3 million
+            entries after iteration 450, with 1e-10 it stays at 1.87 million (35 % less
+            time per iteration there) -- but the accepted tiny pivots spoil the inertia
+            MUMPS reports: IPOPT regularised 65 of 808 soft iterations (none with 1e-6)
+            and about 320 of the next 734 exact ones, and both running problems' exact
+            stages went astray (objective 700 and 560 where 7 and 42 were reached).
         print_timing_statistics: ask IPOPT to print its timing statistics (output file).
         extra: further IPOPT options passed through verbatim (override the above).
 
@@ -157,7 +160,7 @@ class SolverOptions:
     spral_scaling: str = "none"
     mumps_pivot_order: int = 5
     mumps_mem_percent: int = 1000
-    mumps_pivtol: float = 1e-10
+    mumps_pivtol: float = 1e-6
     print_timing_statistics: bool = False
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT

@@ -29,7 +29,26 @@ passing through each other, not to model soft-tissue contact):
 
 Pairs (:func:`default_pairs`): every right-leg sphere against every left-leg sphere
 (thigh, shank, foot: 9 × 9 = 81) and every arm sphere against every trunk/pelvis sphere
-of the same side's trunk (5 × 4 per arm = 40): 121 constraints per node.
+of the same side's trunk (5 × 4 per arm = 40): 121 sphere pairs per node.
+
+**Rows** (``rows`` of :func:`add_clearance_constraints`): ``"spheres"`` binds one row
+per sphere pair (121 per node). ``"segments"`` (default) binds one row per *segment pair*
+(:func:`default_groups`: right thigh/shank/foot × left thigh/shank/foot, and each arm's
+upper arm/forearm/hand × trunk: 15 per node), the Kreisselmeier–Steinhauser smooth
+minimum of the group's normalised gaps (:class:`SegmentClearanceEvaluator`)
+
+    h_ij = g_ij / (2 d_ij)  [m],   d_ij = ρ_i + ρ_j + c,
+    KS = m − (1/κ) log Σ exp(−κ (h_ij − m)),   m = min h_ij,
+
+with ``h`` ≈ the surface gap beyond the clearance for small gaps (``h = 0`` exactly at
+``g = 0``). ``min h − log(n)/κ ≤ KS ≤ min h``, so ``KS ≥ 0`` implies every pair's
+``g ≥ 0``: the segment rows are conservative by at most ``log(9)/κ`` = 2.2 mm
+(κ = :data:`DEFAULT_SHARPNESS`, all nine pairs of a group equally close), and by
+nothing when one pair is clearly the closest. Why: measured at N = 50 (curved running,
+data start), the 121 rows per node (6050 inequalities, each with a slack and a
+multiplier in IPOPT's KKT system) made MUMPS's factor 16 % larger (5.21 versus 4.49
+million entries without clearance); 15 rows per node are 750 inequalities. Both layouts
+evaluate the same sphere kinematics.
 """
 
 from __future__ import annotations
@@ -45,6 +64,11 @@ from runmad_drake.solvers import add_sparse_constraint
 
 #: Default clearance between sphere surfaces [m].
 DEFAULT_CLEARANCE = 0.01
+#: Sharpness κ [1/m] of the segment rows' smooth minimum (:class:`SegmentClearanceEvaluator`):
+#: at most log(9)/κ = 2.2 mm conservative for a 3 × 3 sphere group.
+DEFAULT_SHARPNESS = 1000.0
+#: Row layouts of :func:`add_clearance_constraints`.
+ROW_LAYOUTS = ("segments", "spheres")
 
 
 @dataclass(frozen=True)
@@ -150,6 +174,24 @@ def default_pairs(
         arm = [i for i, s in enumerate(spheres) if s.group == "arm"]
         pairs += [(i, j) for i in arm for j in trunk]
     return pairs
+
+
+def default_groups(spheres: Sequence[Sphere], pairs: Sequence[tuple[int, int]]) -> list[list[int]]:
+    """Indices into ``pairs`` grouped by segment pair: a sphere's segment is its leg
+    group and side (``thigh r``, …) or, for arm spheres, its body (upper arm ``humerus``,
+    forearm ``ulna``, ``hand``); the trunk and pelvis spheres form one segment. Groups in
+    order of first appearance (default pairs: 9 leg groups of 9 pairs, then 3 groups of 8,
+    8 and 4 pairs per arm)."""
+
+    def segment(s: Sphere) -> tuple[str, str]:
+        if s.group == "arm":
+            return (s.body, s.side)
+        return (s.group, s.side)
+
+    groups: dict[tuple, list[int]] = {}
+    for k, (i, j) in enumerate(pairs):
+        groups.setdefault((segment(spheres[i]), segment(spheres[j])), []).append(k)
+    return list(groups.values())
 
 
 class SphereKinematics:
@@ -277,13 +319,85 @@ class ClearanceEvaluator:
         return g, data
 
 
+class SegmentClearanceEvaluator:
+    """One smooth-minimum row per segment pair (see the module docstring): for group
+    ``G``, ``KS_G = m − (1/κ) log Σ_{k∈G} exp(−κ (h_k − m))`` with the normalised gaps
+    ``h_k = g_k / (2 d_k)`` [m] of :class:`ClearanceEvaluator`'s pairs, ``m = min h``.
+
+    Input ``q`` (33,); output (n_groups,) [m]; constraint ``KS ≥ 0``. Jacobian
+    ``∂KS_G/∂q = Σ_k w_k ∂h_k/∂q`` with the softmax weights
+    ``w_k = exp(−κ (h_k − m)) / Σ exp(−κ (h − m))``; row ``G``'s sparsity is the union of
+    its pairs' columns.
+
+    Args:
+        pairs: the per-pair :class:`ClearanceEvaluator`.
+        groups: lists of indices into ``pairs.pairs`` (each pair in exactly one group).
+        sharpness: κ [1/m] (> 0).
+    """
+
+    def __init__(
+        self,
+        pairs: ClearanceEvaluator,
+        groups: Sequence[Sequence[int]],
+        sharpness: float = DEFAULT_SHARPNESS,
+    ) -> None:
+        if not (np.isfinite(sharpness) and sharpness > 0):
+            raise ValueError(f"sharpness must be a finite number > 0 [1/m], got {sharpness}")
+        members = np.sort(np.concatenate([np.asarray(g, dtype=np.int64) for g in groups]))
+        if not np.array_equal(members, np.arange(pairs.num_outputs)):
+            raise ValueError("groups must hold every sphere pair exactly once")
+        self.pairs = pairs
+        self.groups = [np.asarray(g, dtype=np.int64) for g in groups]
+        self.sharpness = float(sharpness)
+        self.num_inputs = layout.N_DOF
+        self.num_outputs = len(self.groups)
+        self._scale = 1.0 / (2.0 * pairs.min_dist)  # h = g · scale
+        self._cols = [np.unique(np.concatenate([pairs._cols[k] for k in g])) for g in self.groups]
+        rows = [np.full(c.size, r) for r, c in enumerate(self._cols)]
+        self.sparsity = (np.concatenate(rows), np.concatenate(self._cols))
+        # position of each pair's Jacobian entries in the dense (n_pairs, 33) layout
+        self._pair_rows, self._pair_cols = pairs.sparsity
+
+    def _smooth_min(self, h: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """``KS`` per group (n_groups,) and the softmax weights of each group."""
+        ks = np.empty(self.num_outputs)
+        weights = []
+        for r, g in enumerate(self.groups):
+            hg = h[g]
+            m = hg.min()
+            e = np.exp(-self.sharpness * (hg - m))
+            total = e.sum()
+            ks[r] = m - np.log(total) / self.sharpness
+            weights.append(e / total)
+        return ks, weights
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        """``KS`` (n_groups,) [m]."""
+        return self._smooth_min(self.pairs.value(q) * self._scale)[0]
+
+    def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``KS`` (n_groups,) and Jacobian values (nnz,) in ``sparsity`` order [m/rad, 1]."""
+        g, data = self.pairs.value_and_jacobian(q)
+        ks, weights = self._smooth_min(g * self._scale)
+        dh = np.zeros((self.pairs.num_outputs, layout.N_DOF))
+        dh[self._pair_rows, self._pair_cols] = data
+        dh *= self._scale[:, None]
+        out = [
+            w @ dh[grp][:, c] for w, grp, c in zip(weights, self.groups, self._cols, strict=True)
+        ]
+        return ks, np.concatenate(out)
+
+
 @dataclass
 class ClearanceConstraints:
-    """Result of :func:`add_clearance_constraints`: evaluator, pairs and bindings."""
+    """Result of :func:`add_clearance_constraints`: the per-pair evaluator (``g`` [m²],
+    for reports), the evaluator bound at each node (the same one, or the segment rows'
+    :class:`SegmentClearanceEvaluator`), the bindings and their nodes."""
 
     evaluator: ClearanceEvaluator
     bindings: list
     nodes: list[int]
+    constraint_evaluator: ClearanceEvaluator | SegmentClearanceEvaluator | None = None
 
 
 def add_clearance_constraints(
@@ -294,28 +408,42 @@ def add_clearance_constraints(
     pairs: Sequence[tuple[int, int]] | None = None,
     nodes: Sequence[int] | None = None,
     description: str = "clearance",
+    rows: str = "segments",
+    sharpness: float = DEFAULT_SHARPNESS,
 ) -> ClearanceConstraints:
-    """Add ``g(q_k) ≥ 0`` at ``nodes`` (default: the ``N`` distinct nodes ``0 … N−1``;
-    node ``N`` is a rotated/shifted copy of node 0 on a periodic or curved cycle).
+    """Add the clearance rows ``≥ 0`` at ``nodes`` (default: the ``N`` distinct nodes
+    ``0 … N−1``; node ``N`` is a rotated/shifted copy of node 0 on a periodic or curved
+    cycle).
 
     Args:
         traj: the trajectory.
         model: the loaded model.
         clearance: minimum surface distance between paired spheres [m].
         spheres: sphere set; pairs: index pairs (default :func:`default_pairs`).
+        rows: ``"segments"`` (one smooth-minimum row per segment pair,
+            :func:`default_groups`) or ``"spheres"`` (one row ``g ≥ 0`` per sphere pair).
+        sharpness: κ [1/m] of the segment rows.
+
+    Raises:
+        ValueError: for ``rows`` not in :data:`ROW_LAYOUTS`.
     """
+    if rows not in ROW_LAYOUTS:
+        raise ValueError(f"clearance rows must be one of {ROW_LAYOUTS} (got {rows!r})")
     kin = SphereKinematics(model, spheres)
     pairs = default_pairs(kin.spheres) if pairs is None else list(pairs)
     ev = ClearanceEvaluator(kin, pairs, clearance)
+    bound = ev
+    if rows == "segments":
+        bound = SegmentClearanceEvaluator(ev, default_groups(kin.spheres, pairs), sharpness)
     if nodes is None:
         nodes = list(range(max(traj.n_nodes - 1, 1)))
     bindings = [
         add_sparse_constraint(
-            traj.prog, ev, 0.0, np.inf, traj.x[k, layout.Q], f"{description}[{k}]"
+            traj.prog, bound, 0.0, np.inf, traj.x[k, layout.Q], f"{description}[{k}]"
         )
         for k in nodes
     ]
-    return ClearanceConstraints(ev, bindings, list(nodes))
+    return ClearanceConstraints(ev, bindings, list(nodes), bound)
 
 
 def surface_distances(
