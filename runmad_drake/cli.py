@@ -207,6 +207,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
+    p.add_argument(
+        "--clearance-rows",
+        choices=["spheres", "segments"],
+        default="spheres",
+        help="one row per sphere pair (default, 121 per node) or one smooth-minimum row "
+        "per segment pair (15 per node)",
+    )
     _add_impulse_band(p, on_by_default=CURVE_BANDS_BY_DEFAULT)
 
     p = sub.add_parser("show", help="play a result in meshcat")
@@ -351,6 +358,7 @@ def cmd_curve(args) -> int:
         speed=(args.speed, 0.0),
         n_intervals=args.nodes,
         clearance=not args.no_clearance,
+        clearance_rows=args.clearance_rows,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
     )

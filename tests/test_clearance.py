@@ -146,3 +146,19 @@ def test_segment_jacobian_fd(model, seg):
         mask = np.zeros_like(J, dtype=bool)
         mask[seg.sparsity] = True
         assert np.abs(Jfd[~mask]).max() < 1e-7
+
+
+def test_curved_problem_row_layouts(model, dynamics):
+    """``CurvedSettings.clearance_rows``: 15 segment rows or 121 sphere-pair rows per node
+    (N nodes), the CLI's ``--clearance-rows`` reaches it, bad values name the field."""
+    from runmad_drake.cli import build_parser
+    from runmad_drake.problems.curved import CurvedSettings, build_curved
+
+    for rows, per_node in (("segments", 15), ("spheres", 121)):
+        pb = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance_rows=rows))
+        assert [b.evaluator().num_outputs() for b in pb.clearance.bindings] == [per_node] * 4
+        assert pb.clearance.evaluator.num_outputs == 121  # the per-pair rows, for reports
+    with pytest.raises(ValueError, match="clearance_rows"):
+        CurvedSettings(n_intervals=4, clearance_rows="pairs").validate()
+    args = build_parser().parse_args(["curve", "--radius", "5", "--speed", "3"])
+    assert args.clearance_rows == "spheres" == CurvedSettings().clearance_rows

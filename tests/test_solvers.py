@@ -174,8 +174,10 @@ def test_options_validation(kwargs, match):
 def test_options_dicts():
     o = SolverOptions(tol=1e-7, constr_viol_tol=1e-6, extra={"mu_init": 0.01})
     d = o.ipopt_options("ipopt-mumps")
-    assert d["linear_solver"] == "mumps" and d["mumps_pivot_order"] == 5
-    assert d["mumps_pivtol"] == 1e-6 and d["limited_memory_aug_solver"] == "extended"
+    assert d["linear_solver"] == "mumps" and d["mumps_pivot_order"] == 4
+    assert d["mumps_pivtol"] == 1e-6 and "limited_memory_aug_solver" not in d
+    d = o.replace(limited_memory_aug_solver="extended").ipopt_options("ipopt-mumps")
+    assert d["limited_memory_aug_solver"] == "extended"
     assert d["hessian_approximation"] == "limited-memory" and d["mu_init"] == 0.01
     assert "spral_scaling" not in d
     d = o.ipopt_options("ipopt")

@@ -119,9 +119,12 @@ class CurvedSettings:
             lateral GRF (see module docstring).
         clearance: add the clearance (no-interpenetration) constraints.
         clearance_m: minimum surface distance of the spheres [m] (≥ 0, ≤ 0.1).
-        clearance_rows: ``"segments"`` (default: one smooth-minimum row per segment pair,
-            15 per node) or ``"spheres"`` (one row per sphere pair, 121 per node); see
-            :mod:`runmad_drake.transcription.clearance`.
+        clearance_rows: ``"spheres"`` (default: one row per sphere pair, 121 per node) or
+            ``"segments"`` (one smooth-minimum row per segment pair, 15 per node; a
+            smaller KKT system, see :mod:`runmad_drake.transcription.clearance`).
+            Measured from a random guess (seed 0, N = 50): with ``"spheres"`` the solve
+            converged to 41.52 (1544 iterations); with ``"segments"`` the exact stage was
+            at objective 535 after 360 iterations, so the default stays.
         position_margin: the pelvis tx/tz bounds are the bounding box of the arc plus
             this margin [m].
         vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
@@ -148,7 +151,7 @@ class CurvedSettings:
     grf_centripetal: bool = True
     clearance: bool = True
     clearance_m: float = clearance_mod.DEFAULT_CLEARANCE
-    clearance_rows: str = "segments"
+    clearance_rows: str = "spheres"
     position_margin: float = 1.0
     vertical_impulse_band: tuple[float, float] | None = None
     foot_impulse_band: tuple[float, float] | None = None

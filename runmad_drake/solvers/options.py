@@ -2,8 +2,7 @@
 
 One flat, validated dataclass, :class:`SolverOptions`, holds the settings that matter for
 our trajectory optimisation problems, with defaults that suit them (limited-memory Hessian,
-``spral_scaling=none`` for Drake's IPOPT, METIS ordering and the extended low-rank
-system for MUMPS).  Anything else is passed
+``spral_scaling=none`` for Drake's IPOPT, METIS ordering for MUMPS).  Anything else is passed
 through unchanged with :attr:`SolverOptions.extra` (IPOPT, both backends) and
 :attr:`SolverOptions.snopt_extra` (SNOPT).
 
@@ -93,11 +92,13 @@ class SolverOptions:
             (needs Hessians, which our evaluators do not provide).
         limited_memory_max_history: L-BFGS history length, >= 1 (IPOPT default 6).
         limited_memory_aug_solver: how IPOPT solves with the L-BFGS low-rank term,
-            ``"sherman-morrison"`` (IPOPT's default: extra back-solves per iteration) or
-            ``"extended"`` (the low-rank vectors become extra rows of one factorised
-            system); None = backend default (``"extended"`` for ``ipopt-mumps``: measured
-            at N = 50, 40 iterations each, straight running's soft stage 16 % and exact
-            problem 7 % less time per iteration; IPOPT's default for Drake's IPOPT).
+            ``"sherman-morrison"`` (extra back-solves per iteration) or ``"extended"`` (the
+            low-rank vectors become extra rows of one factorised system); None = IPOPT's
+            default, sherman-morrison (kept). Measured at N = 50, 40 iterations each:
+            ``"extended"`` takes 16 % (soft stage) and 7 % (exact problem) less time per
+            iteration on straight running, but from random guesses (same seeds) all three
+            problems went worse: standing stalled at 3000 iterations (651 to converge with
+            the default), both running soft stages stalled at objectives 2900 and 2e6.
         mu_strategy: barrier update, ``"monotone"`` (IPOPT default) or ``"adaptive"``.
         nlp_scaling_method: ``"gradient-based"`` (IPOPT default), ``"none"``,
             ``"equilibration-based"`` or ``"user-scaling"``.
@@ -106,10 +107,12 @@ class SolverOptions:
         spral_scaling: Drake IPOPT (SPRAL) ``spral_scaling``; ``"none"`` was measured
             1.7x faster per iteration than SPRAL's default on our structure.
         mumps_pivot_order: MUMPS ``ICNTL(7)`` ordering, 0..7 (0 AMD, 2 AMF, 4 PORD,
-            5 METIS, 6 QAMD, 7 automatic).  Default 5 (METIS): measured 2.5x faster per
-            iteration than automatic (which picks AMF) at N = 50 on our structure. The
-            MUMPS in the casadi wheel has no PORD: 4 falls back to METIS (its log says
-            "pivot_order 5"; same factor, same iterates).
+            5 METIS, 6 QAMD, 7 automatic).  Default 4 (PORD): measured 2.5x faster per
+            iteration than automatic (which picks AMF) at N = 50 on our structure. For
+            N = 50 the log of the casadi wheel's MUMPS reports "pivot_order 5" (METIS)
+            with 4 and 5 alike, with the same factor size; on the one-node standing
+            problem 4 and 5 give different iterates (seed 4: 651 iterations to the
+            optimum with 4, stalled at 6000 with 5), so 4 stays the default.
         mumps_mem_percent: MUMPS workspace increase in percent (IPOPT default 1000), >= 0.
         mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT's default
             1e-6, kept): a pivot smaller than this times its column's largest entry is
@@ -158,7 +161,7 @@ class SolverOptions:
     nlp_scaling_method: str = "gradient-based"
     linear_solver: str | None = None
     spral_scaling: str = "none"
-    mumps_pivot_order: int = 5
+    mumps_pivot_order: int = 4
     mumps_mem_percent: int = 1000
     mumps_pivtol: float = 1e-6
     print_timing_statistics: bool = False
@@ -257,8 +260,6 @@ class SolverOptions:
         if self.print_timing_statistics:
             o["print_timing_statistics"] = "yes"
         low_rank = self.limited_memory_aug_solver
-        if backend == "ipopt-mumps":
-            low_rank = low_rank or "extended"
         if low_rank is not None and self.hessian_approximation == "limited-memory":
             o["limited_memory_aug_solver"] = low_rank
         if backend == "ipopt-mumps":

@@ -31,8 +31,9 @@ Pairs (:func:`default_pairs`): every right-leg sphere against every left-leg sph
 (thigh, shank, foot: 9 × 9 = 81) and every arm sphere against every trunk/pelvis sphere
 of the same side's trunk (5 × 4 per arm = 40): 121 sphere pairs per node.
 
-**Rows** (``rows`` of :func:`add_clearance_constraints`): ``"spheres"`` binds one row
-per sphere pair (121 per node). ``"segments"`` (default) binds one row per *segment pair*
+**Rows** (``rows`` of :func:`add_clearance_constraints`): ``"spheres"`` (the default of
+curved running) binds one row per sphere pair (121 per node). ``"segments"`` binds one
+row per *segment pair*
 (:func:`default_groups`: right thigh/shank/foot × left thigh/shank/foot, and each arm's
 upper arm/forearm/hand × trunk: 15 per node), the Kreisselmeier–Steinhauser smooth
 minimum of the group's normalised gaps (:class:`SegmentClearanceEvaluator`)
@@ -47,8 +48,8 @@ with ``h`` ≈ the surface gap beyond the clearance for small gaps (``h = 0`` ex
 nothing when one pair is clearly the closest. Why: measured at N = 50 (curved running,
 data start), the 121 rows per node (6050 inequalities, each with a slack and a
 multiplier in IPOPT's KKT system) made MUMPS's factor 16 % larger (5.21 versus 4.49
-million entries without clearance); 15 rows per node are 750 inequalities. Both layouts
-evaluate the same sphere kinematics.
+million entries without clearance); the 15 segment rows per node (750 inequalities) give
+4.90 million. Both layouts evaluate the same sphere kinematics.
 """
 
 from __future__ import annotations
@@ -315,8 +316,7 @@ class ClearanceEvaluator:
         d = p[a] - p[b]
         g = np.einsum("ij,ij->i", d, d) - self.min_dist**2
         dg = 2.0 * np.einsum("ij,ijk->ik", d, J[a] - J[b])  # (n_pairs, 33)
-        data = np.concatenate([dg[k, c] for k, c in enumerate(self._cols)])
-        return g, data
+        return g, dg[self.sparsity]  # row-major by pair, the order of ``sparsity``
 
 
 class SegmentClearanceEvaluator:
