@@ -301,7 +301,7 @@ def stages_text(row: dict) -> str:
     n_coarse = coarse["n_intervals"] if coarse else row["nodes"]
     rest = row["iterations"]
     if soft:
-        parts.append(f"soft N={n_coarse}: {soft['iterations']}")
+        parts.append(f"soft N={soft.get('n_intervals', n_coarse)}: {soft['iterations']}")
     if coarse:
         parts.append(f"N={n_coarse}: {coarse['iterations'] - (soft or {}).get('iterations', 0)}")
         rest -= coarse["iterations"]

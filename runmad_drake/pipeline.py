@@ -96,6 +96,9 @@ class JobSettings:
         soft_start_max_iter: iteration limit of that first stage (an integer >= 1, at
             most ``max_iter``); ``"auto"`` (default): the problem's ``soft_start_max_iter``
             (straight running 800, curved running 1100).
+        soft_start_nodes: solve that first stage at this many intervals (>= 2) instead of
+            the problem's own N (the exact problem then starts from its solution,
+            phase-resampled); None (default): the problem's N.
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
@@ -125,6 +128,7 @@ class JobSettings:
     soft_start_weight: float | str | None = AUTO
     soft_start_max_iter: int | str = AUTO
     soft_start_rows: str = AUTO
+    soft_start_nodes: int | None = None
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
         default_factory=lambda: copy.deepcopy(FIRST_STAGE_IPOPT_OPTIONS)
@@ -325,7 +329,14 @@ def _solve_stages(
     if soft is not None and far_start and problem.rebuild is not None:
         from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
 
-        relaxed = problem.rebuild(problem.traj.n_intervals)
+        n_soft = settings.soft_start_nodes
+        if n_soft is None:
+            n_soft = problem.traj.n_intervals
+        elif isinstance(n_soft, bool) or not isinstance(n_soft, int) or n_soft < 2:
+            raise ValueError(
+                f"JobSettings.soft_start_nodes must be an integer >= 2 or None (got {n_soft!r})"
+            )
+        relaxed = problem.rebuild(n_soft)
         soften_multibody_rows(relaxed, soft, rows)
         rest = replace(settings, soft_start_weight=None)
         # the stage's iteration limit is deliberate: no restart when it reaches it (measured
@@ -338,7 +349,7 @@ def _solve_stages(
         )
         return _two_stages(
             problem, relaxed, first, rest, initial_result, knee, "soft_start",
-            {"weight": float(soft), "rows": rows},
+            {"weight": float(soft), "rows": rows, "n_intervals": int(n_soft)},
         )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:

@@ -4,6 +4,8 @@ the relaxed bounds, and the two-stage solve in the pipeline."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from fd_check import assert_gradient_matches_central_differences
@@ -264,6 +266,22 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     assert sr.details["soft_start"]["weight"] == 10.0
     assert sr.details["soft_start"]["rows"] == "all"
     assert sr.details["soft_start"]["iterations"] == 2
+    assert sr.details["soft_start"]["n_intervals"] == 4
+
+
+def test_soft_stage_at_another_n(model, dynamics):
+    """``soft_start_nodes``: the soft stage runs at that N, the exact problem at its own
+    N starts from it (resampled); bad values name the field."""
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    job = JobSettings(seed=1, max_iter=3, soft_start_max_iter=2, soft_start_nodes=2,
+                      progress=False, restart_when_stalled=False)  # fmt: skip
+    result, sr = solve_problem(problem, job)
+    assert sr.details["soft_start"]["n_intervals"] == 2
+    assert sr.details["soft_start"]["iterations"] == 2 and sr.iterations == 2 + 3
+    assert result.x.shape[0] == 5  # the exact problem's N + 1 nodes
+    for bad in (1, 2.5, "25"):
+        with pytest.raises(ValueError, match="soft_start_nodes"):
+            solve_problem(problem, replace(job, soft_start_nodes=bad))
 
 
 def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypatch):

@@ -52,7 +52,7 @@ SOFT_START_WEIGHT = 100.0
 SOFT_START_ROWS = "joints"
 #: Its iteration limit. Measured (same seed and bands, session 6, MUMPS pivot tolerance
 #: 1e-6): stopped at 1500 iterations (soft objective 57.5) the exact stage converged in
-#: 743 more to 7.15; at 800 (≈ 200, still falling) in 738 to 7.19; at 500 (≈ 700) in 850
+#: 743 more to 7.15; at 800 (207, still falling) in 738 to 7.19; at 500 (636) in 850
 #: to 7.34 -- all running gaits (every check passed). The stage's late iterations are its
 #: slowest (0.45 s each) and bought nothing the exact stage needs; 800 keeps a margin.
 SOFT_START_MAX_ITER = 800

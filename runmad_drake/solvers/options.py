@@ -96,9 +96,11 @@ class SolverOptions:
             low-rank vectors become extra rows of one factorised system); None = IPOPT's
             default, sherman-morrison (kept). Measured at N = 50, 40 iterations each:
             ``"extended"`` takes 16 % (soft stage) and 7 % (exact problem) less time per
-            iteration on straight running, but from random guesses (same seeds) all three
-            problems went worse: standing stalled at 3000 iterations (651 to converge with
-            the default), both running soft stages stalled at objectives 2900 and 2e6.
+            iteration on straight running. It changes the iterates, and the three random
+            starts tried with it went worse: standing (seed 4, with ``mumps_pivtol``
+            1e-10) stalled at 3000 iterations (651 to converge with the defaults); straight
+            and curved running (seed 0, with ``mumps_pivot_order`` 5) stalled in their
+            soft stages at objectives 2900 and 2e6 (the defaults: 207 and 45.7).
         mu_strategy: barrier update, ``"monotone"`` (IPOPT default) or ``"adaptive"``.
         nlp_scaling_method: ``"gradient-based"`` (IPOPT default), ``"none"``,
             ``"equilibration-based"`` or ``"user-scaling"``.

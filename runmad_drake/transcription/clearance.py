@@ -47,9 +47,11 @@ with ``h`` ≈ the surface gap beyond the clearance for small gaps (``h = 0`` ex
 (κ = :data:`DEFAULT_SHARPNESS`, all nine pairs of a group equally close), and by
 nothing when one pair is clearly the closest. Why: measured at N = 50 (curved running,
 data start), the 121 rows per node (6050 inequalities, each with a slack and a
-multiplier in IPOPT's KKT system) made MUMPS's factor 16 % larger (5.21 versus 4.49
-million entries without clearance); the 15 segment rows per node (750 inequalities) give
-4.90 million. Both layouts evaluate the same sphere kinematics.
+multiplier in IPOPT's KKT system) make MUMPS's factor 16 % larger (6.39 versus 5.53
+million entries without clearance); the 15 segment rows per node (750 inequalities)
+make it 6 % smaller than the sphere rows (4.90 versus 5.21 million, measured with IPOPT's
+``limited_memory_aug_solver = extended``). Both layouts evaluate the same sphere
+kinematics.
 """
 
 from __future__ import annotations
