@@ -25,7 +25,7 @@ import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -96,9 +96,11 @@ class JobSettings:
         soft_start_max_iter: iteration limit of that first stage (an integer >= 1, at
             most ``max_iter``); ``"auto"`` (default): the problem's ``soft_start_max_iter``
             (straight running 800, curved running 1100).
-        soft_start_nodes: solve that first stage at this many intervals (>= 2) instead of
-            the problem's own N (the exact problem then starts from its solution,
-            phase-resampled); None (default): the problem's N.
+        soft_start_nodes: solve that first stage at this many intervals (an integer
+            >= 2; the exact problem then starts from its solution, phase-resampled); None:
+            at the problem's own N; ``"auto"`` (default): the problem's
+            ``soft_start_node_fraction`` of its N (straight running 1, curved running
+            1/2).
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
@@ -128,7 +130,7 @@ class JobSettings:
     soft_start_weight: float | str | None = AUTO
     soft_start_max_iter: int | str = AUTO
     soft_start_rows: str = AUTO
-    soft_start_nodes: int | None = None
+    soft_start_nodes: int | str | None = AUTO
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
         default_factory=lambda: copy.deepcopy(FIRST_STAGE_IPOPT_OPTIONS)
@@ -318,24 +320,23 @@ def _solve_stages(
         if coarse < 2:
             raise ValueError(f"JobSettings.coarse_nodes must be >= 2, got {coarse}")
         rest = replace(settings, coarse_nodes=None)
+        # the coarse problem's own soft stage runs at the coarse N unless a node count is
+        # given (the problem's node fraction applies to the problem's own N only)
+        nodes = None if settings.soft_start_nodes == AUTO else settings.soft_start_nodes
+        coarse_settings = _first_stage(replace(rest, soft_start_nodes=nodes))
         return _two_stages(
-            problem, problem.rebuild(int(coarse)), _first_stage(rest), rest, initial_result, knee,
+            problem, problem.rebuild(int(coarse)), coarse_settings, rest, initial_result, knee,
             "coarse", {"n_intervals": int(coarse)},
         )  # fmt: skip
-    soft, rows, soft_iterations = soft_start_recipe(problem, settings)
+    recipe = soft_start_recipe(problem, settings)
+    soft, rows = recipe.weight, recipe.rows
     far_start = (initial_result is None and settings.init == "random") or is_static_start(
         problem, initial_result
     )
     if soft is not None and far_start and problem.rebuild is not None:
         from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
 
-        n_soft = settings.soft_start_nodes
-        if n_soft is None:
-            n_soft = problem.traj.n_intervals
-        elif isinstance(n_soft, bool) or not isinstance(n_soft, int) or n_soft < 2:
-            raise ValueError(
-                f"JobSettings.soft_start_nodes must be an integer >= 2 or None (got {n_soft!r})"
-            )
+        n_soft = recipe.n_intervals
         relaxed = problem.rebuild(n_soft)
         soften_multibody_rows(relaxed, soft, rows)
         rest = replace(settings, soft_start_weight=None)
@@ -344,7 +345,7 @@ def _solve_stages(
         # left the soft solution worse, 44.1 -> 54)
         first = replace(
             _first_stage(rest),
-            max_iter=_stage_limit(soft_iterations, settings.max_iter),
+            max_iter=_stage_limit(recipe.max_iter, settings.max_iter),
             restart_when_stalled=False,
         )
         return _two_stages(
@@ -391,15 +392,29 @@ def _solve_stages(
     return package_result(problem, sr, knee=knee), sr
 
 
-def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str, int]:
-    """The soft first stage's ``(weight [1 / BW²] or None (off), rows, iteration limit)``
-    for ``problem``: ``settings``' values, ``"auto"`` resolved to the problem's own
-    (``Problem.soft_start_weight``, ``soft_start_rows``, ``soft_start_max_iter``).
+class SoftStartRecipe(NamedTuple):
+    """The soft first stage of a cold start (:func:`soft_start_recipe`)."""
+
+    #: penalty weight [1 / BW²], or None: no soft stage
+    weight: float | None
+    #: softened multibody rows, ``"joints"`` or ``"all"``
+    rows: str
+    #: iteration limit (before the job's ``max_iter`` caps it)
+    max_iter: int
+    #: intervals N of the soft stage's problem
+    n_intervals: int
+
+
+def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
+    """The soft first stage for ``problem``: ``settings``' values, ``"auto"`` resolved to
+    the problem's own (``Problem.soft_start_weight``, ``soft_start_rows``,
+    ``soft_start_max_iter``, ``soft_start_node_fraction``).
 
     Raises:
         ValueError: naming the field, for a weight that is not a number > 0, ``"auto"`` or
-            None, rows other than ``"joints"``, ``"all"``, ``"auto"``, or an iteration
-            limit that is not an integer >= 1 or ``"auto"``.
+            None, rows other than ``"joints"``, ``"all"``, ``"auto"``, an iteration limit
+            that is not an integer >= 1 or ``"auto"``, or a node count that is not an
+            integer >= 2, ``"auto"`` or None.
     """
     weight, rows = settings.soft_start_weight, settings.soft_start_rows
     iterations = settings.soft_start_max_iter
@@ -409,6 +424,17 @@ def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str
         raise ValueError(
             "JobSettings.soft_start_max_iter must be an integer >= 1 or 'auto' "
             f"(got {iterations!r})"
+        )
+    n_own = problem.traj.n_intervals
+    nodes = settings.soft_start_nodes
+    if nodes == AUTO:
+        fraction = getattr(problem, "soft_start_node_fraction", 1.0)
+        nodes = min(n_own, max(2, round(fraction * n_own)))
+    elif nodes is None:
+        nodes = n_own
+    elif isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 2:
+        raise ValueError(
+            f"JobSettings.soft_start_nodes must be an integer >= 2, 'auto' or None (got {nodes!r})"
         )
     if weight == AUTO:
         weight = getattr(problem, "soft_start_weight", None)
@@ -425,7 +451,9 @@ def soft_start_recipe(problem, settings: JobSettings) -> tuple[float | None, str
         raise ValueError(
             f"JobSettings.soft_start_rows must be 'joints', 'all' or 'auto' (got {rows!r})"
         )
-    return (None if weight is None else float(weight)), rows, int(iterations)
+    return SoftStartRecipe(
+        None if weight is None else float(weight), rows, int(iterations), int(nodes)
+    )
 
 
 def _first_stage(settings: JobSettings) -> JobSettings:

@@ -241,11 +241,13 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
 
     straight = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance=False))
-    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 800)
-    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all", 1100)
+    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 800, 4)
+    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all", 1100, 2)  # half of N
     assert running.SOFT_START_MAX_ITER == 800
-    given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints", soft_start_max_iter=7)
-    assert soft_start_recipe(curved, given) == (3.0, "joints", 7)
+    given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints", soft_start_max_iter=7,
+                        soft_start_nodes=3)  # fmt: skip
+    assert soft_start_recipe(curved, given) == (3.0, "joints", 7, 3)
+    assert soft_start_recipe(curved, JobSettings(soft_start_nodes=None)).n_intervals == 4
     assert soft_start_recipe(straight, JobSettings(soft_start_weight=None))[0] is None
     for bad, field in (
         (JobSettings(soft_start_weight=0.0), "soft_start_weight"),
@@ -254,6 +256,8 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
         (JobSettings(soft_start_max_iter=0), "soft_start_max_iter"),
         (JobSettings(soft_start_max_iter=2.5), "soft_start_max_iter"),
         (JobSettings(soft_start_max_iter="long"), "soft_start_max_iter"),
+        (JobSettings(soft_start_nodes=1), "soft_start_nodes"),
+        (JobSettings(soft_start_nodes=2.5), "soft_start_nodes"),
     ):
         with pytest.raises(ValueError, match=field):
             soft_start_recipe(straight, bad)
@@ -266,7 +270,7 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     assert sr.details["soft_start"]["weight"] == 10.0
     assert sr.details["soft_start"]["rows"] == "all"
     assert sr.details["soft_start"]["iterations"] == 2
-    assert sr.details["soft_start"]["n_intervals"] == 4
+    assert sr.details["soft_start"]["n_intervals"] == 2  # curved running: half of N = 4
 
 
 def test_soft_stage_at_another_n(model, dynamics):
@@ -302,3 +306,25 @@ def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypat
     assert seen["first"].restart_when_stalled is False
     assert seen["first"].max_iter == problem.soft_start_max_iter == 800
     assert seen["rest"].restart_when_stalled is True
+
+
+def test_coarse_stage_runs_its_soft_stage_at_the_coarse_n(model, dynamics, monkeypatch):
+    """With ``coarse_nodes``, the problem's node fraction does not compound: the coarse
+    problem's soft stage runs at the coarse N (``soft_start_nodes=None``) unless a count
+    is given."""
+    from runmad_drake import pipeline
+    from runmad_drake.problems.curved import CurvedSettings, build_curved
+
+    seen = []
+
+    def capture(problem, first_problem, first_settings, settings, *rest):
+        seen.append((first_problem.traj.n_intervals, first_settings.soft_start_nodes))
+        raise StopIteration
+
+    monkeypatch.setattr(pipeline, "_two_stages", capture)
+    curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=6, clearance=False))
+    for given, expected in ((pipeline.AUTO, None), (3, 3)):
+        with pytest.raises(StopIteration):
+            solve_problem(curved, JobSettings(progress=False, coarse_nodes=4,
+                                              soft_start_nodes=given))  # fmt: skip
+        assert seen[-1] == (4, expected)

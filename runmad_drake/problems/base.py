@@ -37,6 +37,8 @@ class Problem:
             (``JobSettings.soft_start_rows = "auto"``).
         soft_start_max_iter: that stage's iteration limit
             (``JobSettings.soft_start_max_iter = "auto"``).
+        soft_start_node_fraction: that stage's N as a fraction of the problem's
+            (``JobSettings.soft_start_nodes = "auto"``; rounded, at least 2).
     """
 
     name: str
@@ -53,6 +55,7 @@ class Problem:
     soft_start_weight: float = 100.0
     soft_start_rows: str = "joints"
     soft_start_max_iter: int = DEFAULT_SOFT_START_MAX_ITER
+    soft_start_node_fraction: float = 1.0
 
     @property
     def prog(self):

@@ -93,6 +93,13 @@ SOFT_START_ROWS = "all"
 #: more to 41.65; at 1100 (45.68) in 444 to 41.52, a running gait (every check passed);
 #: at 800 (71) it did not recover (objective 2500, violation 12 after 470 iterations).
 SOFT_START_MAX_ITER = 1100
+#: Its N as a fraction of the problem's. Measured (same seed, session 6): at N = 25 (half
+#: of 50) the soft stage's 1100 iterations took 134 s instead of 294 s (two solves on the
+#: two cores), the exact stage at N = 50 converged in 591 iterations (444 from the N = 50
+#: soft stage) to 38.99 (41.52), a running gait (every check passed): 548 s instead of 605
+#: s in all. Straight running with its soft stage at N = 25 went to a worse basin
+#: (objective 50.8 after 1211 exact iterations), so it keeps its own N.
+SOFT_START_NODE_FRACTION = 0.5
 
 
 @dataclass
@@ -428,6 +435,7 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         soft_start_weight=SOFT_START_WEIGHT,
         soft_start_rows=SOFT_START_ROWS,
         soft_start_max_iter=SOFT_START_MAX_ITER,
+        soft_start_node_fraction=SOFT_START_NODE_FRACTION,
     )
 
 
