@@ -273,7 +273,7 @@ def run_concurrently(
     from concurrent.futures import ThreadPoolExecutor
 
     env = dict(os.environ)
-    for key in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    for key in _THREAD_VARIABLES:
         env.setdefault(key, str(_threads(jobs)))
     order = sorted(range(len(specs)), key=lambda i: specs[i]["name"] == "standing")
     t0 = time.perf_counter()
@@ -397,9 +397,11 @@ def markdown(rows: list[dict], concurrent: dict[str, dict] | None = None) -> str
         ok = all(r["success"] for r in mine)
         side = (concurrent or {}).get(solver)
         if side:
-            text += (
-                f" one after the other; **{side['wall_s'] / 60:.1f} min wall clock** with "
-                f"{side['jobs']} solves at a time ({side['blas_threads']} BLAS thread each)"
+            text = (
+                f"* {solver}: **{side['wall_s'] / 60:.1f} min wall clock** for {len(mine)} "
+                f"problems, {side['jobs']} solves at a time ({side['blas_threads']} BLAS "
+                f"thread each); the solves' own wall times, measured side by side, add up "
+                f"to {total / 60:.1f} min"
             )
         foot.append(text + ("" if ok else "; not all converged"))
     for w in warm:  # chained: the random-start rows before it, this row instead of its own
@@ -434,6 +436,22 @@ def scaling_markdown(rows: list[dict]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def _commit() -> str | None:
+    """The checkout's short commit hash (None outside a git checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True, text=True, check=True, cwd=Path(__file__).resolve().parent,
+        )  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out.stdout.strip() or None
+
+
+#: Environment variables that set BLAS/OpenMP threads (recorded with the results).
+_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+
+
 def _meta() -> dict:
     return {
         "python": sys.version.split()[0],
@@ -441,6 +459,9 @@ def _meta() -> dict:
         "cpus": os.cpu_count(),
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "load_average_at_end": [round(v, 2) for v in os.getloadavg()],
+        "command": " ".join(["python", *sys.argv]),
+        "commit": _commit(),
+        "environment": {k: os.environ[k] for k in _THREAD_VARIABLES if k in os.environ},
     }
 
 

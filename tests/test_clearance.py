@@ -20,9 +20,10 @@ def ev(model):
     return C.ClearanceEvaluator(kin, C.default_pairs(kin.spheres), C.DEFAULT_CLEARANCE)
 
 
-def test_jacobian_fd(model, ev):
-    rng = np.random.default_rng(0)
-    q = model.dofs.default + 0.3 * rng.standard_normal(33)
+def check_jacobian_fd(ev, q: np.ndarray, tol: float) -> np.ndarray:
+    """``ev``'s sparse Jacobian at ``q`` against central differences (step
+    :data:`FD_STEP`) within ``tol``, and no FD entry above ``tol`` outside its sparsity;
+    returns the dense Jacobian."""
     _, data = ev.value_and_jacobian(q)
     J = np.zeros((ev.num_outputs, 33))
     np.add.at(J, ev.sparsity, data)
@@ -31,10 +32,17 @@ def test_jacobian_fd(model, ev):
         e = np.zeros(33)
         e[k] = FD_STEP
         Jfd[:, k] = (ev.value(q + e) - ev.value(q - e)) / (2 * FD_STEP)
-    assert np.abs(J - Jfd).max() < FD_TOL
+    assert np.abs(J - Jfd).max() < tol
     mask = np.zeros_like(J, dtype=bool)
     mask[ev.sparsity] = True
-    assert np.abs(Jfd[~mask]).max() < FD_TOL
+    assert np.abs(Jfd[~mask]).max() < tol
+    return J
+
+
+def test_jacobian_fd(model, ev):
+    rng = np.random.default_rng(0)
+    q = model.dofs.default + 0.3 * rng.standard_normal(33)
+    J = check_jacobian_fd(ev, q, FD_TOL)
     # the knee angle moves the shank spheres through the knee translations (G map)
     assert np.abs(J[:, model.dof_names.index("knee_angle_r")]).max() > 1e-3
 
@@ -133,19 +141,7 @@ def test_segment_jacobian_fd(model, seg):
     rounding 1e-16/1e-6; tolerance 1e-7 [m/rad]. No entries outside the sparsity."""
     rng = np.random.default_rng(1)
     for _ in range(3):
-        q = model.dofs.default + 0.2 * rng.standard_normal(33)
-        _, data = seg.value_and_jacobian(q)
-        J = np.zeros((seg.num_outputs, 33))
-        np.add.at(J, seg.sparsity, data)
-        Jfd = np.zeros_like(J)
-        for k in range(33):
-            e = np.zeros(33)
-            e[k] = FD_STEP
-            Jfd[:, k] = (seg.value(q + e) - seg.value(q - e)) / (2 * FD_STEP)
-        assert np.abs(J - Jfd).max() < 1e-7
-        mask = np.zeros_like(J, dtype=bool)
-        mask[seg.sparsity] = True
-        assert np.abs(Jfd[~mask]).max() < 1e-7
+        check_jacobian_fd(seg, model.dofs.default + 0.2 * rng.standard_normal(33), 1e-7)
 
 
 def test_curved_problem_row_layouts(model, dynamics):

@@ -297,10 +297,11 @@ class ClearanceEvaluator:
         self.num_inputs = layout.N_DOF
         self.num_outputs = len(self.pairs)
         rows, cols = [], []
-        self._cols = []
+        #: per pair: the sorted columns of ``q`` its row depends on
+        self.row_columns: list[np.ndarray] = []
         for k, (i, j) in enumerate(self.pairs):
             c = np.union1d(kin.sphere_dofs[i], kin.sphere_dofs[j])
-            self._cols.append(c)
+            self.row_columns.append(c)
             rows.append(np.full(c.size, k))
             cols.append(c)
         self.sparsity = (np.concatenate(rows), np.concatenate(cols))
@@ -354,7 +355,9 @@ class SegmentClearanceEvaluator:
         self.num_inputs = layout.N_DOF
         self.num_outputs = len(self.groups)
         self._scale = 1.0 / (2.0 * pairs.min_dist)  # h = g · scale
-        self._cols = [np.unique(np.concatenate([pairs._cols[k] for k in g])) for g in self.groups]
+        self._cols = [
+            np.unique(np.concatenate([pairs.row_columns[k] for k in g])) for g in self.groups
+        ]
         rows = [np.full(c.size, r) for r, c in enumerate(self._cols)]
         self.sparsity = (np.concatenate(rows), np.concatenate(self._cols))
         # position of each pair's Jacobian entries in the dense (n_pairs, 33) layout
