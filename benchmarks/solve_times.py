@@ -638,7 +638,11 @@ def main(argv: list[str] | None = None) -> int:
             jobs = 1 if capped else args.jobs
             if jobs > 1:
                 new_rows, wall = run_concurrently(specs, jobs, timeout)
-                concurrent[solver] = {"jobs": jobs, "wall_s": wall, "blas_threads": _threads(jobs)}
+                concurrent[solver] = {
+                    "jobs": jobs,
+                    "wall_s": wall,
+                    "blas_threads": int(os.environ.get("OPENBLAS_NUM_THREADS", _threads(jobs))),
+                }
             else:
                 new_rows = []
                 for spec in specs:

@@ -2,8 +2,8 @@
 
 One flat, validated dataclass, :class:`SolverOptions`, holds the settings that matter for
 our trajectory optimisation problems, with defaults that suit them (limited-memory Hessian,
-``spral_scaling=none`` for Drake's IPOPT, METIS ordering for MUMPS).  Anything else is passed
-through unchanged with :attr:`SolverOptions.extra` (IPOPT, both backends) and
+``spral_scaling=none`` for Drake's IPOPT, the PORD ordering requested from MUMPS).  Anything
+else is passed through unchanged with :attr:`SolverOptions.extra` (IPOPT, both backends) and
 :attr:`SolverOptions.snopt_extra` (SNOPT).
 
 The dictionaries actually handed to a solver are built by :meth:`SolverOptions.ipopt_options`
