@@ -48,8 +48,8 @@ def model_hash(knee: str = "spline") -> str:
     return h.hexdigest()[:16]
 
 
-#: ``JobSettings.soft_start_weight`` / ``soft_start_rows`` value meaning "the problem's
-#: own recipe" (``Problem.soft_start_weight``, ``Problem.soft_start_rows``).
+#: ``JobSettings.soft_start_weight`` / ``soft_start_rows`` / ``soft_start_max_iter`` /
+#: ``soft_start_nodes`` value meaning "the problem's own recipe" (``Problem.soft_start_*``).
 AUTO = "auto"
 
 
@@ -345,7 +345,7 @@ def _solve_stages(
         # left the soft solution worse, 44.1 -> 54)
         first = replace(
             _first_stage(rest),
-            max_iter=_stage_limit(recipe.max_iter, settings.max_iter),
+            max_iter=recipe.max_iter,
             restart_when_stalled=False,
         )
         return _two_stages(
@@ -399,7 +399,7 @@ class SoftStartRecipe(NamedTuple):
     weight: float | None
     #: softened multibody rows, ``"joints"`` or ``"all"``
     rows: str
-    #: iteration limit (before the job's ``max_iter`` caps it)
+    #: iteration limit (the recipe's, at most the job's ``max_iter``)
     max_iter: int
     #: intervals N of the soft stage's problem
     n_intervals: int
@@ -425,6 +425,8 @@ def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
             "JobSettings.soft_start_max_iter must be an integer >= 1 or 'auto' "
             f"(got {iterations!r})"
         )
+    if settings.max_iter is not None:
+        iterations = min(iterations, int(settings.max_iter))
     n_own = problem.traj.n_intervals
     nodes = settings.soft_start_nodes
     if nodes == AUTO:
@@ -469,14 +471,6 @@ def _first_stage(settings: JobSettings) -> JobSettings:
         else:
             options.setdefault(key, value)
     return replace(settings, options=options)
-
-
-def _stage_limit(stage_max_iter: int, job_max_iter: int | None) -> int:
-    """Iteration limit of the soft first stage: its own limit, at most the job's
-    ``max_iter``."""
-    if job_max_iter is None:
-        return int(stage_max_iter)
-    return int(min(stage_max_iter, job_max_iter))
 
 
 def _two_stages(

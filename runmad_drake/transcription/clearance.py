@@ -413,7 +413,7 @@ def add_clearance_constraints(
     pairs: Sequence[tuple[int, int]] | None = None,
     nodes: Sequence[int] | None = None,
     description: str = "clearance",
-    rows: str = "segments",
+    rows: str = "spheres",
     sharpness: float = DEFAULT_SHARPNESS,
 ) -> ClearanceConstraints:
     """Add the clearance rows ``≥ 0`` at ``nodes`` (default: the ``N`` distinct nodes
@@ -425,8 +425,8 @@ def add_clearance_constraints(
         model: the loaded model.
         clearance: minimum surface distance between paired spheres [m].
         spheres: sphere set; pairs: index pairs (default :func:`default_pairs`).
-        rows: ``"segments"`` (one smooth-minimum row per segment pair,
-            :func:`default_groups`) or ``"spheres"`` (one row ``g ≥ 0`` per sphere pair).
+        rows: ``"spheres"`` (default: one row ``g ≥ 0`` per sphere pair) or
+            ``"segments"`` (one smooth-minimum row per segment pair, :func:`default_groups`).
         sharpness: κ [1/m] of the segment rows.
 
     Raises:
