@@ -42,12 +42,13 @@ import time
 from pathlib import Path
 
 from runmad_drake.cli import band_argument
+from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: Paper (Nitschke et al. 2020, MATLAB + IPOPT): all three problems, random guesses [min].
 PAPER_TOTAL_MIN = 77.0
 #: Default random seed per problem (standing: the package's default standing seed).
-SEEDS = {"standing": 4, "straight": 0, "curved": 0}
+SEEDS = {"standing": STANDING_DEFAULT_SEED, "straight": 0, "curved": 0}
 #: Problems that take the impulse bands.
 RUNNING_PROBLEMS = ("straight", "curved")
 

@@ -101,6 +101,13 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         help="NLP solver backend (default ipopt-mumps)",
     )
     p.add_argument("--max-iter", type=_positive_int("--max-iter", 1), default=None)
+    p.add_argument(
+        "--random-attempts",
+        type=_positive_int("--random-attempts", 1),
+        default=None,
+        help="random starts to try, seed after seed, until one converges and is accepted "
+        "(default: per problem; standing 8, running 1)",
+    )
     p.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -251,6 +258,7 @@ def _job(args):
         max_iter=args.max_iter,
         progress=not args.quiet,
         coarse_nodes=getattr(args, "coarse_nodes", None),
+        random_attempts="auto" if args.random_attempts is None else args.random_attempts,
         processes=args.processes,
     )
 
@@ -280,6 +288,10 @@ def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
         f"iterations, objective {s.objective:.6g}, max violation {s.constraint_violation:.1e} "
         f"-> {out}/"
     )
+    start = result.problem.get("random_start")
+    if start and len(start["attempts"]) > 1:
+        tried = ", ".join(f"{a['seed']}: {a['status']}" for a in start["attempts"])
+        print(f"random start: kept seed {start['seed']} of {len(start['attempts'])} ({tried})")
     summary = json.loads((out / "summary.json").read_text())
     for failure in summary.get("check_failures", []):
         print(f"warning: not a running gait: {failure} (summary.json 'checks')")

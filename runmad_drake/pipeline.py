@@ -29,12 +29,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runmad_drake import __version__, constants
+from runmad_drake import __version__
 from runmad_drake.dynamics import layout
 from runmad_drake.io.atomic import atomic_write_text
 from runmad_drake.io.results import Result, SolverInfo
 from runmad_drake.model.paths import SDF_PATH, SIDECAR_PATH
 from runmad_drake.problems.base import DEFAULT_SOFT_START_MAX_ITER
+from runmad_drake.problems.standing import contact_body_loads
 from runmad_drake.solvers import SolverOptions, solve
 from runmad_drake.transcription.initial_guess import guess_from_trajectory, random_guess
 
@@ -104,6 +105,17 @@ class JobSettings:
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
+        random_attempts: a random start (``init = "random"``, no initial result) tries
+            the seeds ``seed, seed + 1, …`` up to this many times: it stops at the first
+            solve that converges and that the problem accepts
+            (``Problem.accept_random_start``, standing: both feet flat), else keeps the
+            converged attempt with the lowest objective (else the one with the smallest
+            constraint violation). Each attempt runs without ``restart_when_stalled`` (the
+            next seed replaces the restart); the reported iterations and times are those
+            of all attempts together, the seeds and outcomes are in
+            ``details["random_attempts"]``. An integer >= 1 or ``"auto"`` (default): the
+            problem's ``random_attempts`` (standing 8, running problems 1, where one
+            attempt takes minutes).
         processes: processes evaluating the dynamics' node passes (this one and
             ``processes - 1`` workers, see
             :meth:`~runmad_drake.dynamics.residual.RunmadDynamics.set_processes`); same
@@ -131,6 +143,7 @@ class JobSettings:
     soft_start_max_iter: int | str = AUTO
     soft_start_rows: str = AUTO
     soft_start_nodes: int | str | None = AUTO
+    random_attempts: int | str = AUTO
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
         default_factory=lambda: copy.deepcopy(FIRST_STAGE_IPOPT_OPTIONS)
@@ -165,6 +178,9 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
     """Decision vector to start from: random within bounds, or a result resampled."""
     traj = problem.traj
     z0 = random_guess(problem.prog, seed=settings.seed)
+    if traj.duration_pin is not None:
+        # a pinned duration starts at its value, not at a random point of its bounds
+        z0[traj.var_index(np.array([traj.duration]))] = traj.fixed_duration
     if initial_result is None and settings.init == "data":
         if problem.data_guess is None:
             raise ValueError(f"init 'data' is not available for the {problem.name} problem")
@@ -279,14 +295,83 @@ def solve_problem(
         ``(result, solve_result)``.
     """
     settings = settings or JobSettings()
+    attempts = random_attempts(problem, settings)
     processes = processes_for(problem, settings)
     dynamics = problem.dynamics
     before = dynamics.processes
     dynamics.set_processes(processes)
     try:
-        return _solve_stages(problem, replace(settings, processes=processes), initial_result, knee)
+        settings = replace(settings, processes=processes)
+        if attempts > 1 and initial_result is None and settings.init == "random":
+            return _random_attempts(problem, settings, attempts, knee)
+        return _solve_stages(problem, settings, initial_result, knee)
     finally:
         dynamics.set_processes(before)
+
+
+def random_attempts(problem, settings: JobSettings) -> int:
+    """``settings.random_attempts`` with ``"auto"`` resolved to the problem's
+    ``random_attempts`` (1 if it has none).
+
+    Raises:
+        ValueError: naming the field, unless an integer >= 1 or ``"auto"``.
+    """
+    n = settings.random_attempts
+    if n == AUTO:
+        return int(getattr(problem, "random_attempts", 1))
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(
+            f"JobSettings.random_attempts must be an integer >= 1 or 'auto' (got {n!r})"
+        )
+    return n
+
+
+def choose_attempt(outcomes: list[dict]) -> int:
+    """Index of the attempt a multi-start keeps: the first accepted one; else the converged
+    one with the lowest objective; else the one with the smallest constraint violation.
+    ``outcomes``: per attempt ``{"success", "accepted", "objective",
+    "constraint_violation"}``."""
+    for i, o in enumerate(outcomes):
+        if o["accepted"]:
+            return i
+    converged = [i for i, o in enumerate(outcomes) if o["success"]]
+    if converged:
+        return min(converged, key=lambda i: outcomes[i]["objective"])
+    return min(range(len(outcomes)), key=lambda i: outcomes[i]["constraint_violation"])
+
+
+def _random_attempts(problem, settings: JobSettings, attempts: int, knee: str):
+    """:func:`solve_problem` for a random start with several seeds (see
+    ``JobSettings.random_attempts``)."""
+    accept = getattr(problem, "accept_random_start", None)
+    runs, outcomes = [], []
+    for k in range(attempts):
+        trial = replace(settings, seed=settings.seed + k, restart_when_stalled=False)
+        result, sr = _solve_stages(problem, trial, None, knee)
+        ok = bool(sr.success)
+        accepted = ok and (accept is None or bool(accept(problem, result)))
+        runs.append(sr)
+        outcomes.append(
+            {
+                "seed": trial.seed,
+                "status": str(sr.status),
+                "success": ok,
+                "accepted": accepted,
+                "iterations": int(sr.iterations),
+                "wall_time_s": float(sr.wall_time_s),
+                "objective": float(sr.objective),
+                "constraint_violation": float(sr.constraint_violation),
+            }
+        )
+        if accepted:
+            break
+    keep = choose_attempt(outcomes)
+    sr = runs[keep]
+    for i in reversed(range(len(runs))):
+        if i != keep:
+            add_earlier_stage(sr, runs[i])
+    sr.details = {**(sr.details or {}), "random_attempts": outcomes, "seed": outcomes[keep]["seed"]}
+    return package_result(problem, sr, knee=knee), sr
 
 
 def processes_for(problem, settings: JobSettings) -> int:
@@ -554,6 +639,9 @@ def package_result(problem, sr, knee: str = "spline") -> Result:
     problem_dict = {"name": problem.name, "n_intervals": traj.n_intervals, "scheme": traj.scheme}
     problem_dict["settings"] = _jsonable_settings(settings)
     problem_dict["speed_xz"] = list(speed)
+    attempts = (sr.details or {}).get("random_attempts")
+    if attempts:  # a multi-start random start: which seed this is, and what the others did
+        problem_dict["random_start"] = {"seed": sr.details["seed"], "attempts": attempts}
     radius = getattr(problem, "radius", None)  # curved problems: circle about the origin
     if radius is not None and math.isfinite(radius):
         problem_dict["radius"] = float(radius)
@@ -598,7 +686,7 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     fy = gr["grf_bw"][:, [1, 4]]
     if result.n_nodes == 1:
         out["vertical_grf_bw"] = float(fy.sum())
-        out["load_split_bw"] = _per_body_loads(dynamics, q[0], qd[0])
+        out["load_split_bw"] = contact_body_loads(dynamics, q[0], qd[0])
         names = model.dof_names
         pairs = [(n, n[:-2] + "_l") for n in names if n.endswith("_r")]
         out["max_left_right_difference_deg"] = float(
@@ -682,15 +770,6 @@ def tracking_quality(result: Result, model, dynamics, data) -> dict[str, Any]:
     out["angles_within_1sd"] = float(np.mean(inside_a)) if inside_a else None
     out["grf_within_1sd"] = float(np.mean(inside_g)) if inside_g else None
     return out
-
-
-def _per_body_loads(dynamics, q, qd) -> dict[str, float]:
-    """Vertical contact force [BW] carried by each contact body of one static pose."""
-    F = dynamics.contact_forces(q, qd)
-    return {
-        body.name(): float(F[idx, 1].sum() / constants.BODY_WEIGHT)
-        for body, _, _, idx in dynamics.contact_bodies
-    }
 
 
 def write_outputs(

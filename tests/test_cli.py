@@ -109,6 +109,29 @@ def test_too_few_nodes(nodes):
     assert_user_error(proc, "--nodes must be >= 2")
 
 
+@pytest.mark.parametrize("attempts", ["0", "-2"])
+def test_too_few_random_attempts(attempts):
+    proc = run_cli("standing", "--random-attempts", attempts)
+    assert_user_error(proc, "--random-attempts must be >= 1")
+
+
+def test_random_attempts_reach_the_job(monkeypatch, tmp_path):
+    """``--random-attempts N`` becomes ``JobSettings.random_attempts``; without it "auto"."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append(job.random_attempts)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    for extra, expected in (([], "auto"), (["--random-attempts", "3"], 3)):
+        with pytest.raises(SystemExit):
+            main(["standing", "--out", str(tmp_path / "o"), "--quiet", *extra])
+        assert seen[-1] == expected
+
+
 @pytest.mark.parametrize(
     ("command", "flag", "band", "fragment"),
     [
@@ -136,8 +159,10 @@ def test_standing_writes_the_output_folder(tmp_path, capsys):
     out = tmp_path / "standing"
     status = main(["standing", "--out", str(out), "--quiet", "--no-animation"])
     assert status == 0
-    line = capsys.readouterr().out.strip().splitlines()[-1]
-    assert line.startswith("standing: Solve_Succeeded") and str(out) in line
+    lines = capsys.readouterr().out.strip().splitlines()
+    line = [x for x in lines if x.startswith("standing: ")][-1]
+    assert line.split()[1] in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), line
+    assert str(out) in line
     for name in (
         "result.npz",
         "kinematics.mot",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import filecmp
 import json
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -252,10 +253,32 @@ def test_load_is_cached_and_opensim_free():
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO_ROOT)
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def assert_same_text_and_numbers(produced: str, committed: str, name: str, rtol: float):
+    """The two texts are equal outside their numbers, and number by number to ``rtol``
+    (relative, with an absolute floor of ``rtol``)."""
+    a_text, b_text = _NUMBER.split(produced), _NUMBER.split(committed)
+    assert a_text == b_text, f"{name}: the text outside the numbers differs"
+    a = np.array([float(v) for v in _NUMBER.findall(produced)])
+    b = np.array([float(v) for v in _NUMBER.findall(committed)])
+    assert a.shape == b.shape, name
+    with np.errstate(invalid="ignore"):
+        worst = np.where(a == b, 0.0, np.abs(a - b) / np.maximum(np.abs(b), 1.0))
+    assert worst.max(initial=0.0) <= rtol, (name, float(worst.max()))
+
+
 @pytest.mark.skipif(not SHARED_RUNMAD_DIR.exists(), reason="../shared not present")
-def test_converter_is_deterministic(tmp_path):
+def test_converter_reproduces_the_committed_model(tmp_path):
+    """The committed model files are what the converter makes of the reference model:
+    the OpenSim copy byte for byte; the SDF and the sidecar in all text and to 1e-14 in
+    every number (their last digit follows the machine's libm/BLAS: a capsule length of
+    0.395846273754769 on one machine is 0.39584627375476894 on another)."""
     from runmad_drake.model.convert import convert
 
     convert(SHARED_RUNMAD_DIR, tmp_path)
-    for p in (SDF_PATH, SIDECAR_PATH, OSIM_COPY_PATH):
-        assert filecmp.cmp(tmp_path / p.name, p, shallow=False), p.name
+    assert filecmp.cmp(tmp_path / OSIM_COPY_PATH.name, OSIM_COPY_PATH, shallow=False)
+    for p in (SDF_PATH, SIDECAR_PATH):
+        produced = (tmp_path / p.name).read_text()
+        assert_same_text_and_numbers(produced, p.read_text(), p.name, rtol=1e-14)

@@ -168,12 +168,10 @@ def test_resample_keeps_end_nodes():
     np.testing.assert_allclose(out[::2], v, atol=1e-12)
 
 
-@pytest.mark.parametrize("solver", ["ipopt-mumps", "ipopt"])
-def test_pendulum_swing_up(solver):
-    """Swing a pendulum from hanging to upright in 2 s with minimal torque."""
-    N = 20
-    pend = Pendulum()
-    traj = build_trajectory(pend, N, duration=2.0)
+def swing_up(solver: str, pin_duration: bool = True):
+    """Swing a pendulum from hanging to upright in a fixed 2 s with minimal torque
+    (N = 20); returns the trajectory and the solver result."""
+    traj = build_trajectory(Pendulum(), 20, duration=2.0, pin_duration=pin_duration)
     prog = traj.prog
     prog.AddBoundingBoxConstraint([0, 0], [0, 0], traj.x[0])
     prog.AddBoundingBoxConstraint([np.pi, 0], [np.pi, 0], traj.x[-1])
@@ -181,7 +179,17 @@ def test_pendulum_swing_up(solver):
     add_power_sum_cost(prog, traj.u[1:], np.ones(1), 2.0, 1.0, description="torque")
     add_regularization_cost(traj, 1e-4)
     z0 = random_guess(prog, seed=3, unbounded_range=1.0)
-    res = solve(prog, solver, initial_guess=z0, options=SolverOptions(tol=1e-8))
+    if traj.duration is not None:
+        z0[traj.var_index(np.array([traj.duration]))] = 2.0
+    return traj, solve(prog, solver, initial_guess=z0, options=SolverOptions(tol=1e-8))
+
+
+@pytest.mark.parametrize("solver", ["ipopt-mumps", "ipopt"])
+def test_pendulum_swing_up(solver):
+    """Swing a pendulum from hanging to upright in 2 s with minimal torque."""
+    N = 20
+    pend = Pendulum()
+    traj, res = swing_up(solver)
     assert res.success, res.status
     x = res.x[traj.var_index(traj.x)]
     u = res.x[traj.var_index(traj.u)]
@@ -191,3 +199,56 @@ def test_pendulum_swing_up(solver):
         f = pend.residual(x[i + 1], (x[i + 1] - x[i]) / h, u[i + 1])[0]
         assert np.abs(f).max() < 1e-6
     assert abs(x[-1, 0] - np.pi) < 1e-8
+
+
+def test_fixed_duration_pinned_or_constant_is_the_same_problem():
+    """A fixed duration as a ``T`` variable pinned by ``T = 2 s`` (the default) and as a
+    constant in the rows: the same swing-up optimum, ``T`` exactly 2 s."""
+    pinned, res_p = swing_up("ipopt-mumps")
+    const, res_c = swing_up("ipopt-mumps", pin_duration=False)
+    assert res_p.success and res_c.success, (res_p.status, res_c.status)
+    assert const.duration is None and const.duration_pin is None
+    assert const.constant_duration == 2.0 and pinned.constant_duration is None
+    assert pinned.fixed_duration == 2.0 and pinned.duration_pin is not None
+    A = pinned.duration_pin.evaluator()
+    np.testing.assert_array_equal(A.GetDenseA(), [[1.0]])
+    np.testing.assert_array_equal(A.lower_bound(), [2.0])
+    assert pinned.duration_value(res_p.x) == pytest.approx(2.0, abs=1e-12)
+    assert const.duration_value(res_c.x) == 2.0
+    np.testing.assert_allclose(res_p.objective, res_c.objective, rtol=1e-6)
+    for traj_p, traj_c in ((pinned.x, const.x), (pinned.u, const.u)):
+        np.testing.assert_allclose(
+            res_p.x[pinned.var_index(traj_p)], res_c.x[const.var_index(traj_c)], atol=1e-5
+        )
+
+
+def test_pinned_duration_rows_equal_the_constant_rows():
+    """At ``T = T_fixed`` the interval rows with the ``T`` input equal those with the
+    constant, and their Jacobians agree in the common columns."""
+    rng = np.random.default_rng(0)
+    pinned = build_trajectory(Pendulum(), 5, duration=0.8)
+    const = build_trajectory(Pendulum(), 5, duration=0.8, pin_duration=False)
+    ev_p, ev_c = pinned.interval_evaluator, const.interval_evaluator
+    z = rng.normal(size=ev_c.num_inputs)
+    v_p, d_p = ev_p.value_and_jacobian(np.concatenate([z, [0.8]]))
+    v_c, d_c = ev_c.value_and_jacobian(z)
+    np.testing.assert_allclose(v_p, v_c, rtol=1e-14, atol=1e-14)
+    J_p = np.zeros((v_p.size, ev_p.num_inputs))
+    J_p[ev_p.sparsity] = d_p
+    J_c = np.zeros((v_c.size, ev_c.num_inputs))
+    J_c[ev_c.sparsity] = d_c
+    np.testing.assert_allclose(J_p[:, :-1], J_c, rtol=1e-14, atol=1e-14)
+
+
+def test_pinned_duration_widens_degenerate_bounds_and_refuses_bad_values():
+    traj = build_trajectory(Pendulum(), 3, duration=0.5, duration_bounds=(0.5, 0.5))
+    (box,) = [
+        b
+        for b in traj.prog.bounding_box_constraints()
+        if b.variables()[0].get_id() == traj.duration.get_id()
+    ]
+    lo, hi = box.evaluator().lower_bound()[0], box.evaluator().upper_bound()[0]
+    assert lo < 0.5 < hi  # bounds that fix T would make IPOPT drop the variable
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="duration"):
+            build_trajectory(Pendulum(), 3, duration=bad)

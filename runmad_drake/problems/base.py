@@ -39,6 +39,11 @@ class Problem:
             (``JobSettings.soft_start_max_iter = "auto"``).
         soft_start_node_fraction: that stage's N as a fraction of the problem's
             (``JobSettings.soft_start_nodes = "auto"``; rounded, at least 2).
+        random_attempts: random starts a random-start job tries, seed after seed, until
+            one converges and is accepted (``JobSettings.random_attempts = "auto"``).
+        accept_random_start: ``(problem, result) ↦ bool``: whether a converged random
+            start is the kind of solution the problem is after (e.g. standing on flat
+            feet, not on the toes); ``None`` accepts every converged solve.
     """
 
     name: str
@@ -56,6 +61,8 @@ class Problem:
     soft_start_rows: str = "joints"
     soft_start_max_iter: int = DEFAULT_SOFT_START_MAX_ITER
     soft_start_node_fraction: float = 1.0
+    random_attempts: int = 1
+    accept_random_start: object | None = None
 
     @property
     def prog(self):

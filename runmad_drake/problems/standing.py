@@ -6,7 +6,23 @@ paper Table S2's standing bounds (``pelvis_rotation``, ``pelvis_tx``, ``pelvis_t
 0, ``pelvis_ty`` ∈ [0.5, 1.5] m), minimising muscle effort (volume-weighted excitations
 cubed, weights summing to 1) plus arm-torque effort (mean squared control), from a
 random initial guess. IPOPT settings as the toolbox's standing script: ``tol = 1e-7``,
-``constr_viol_tol = 1e-6``.
+``constr_viol_tol = 1e-6``; in addition the solve stops at IPOPT's *acceptable* level
+(overall error 1e-4 and constraint violation 1e-6 for 15 iterations in a row), and a
+random-start job tries up to :data:`RANDOM_ATTEMPTS` seeds until one converges on flat
+feet (:func:`stands_on_flat_feet`).
+
+Why (measured on the 2-core AMD EPYC machine of session 7, one BLAS thread;
+``benchmarks/results/standing_seed_study.md``): with ``tol = 1e-7`` alone and the
+limited-memory Hessian, 1 of seeds 0-6 converged; the others sat for thousands of
+iterations at or near feasible points (violation ≤ 1e-4) with a dual infeasibility of
+1e-3-1e-4. With the acceptable level 9 of seeds 0-15 converged (334-983 iterations,
+3-11 s). The optima are discrete: both feet flat (objective 7.9e-4, heel/toe 0.415/0.085 BW
+on each foot: seed 10), one foot on its toes (5.1e-4, 7.9e-4 or 3.0e-3: 8 seeds), both feet
+on the toes (7.9e-3-1.4e-2, pelvis 1.044 m, the local optimum the toolbox warns about,
+not converged: 7 seeds). Which one a seed reaches changes with the last bits of the
+arithmetic (seed 4 stood flat on the machine of sessions 1-6 and ends on its toes here;
+numpy's BLAS kernel alone changes it), so no single seed is safe on every machine: hence
+the attempts. Each attempt has 1500 iterations (the converged ones took at most 983).
 """
 
 from __future__ import annotations
@@ -15,15 +31,43 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from runmad_drake import constants
 from runmad_drake.dynamics import layout
 from runmad_drake.problems.base import Problem, muscle_effort_coefficients
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.costs import add_power_sum_cost
 from runmad_drake.transcription.static import build_static
 
-#: Seed of the default random initial guess; chosen to end on flat feet (see the README's
-#: seed study: some seeds end on the toes, a local optimum the toolbox also warns about).
-DEFAULT_SEED = 4
+#: Seed of the default random initial guess: the first seed that converged on flat feet on
+#: the session-7 machine (seeds 0-15; on the machine of sessions 1-6 it was seed 4, which
+#: ends on its toes here: see the module docstring). A random-start job continues with the
+#: next seeds (:data:`RANDOM_ATTEMPTS`) where it does not stand flat.
+DEFAULT_SEED = 10
+#: Random starts a standing job tries (seed, seed + 1, ...) before it settles for the best
+#: converged one (``Problem.random_attempts``).
+RANDOM_ATTEMPTS = 8
+#: Vertical load each heel (calcn) and each toe segment must carry for
+#: :func:`stands_on_flat_feet` [BW].
+FLAT_FOOT_MIN_LOAD_BW = 0.02
+
+
+def contact_body_loads(dynamics, q: np.ndarray, qd: np.ndarray) -> dict[str, float]:
+    """Vertical contact force [BW] carried by each contact body (``calcn_r``, ``toes_r``,
+    ``calcn_l``, ``toes_l``) at one pose: ``q`` (33,) [m, rad], ``qd`` (33,) [m/s, rad/s]."""
+    F = dynamics.contact_forces(q, qd)
+    return {
+        body.name(): float(F[idx, 1].sum() / constants.BODY_WEIGHT)
+        for body, _, _, idx in dynamics.contact_bodies
+    }
+
+
+def stands_on_flat_feet(problem: Problem, result) -> bool:
+    """True when every heel and toe segment carries at least
+    :data:`FLAT_FOOT_MIN_LOAD_BW` of the body weight in ``result`` (a one-node Result);
+    False for a stance on the toes of either foot."""
+    x = result.x[0]
+    loads = contact_body_loads(problem.dynamics, x[layout.Q], x[layout.QDOT])
+    return min(loads.values()) >= FLAT_FOOT_MIN_LOAD_BW
 
 
 @dataclass
@@ -44,7 +88,13 @@ class StandingSettings:
     muscle_effort_exponent: float = 2.0
     arm_bounds: str = "paper"
     solver_defaults: dict = field(
-        default_factory=lambda: {"tol": 1e-7, "constr_viol_tol": 1e-6, "max_iter": 3000}
+        default_factory=lambda: {
+            "tol": 1e-7,
+            "constr_viol_tol": 1e-6,
+            "acceptable_tol": 1e-4,
+            "acceptable_constr_viol_tol": 1e-6,
+            "max_iter": 1500,
+        }
     )
 
 
@@ -87,4 +137,14 @@ def build_standing(model, dynamics, settings: StandingSettings | None = None) ->
             description="torque_effort",
         ),
     }
-    return Problem("standing", traj, dynamics, nb, costs, settings, dict(settings.solver_defaults))
+    return Problem(
+        "standing",
+        traj,
+        dynamics,
+        nb,
+        costs,
+        settings,
+        dict(settings.solver_defaults),
+        random_attempts=RANDOM_ATTEMPTS,
+        accept_random_start=stands_on_flat_feet,
+    )

@@ -2,7 +2,17 @@
 
 Nodes ``x_0 … x_{n-1}`` and ``u_0 … u_{n-1}`` are decision variables; for a
 trajectory with ``N`` intervals there are ``n = N + 1`` nodes and the step is
-``h = T / N``. The duration ``T`` [s] is either fixed or a decision variable.
+``h = T / N``. The duration ``T`` [s] is a decision variable: free within bounds, or
+*pinned* to a fixed value by the linear equality ``T = T_fixed`` (the default for a
+fixed duration), or, with ``pin_duration=False``, a constant in the rows.
+
+Why pin rather than substitute a constant: the problem is the same, but the KKT system
+that IPOPT factorises is not. A ``T`` column in every interval's rows changes the
+fill-reducing ordering MUMPS computes; measured on curved running (fixed 0.733 s, data
+guess, MUMPS ``INFO(9)``), the factor has 2.34 / 4.69 / 9.59 million entries at
+N = 25 / 50 / 100 with ``T`` pinned against 2.61 / 6.39 / 14.0 million with ``T`` a
+constant, and 40 iterations at N = 50 spend 14.5 s instead of 20.0 s in the linear solver
+(``benchmarks/results/profile_N50.md``, session 7).
 
 Schemes (one constraint binding per interval ``i → i+1``):
 
@@ -283,8 +293,11 @@ class Trajectory:
         prog: the Drake program.
         x: state variables ``(n_nodes, n_states)``.
         u: control variables ``(n_nodes, n_controls)``.
-        duration: the duration variable (free ``T``) or ``None`` when fixed.
-        fixed_duration: the fixed duration [s] (``None`` when free).
+        duration: the duration variable ``T`` (free, or pinned to ``fixed_duration``) or
+            ``None`` when ``T`` is a constant in the rows.
+        fixed_duration: the fixed duration [s] (constant or pinned; ``None`` when free).
+        duration_pin: the binding of the linear equality ``T = fixed_duration`` (pinned
+            duration only, else ``None``).
         n_intervals: ``N`` (0 for a static problem).
         scheme: collocation scheme name, ``"static"`` for one node.
     """
@@ -298,6 +311,14 @@ class Trajectory:
     scheme: str
     dynamics_bindings: list = field(default_factory=list)
     interval_evaluator: IntervalDynamicsEvaluator | StaticDynamicsEvaluator | None = None
+    duration_pin: object | None = None
+
+    @property
+    def constant_duration(self) -> float | None:
+        """The duration [s] where it enters the rows as a constant: ``fixed_duration``
+        when there is no ``T`` variable, else ``None`` (evaluators then take ``T`` as an
+        input, also when it is pinned)."""
+        return self.fixed_duration if self.duration is None else None
 
     @property
     def n_nodes(self) -> int:
@@ -326,6 +347,7 @@ def build_trajectory(
     scheme: str = "backward_euler",
     duration: float | None = None,
     duration_bounds: tuple[float, float] = (0.2, 2.0),
+    pin_duration: bool = True,
     prog: MathematicalProgram | None = None,
 ) -> Trajectory:
     """Create the variables and the dynamics constraints of a trajectory.
@@ -337,6 +359,10 @@ def build_trajectory(
         scheme: ``"backward_euler"`` (default, as the paper's toolbox) or ``"midpoint"``.
         duration: fixed duration ``T`` [s]; ``None`` makes ``T`` a decision variable
             bounded by ``duration_bounds`` [s].
+        pin_duration: for a fixed ``duration``: make ``T`` a decision variable anyway,
+            bounded by ``duration_bounds`` widened to contain ``duration``, and pinned by
+            the linear equality ``T = duration`` (default; see the module docstring for
+            why); False puts the constant into the rows.
         prog: add to this program instead of a new one.
 
     Returns:
@@ -357,14 +383,24 @@ def build_trajectory(
         )
         return Trajectory(prog, x, u, None, None, 0, "static", [b], ev)
 
-    T = None
-    if duration is None:
+    T = pin = None
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
+    if duration is None or pin_duration:
         lo, hi = duration_bounds
         if not 0 < lo <= hi:
             raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {duration_bounds}")
+        if duration is not None:
+            lo, hi = min(lo, duration), max(hi, duration)
+            if lo == hi:  # IPOPT would remove a variable fixed by its bounds
+                lo, hi = 0.5 * duration, 2.0 * duration
         T = prog.NewContinuousVariables(1, "T")[0]
         prog.AddBoundingBoxConstraint(lo, hi, T)
-    ev = IntervalDynamicsEvaluator(dynamics, n_intervals, scheme, duration)
+        if duration is not None:
+            pin = prog.AddLinearEqualityConstraint(np.ones((1, 1)), [duration], [T])
+            pin.evaluator().set_description("duration_pin")
+    constant = None if T is not None else duration
+    ev = IntervalDynamicsEvaluator(dynamics, n_intervals, scheme, constant)
     zeros = np.zeros(nx)
     bindings = []
     for i in range(n_intervals):
@@ -378,4 +414,4 @@ def build_trajectory(
             prog, ev, zeros, zeros, np.concatenate(parts), f"dynamics[{i}->{i + 1}]"
         )
         bindings.append(b)
-    return Trajectory(prog, x, u, T, duration, n_intervals, scheme, bindings, ev)
+    return Trajectory(prog, x, u, T, duration, n_intervals, scheme, bindings, ev, pin)

@@ -198,7 +198,7 @@ def add_regularization_cost(traj, weight: float, description: str = "regularizat
     if N < 1:
         raise ValueError("regularization needs a trajectory with at least one interval")
     m = traj.x.shape[1] + traj.u.shape[1]
-    ev = RegularizationCost(m, N, weight / N, traj.fixed_duration)
+    ev = RegularizationCost(m, N, weight / N, traj.constant_duration)
     out = []
     for i in range(N):
         parts = [traj.x[i], traj.u[i], traj.x[i + 1], traj.u[i + 1]]

@@ -324,7 +324,9 @@ def add_curve_constraint(
         raise ValueError("the curve constraint needs a trajectory with at least one interval")
     speed = tuple(float(s) for s in speed)
     T_max = None
-    if traj.duration is not None:
+    if traj.fixed_duration is not None:
+        T_max = float(traj.fixed_duration)
+    elif traj.duration is not None:
         T_max = -np.inf
         for b in traj.prog.bounding_box_constraints():
             for k, var in enumerate(b.variables()):
@@ -332,7 +334,7 @@ def add_curve_constraint(
                     T_max = max(T_max, float(b.evaluator().upper_bound()[k]))
         if not np.isfinite(T_max):
             raise ValueError("a free duration needs a finite upper bound for the curve constraint")
-    ev = CurveEvaluator(radius, turn, speed, traj.fixed_duration, max_duration=T_max)
+    ev = CurveEvaluator(radius, turn, speed, traj.constant_duration, max_duration=T_max)
     idx = curve_state_indices()
     parts = [traj.x[0, idx], traj.x[-1, idx]]
     if traj.duration is not None:
