@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import os
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -346,7 +347,10 @@ def _random_attempts(problem, settings: JobSettings, attempts: int, knee: str):
     accept = getattr(problem, "accept_random_start", None)
     runs, outcomes = [], []
     for k in range(attempts):
-        trial = replace(settings, seed=settings.seed + k, restart_when_stalled=False)
+        # random_attempts=1: the stages' own solves (soft, coarse) are single starts
+        trial = replace(
+            settings, seed=settings.seed + k, restart_when_stalled=False, random_attempts=1
+        )
         result, sr = _solve_stages(problem, trial, None, knee)
         ok = bool(sr.success)
         accepted = ok and (accept is None or bool(accept(problem, result)))
@@ -363,9 +367,16 @@ def _random_attempts(problem, settings: JobSettings, attempts: int, knee: str):
                 "constraint_violation": float(sr.constraint_violation),
             }
         )
-        if accepted:
+        if accepted or sr.status == "interrupted":  # Ctrl-C ends the multi-start too
             break
     keep = choose_attempt(outcomes)
+    if accept is not None and not any(o["accepted"] for o in outcomes):
+        warnings.warn(
+            f"{problem.name}: none of {len(outcomes)} random starts (seeds "
+            f"{outcomes[0]['seed']}-{outcomes[-1]['seed']}) was accepted; keeping seed "
+            f"{outcomes[keep]['seed']} ({outcomes[keep]['status']})",
+            stacklevel=3,
+        )
     sr = runs[keep]
     for i in reversed(range(len(runs))):
         if i != keep:
@@ -811,6 +822,8 @@ def write_outputs(
         "model_hash": result.model_hash,
     }
     summary["check_failures"] = running_check_failures(summary["checks"])
+    if "random_start" in result.problem:  # a multi-start: the seeds tried and their outcomes
+        summary["random_start"] = result.problem["random_start"]
     if tracking is not None and result.n_nodes > 1 and result.problem.get("name") == "running":
         summary["tracking"] = tracking_quality(result, model, dynamics, tracking)
     moments = None

@@ -176,6 +176,10 @@ def test_standing_writes_the_output_folder(tmp_path, capsys):
     assert (out / "figures" / "pose.png").is_file()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["success"] and abs(summary["checks"]["vertical_grf_bw"] - 1) < 0.005
+    start = summary["random_start"]  # standing is a multi-start: its seeds are recorded
+    assert start["attempts"][0]["seed"] == 10 and start["seed"] in [
+        a["seed"] for a in start["attempts"]
+    ]
     # export and plot of the saved result
     assert main(["export", str(out / "result.npz"), "--to", str(tmp_path / "exp")]) == 0
     assert (tmp_path / "exp" / "kinematics.mot").is_file()

@@ -166,3 +166,28 @@ def test_reduced_solve_curve_geometry(model, dynamics):
     assert rep["min_leg_distance"] > 0.01 - 1e-3
     X = res.x[pb.traj.var_index(pb.traj.x)]
     assert np.all(np.isfinite(X[:, layout.Q]))
+
+
+def test_pinned_duration_is_the_same_curved_problem(model, dynamics):
+    """Curved running with its fixed duration pinned (``T = 0.733`` as a row) and as a
+    constant (the default): at the same states and controls the objective and every
+    constraint row agree (the pin row aside), and only the pinned one has ``T``."""
+    from runmad_drake.solvers.ipopt_mumps import AssembledNLP
+
+    pinned = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, pin_duration=True))
+    const = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4))
+    assert pinned.traj.duration is not None and pinned.traj.duration_pin is not None
+    assert const.traj.duration is None and const.traj.fixed_duration == pinned.traj.fixed_duration
+    assert pinned.prog.num_vars() == const.prog.num_vars() + 1
+    z_c = data_guess(const)
+    z_p = np.zeros(pinned.prog.num_vars())
+    for traj_p, traj_c in ((pinned.traj.x, const.traj.x), (pinned.traj.u, const.traj.u)):
+        z_p[pinned.traj.var_index(traj_p)] = z_c[const.traj.var_index(traj_c)]
+    z_p[pinned.traj.var_index(np.array([pinned.traj.duration]))] = pinned.traj.fixed_duration
+    nlp_p, nlp_c = AssembledNLP(pinned.prog), AssembledNLP(const.prog)
+    f_p, g_p = nlp_p.evaluate_values(z_p)
+    f_c, g_c = nlp_c.evaluate_values(z_c)
+    keep = np.concatenate([np.full(b.m, b.name != "duration_pin") for b in nlp_p.blocks])
+    assert keep.size - keep.sum() == 1
+    np.testing.assert_allclose(f_p, f_c, rtol=1e-12)
+    np.testing.assert_allclose(g_p[keep], g_c, rtol=1e-12, atol=1e-9)

@@ -93,6 +93,7 @@ def test_standing_from_random_guess(model, dyn, problem):
             assert split[body] >= 0.02, (body, split)
     else:
         converged = [a for a in attempts if a["success"]]
+        assert converged, attempts  # (sr.success above: at least the kept one converged)
         assert sr.objective == pytest.approx(min(a["objective"] for a in converged))
     assert abs(sum(split.values()) - 1.0) < 0.005
     np.testing.assert_allclose(x[layout.QDOT], 0.0)
@@ -100,12 +101,18 @@ def test_standing_from_random_guess(model, dyn, problem):
 
 
 def test_flat_feet_check_agrees_with_the_load_split(model, dyn, problem):
-    """``stands_on_flat_feet`` is the load split of ``physical_checks`` against 2 % BW; a
-    pose lifted 5 cm off the ground (no load anywhere) does not stand flat."""
+    """The per-body loads add up to the total vertical GRF of the export path
+    (``ground_reactions``, an independent sum over the contact points);
+    ``stands_on_flat_feet`` compares them with 2 % BW; a pose lifted 5 cm off the ground
+    (no load anywhere) does not stand flat."""
+    from runmad_drake.io.export import ground_reactions
     from runmad_drake.problems.standing import FLAT_FOOT_MIN_LOAD_BW, stands_on_flat_feet
 
     result, sr = solve_problem(problem, JobSettings(seed=DEFAULT_SEED, progress=False))
     split = physical_checks(result, model, dyn)["load_split_bw"]
+    x = result.x[0]
+    total = ground_reactions(dyn, x[None, layout.Q], x[None, layout.QDOT])["grf_bw"][0, [1, 4]]
+    assert sum(split.values()) == pytest.approx(total.sum(), rel=1e-9)
     assert stands_on_flat_feet(problem, result) == (min(split.values()) >= FLAT_FOOT_MIN_LOAD_BW)
     x = result.x.copy()
     x[0, model.dof_names.index("pelvis_ty")] += 0.05
@@ -119,7 +126,8 @@ def test_random_attempts_keep_the_best_and_count_every_attempt(problem):
     """Three random starts capped at 40 iterations (none converges): the kept one has the
     smallest violation, the reported iterations are all 120, the seeds are recorded."""
     job = JobSettings(seed=3, max_iter=40, random_attempts=3, progress=False)
-    result, sr = solve_problem(problem, job)
+    with pytest.warns(UserWarning, match="none of 3 random starts"):
+        result, sr = solve_problem(problem, job)
     attempts = sr.details["random_attempts"]
     assert [a["seed"] for a in attempts] == [3, 4, 5]
     assert sr.iterations == sum(a["iterations"] for a in attempts) == 120

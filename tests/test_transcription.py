@@ -8,6 +8,7 @@ import pytest
 
 from runmad_drake.solvers import SolverOptions, solve
 from runmad_drake.transcription.collocation import (
+    PIN_FIXED_DURATION,
     IntervalDynamicsEvaluator,
     StaticDynamicsEvaluator,
     build_trajectory,
@@ -168,7 +169,7 @@ def test_resample_keeps_end_nodes():
     np.testing.assert_allclose(out[::2], v, atol=1e-12)
 
 
-def swing_up(solver: str, pin_duration: bool = True):
+def swing_up(solver: str, pin_duration: bool = PIN_FIXED_DURATION):
     """Swing a pendulum from hanging to upright in a fixed 2 s with minimal torque
     (N = 20); returns the trajectory and the solver result."""
     traj = build_trajectory(Pendulum(), 20, duration=2.0, pin_duration=pin_duration)
@@ -202,9 +203,9 @@ def test_pendulum_swing_up(solver):
 
 
 def test_fixed_duration_pinned_or_constant_is_the_same_problem():
-    """A fixed duration as a ``T`` variable pinned by ``T = 2 s`` (the default) and as a
-    constant in the rows: the same swing-up optimum, ``T`` exactly 2 s."""
-    pinned, res_p = swing_up("ipopt-mumps")
+    """A fixed duration as a ``T`` variable pinned by ``T = 2 s`` and as a constant in the
+    rows (the default): the same swing-up optimum, ``T`` exactly 2 s."""
+    pinned, res_p = swing_up("ipopt-mumps", pin_duration=True)
     const, res_c = swing_up("ipopt-mumps", pin_duration=False)
     assert res_p.success and res_c.success, (res_p.status, res_c.status)
     assert const.duration is None and const.duration_pin is None
@@ -226,8 +227,8 @@ def test_pinned_duration_rows_equal_the_constant_rows():
     """At ``T = T_fixed`` the interval rows with the ``T`` input equal those with the
     constant, and their Jacobians agree in the common columns."""
     rng = np.random.default_rng(0)
-    pinned = build_trajectory(Pendulum(), 5, duration=0.8)
-    const = build_trajectory(Pendulum(), 5, duration=0.8, pin_duration=False)
+    pinned = build_trajectory(Pendulum(), 5, duration=0.8, pin_duration=True)
+    const = build_trajectory(Pendulum(), 5, duration=0.8)
     ev_p, ev_c = pinned.interval_evaluator, const.interval_evaluator
     z = rng.normal(size=ev_c.num_inputs)
     v_p, d_p = ev_p.value_and_jacobian(np.concatenate([z, [0.8]]))
@@ -240,15 +241,40 @@ def test_pinned_duration_rows_equal_the_constant_rows():
     np.testing.assert_allclose(J_p[:, :-1], J_c, rtol=1e-14, atol=1e-14)
 
 
-def test_pinned_duration_widens_degenerate_bounds_and_refuses_bad_values():
-    traj = build_trajectory(Pendulum(), 3, duration=0.5, duration_bounds=(0.5, 0.5))
+def test_pinned_duration_has_a_narrow_box_and_refuses_bad_values():
+    """A pinned T is bounded by ±PIN_BOX around its value whatever ``duration_bounds``
+    say (bounds that fix T would make IPOPT drop the variable)."""
+    from runmad_drake.transcription.collocation import PIN_BOX
+
+    traj = build_trajectory(
+        Pendulum(), 3, duration=0.5, duration_bounds=(0.5, 0.5), pin_duration=True
+    )
     (box,) = [
         b
         for b in traj.prog.bounding_box_constraints()
         if b.variables()[0].get_id() == traj.duration.get_id()
     ]
     lo, hi = box.evaluator().lower_bound()[0], box.evaluator().upper_bound()[0]
-    assert lo < 0.5 < hi  # bounds that fix T would make IPOPT drop the variable
+    assert (lo, hi) == pytest.approx((0.5 * (1 - PIN_BOX), 0.5 * (1 + PIN_BOX)), rel=1e-15)
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="duration"):
             build_trajectory(Pendulum(), 3, duration=bad)
+
+
+def test_problems_pass_pin_duration_and_refuse_non_booleans(model, dyn):
+    """Straight running with a fixed duration: a constant by default, a pinned ``T`` with
+    ``pin_duration=True`` (curved running: ``test_curved_problem``)."""
+    from runmad_drake.data.tracking import load_bundled
+    from runmad_drake.problems.curved import CurvedSettings
+    from runmad_drake.problems.running import RunningSettings, build_running
+
+    data = load_bundled("straight")
+    pinned = build_running(
+        model, dyn, data, RunningSettings(n_intervals=3, duration=0.7, pin_duration=True)
+    )
+    const = build_running(model, dyn, data, RunningSettings(n_intervals=3, duration=0.7))
+    assert pinned.traj.duration_pin is not None and pinned.traj.fixed_duration == 0.7
+    assert const.traj.duration is None and const.traj.constant_duration == 0.7
+    for cls in (RunningSettings, CurvedSettings):
+        with pytest.raises(ValueError, match="pin_duration"):
+            cls(pin_duration="yes").validate()

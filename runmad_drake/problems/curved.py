@@ -69,7 +69,7 @@ from runmad_drake.solvers import add_sparse_cost
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription import clearance as clearance_mod
 from runmad_drake.transcription import curve as curve_mod
-from runmad_drake.transcription.collocation import build_trajectory
+from runmad_drake.transcription.collocation import PIN_FIXED_DURATION, build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
 from runmad_drake.transcription.tracking import add_impulse_bands, check_band
@@ -118,6 +118,9 @@ class CurvedSettings:
         duration: ``"data"`` = fixed to the curved data's 0.733 s; a number = fixed [s];
             ``None`` = free within ``duration_bounds``.
         duration_bounds: [s] for a free duration; ``None`` = (0.2, min(2, 0.95 · 2r/‖v‖)).
+        pin_duration: a fixed duration as a ``T`` variable pinned by ``T = duration``
+            (the same problem; see
+            :func:`~runmad_drake.transcription.collocation.build_trajectory`).
         scheme: collocation scheme.
         muscle_effort_weight, torque_effort_weight, regularization_weight,
         tracking_weight, grf_to_angle_ratio: objective weights (toolbox curved example).
@@ -148,6 +151,7 @@ class CurvedSettings:
     n_intervals: int = 50
     duration: float | str | None = "data"
     duration_bounds: tuple[float, float] | None = None
+    pin_duration: bool = PIN_FIXED_DURATION
     scheme: str = "backward_euler"
     muscle_effort_weight: float = 10000.0
     torque_effort_weight: float = 10.0
@@ -168,6 +172,8 @@ class CurvedSettings:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the field and its allowed range."""
+        if not isinstance(self.pin_duration, bool):
+            raise ValueError(f"pin_duration must be True or False, got {self.pin_duration!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.turn not in curve_mod.TURNS:
@@ -378,7 +384,12 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
     theta_nom = curve_mod.chord_angle(radius, speed_norm * nominal_T, turn)
 
     traj = build_trajectory(
-        dynamics, N, scheme=settings.scheme, duration=duration, duration_bounds=dbounds
+        dynamics,
+        N,
+        scheme=settings.scheme,
+        duration=duration,
+        duration_bounds=dbounds,
+        pin_duration=settings.pin_duration,
     )
     prog = traj.prog
     nb = bounds_mod.node_bounds(model.dofs.records, "running").copy()

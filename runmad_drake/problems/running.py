@@ -26,7 +26,7 @@ import numpy as np
 from runmad_drake.dynamics import layout
 from runmad_drake.problems.base import Problem, muscle_effort_coefficients
 from runmad_drake.transcription import bounds as bounds_mod
-from runmad_drake.transcription.collocation import build_trajectory
+from runmad_drake.transcription.collocation import PIN_FIXED_DURATION, build_trajectory
 from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
 from runmad_drake.transcription.tracking import (
@@ -66,6 +66,9 @@ class RunningSettings:
         n_intervals: ``N`` (≥ 2).
         duration: fixed duration [s], or ``None`` for free within ``duration_bounds``.
         duration_bounds: [s].
+        pin_duration: a fixed duration as a ``T`` variable pinned by ``T = duration``
+            (the same problem, a different KKT ordering; see
+            :func:`~runmad_drake.transcription.collocation.build_trajectory`).
         speed: ``(v_x, v_z)`` [m/s] of the pelvis, or ``None`` for the data's forward speed
             along x.
         scheme: ``"backward_euler"`` or ``"midpoint"``.
@@ -84,6 +87,7 @@ class RunningSettings:
     n_intervals: int = 50
     duration: float | None = None
     duration_bounds: tuple[float, float] = (0.2, 2.0)
+    pin_duration: bool = PIN_FIXED_DURATION
     speed: tuple[float, float] | None = None
     scheme: str = "backward_euler"
     muscle_effort_weight: float = 1000.0
@@ -101,6 +105,8 @@ class RunningSettings:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the field for settings out of range."""
+        if not isinstance(self.pin_duration, bool):
+            raise ValueError(f"pin_duration must be True or False, got {self.pin_duration!r}")
         if int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
             raise ValueError(f"n_intervals must be an integer >= 2, got {self.n_intervals}")
         if self.duration is not None and not 0.05 <= self.duration <= 10.0:
@@ -145,6 +151,7 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
         scheme=settings.scheme,
         duration=settings.duration,
         duration_bounds=settings.duration_bounds,
+        pin_duration=settings.pin_duration,
     )
     prog = traj.prog
     nb = bounds_mod.node_bounds(model.dofs.records, "running")

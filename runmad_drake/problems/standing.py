@@ -138,13 +138,13 @@ def build_standing(model, dynamics, settings: StandingSettings | None = None) ->
         ),
     }
     return Problem(
-        "standing",
-        traj,
-        dynamics,
-        nb,
-        costs,
-        settings,
-        dict(settings.solver_defaults),
+        name="standing",
+        traj=traj,
+        dynamics=dynamics,
+        bounds=nb,
+        costs=costs,
+        settings=settings,
+        solver_defaults=dict(settings.solver_defaults),
         random_attempts=RANDOM_ATTEMPTS,
         accept_random_start=stands_on_flat_feet,
     )

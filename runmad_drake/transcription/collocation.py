@@ -2,9 +2,9 @@
 
 Nodes ``x_0 … x_{n-1}`` and ``u_0 … u_{n-1}`` are decision variables; for a
 trajectory with ``N`` intervals there are ``n = N + 1`` nodes and the step is
-``h = T / N``. The duration ``T`` [s] is a decision variable: free within bounds, or
-*pinned* to a fixed value by the linear equality ``T = T_fixed`` (the default for a
-fixed duration), or, with ``pin_duration=False``, a constant in the rows.
+``h = T / N``. The duration ``T`` [s] is a decision variable free within bounds, or a
+fixed value: a constant in the rows (default), or, with ``pin_duration=True``, a ``T``
+variable *pinned* by the linear equality ``T = T_fixed``.
 
 Why pin rather than substitute a constant: the problem is the same, but the KKT system
 that IPOPT factorises is not. A ``T`` column in every interval's rows changes the
@@ -12,7 +12,12 @@ fill-reducing ordering MUMPS computes; measured on curved running (fixed 0.733 s
 guess, MUMPS ``INFO(9)``), the factor has 2.34 / 4.69 / 9.59 million entries at
 N = 25 / 50 / 100 with ``T`` pinned against 2.61 / 6.39 / 14.0 million with ``T`` a
 constant, and 40 iterations at N = 50 spend 14.5 s instead of 20.0 s in the linear solver
-(``benchmarks/results/profile_N50.md``, session 7).
+(``benchmarks/results/profile_N50.md``, session 7). But from random guesses, curved
+running with the pinned duration (seeds 0, 1, 2, the package's soft-stage recipe) ended all
+three exact stages in IPOPT's restoration phase, unconverged after 700-900 iterations,
+where the constant duration converged from seed 0 (objective 62.1) and was converging
+from seed 1 (``random_starts.md``, session 7): too few seeds to tell chaos from cause, so
+the constant stays the default.
 
 Schemes (one constraint binding per interval ``i → i+1``):
 
@@ -43,6 +48,14 @@ from runmad_drake.solvers import add_sparse_constraint
 from runmad_drake.transcription.implicit import ImplicitDynamics
 
 SCHEMES = ("backward_euler", "midpoint")
+#: Default of ``pin_duration`` (:func:`build_trajectory`, the problems' settings): a fixed
+#: duration as a constant in the rows. Pinning it is 28 % faster per iteration for curved
+#: running, but its random starts went worse on the seeds tried (module docstring), so it
+#: is an option until judged on more seeds.
+PIN_FIXED_DURATION = False
+#: Relative half-width of a pinned duration's bounds: ``T ∈ [(1 − b) T_fixed, (1 + b)
+#: T_fixed]`` keeps ``T`` near its value where IPOPT relaxes the pin (restoration phase).
+PIN_BOX = 0.01
 
 
 def _merge_pattern(rows: np.ndarray, cols: np.ndarray, n_cols: int):
@@ -60,7 +73,7 @@ class IntervalDynamicsEvaluator:
     """Collocation defect of one interval as a sparse evaluator.
 
     Input vector ``z`` (in this order): ``x_prev (n_x)``, ``x_next (n_x)``,
-    ``u_prev (n_u)`` (midpoint only), ``u_next (n_u)``, ``T`` (free duration only).
+    ``u_prev (n_u)`` (midpoint only), ``u_next (n_u)``, ``T`` (free or pinned duration).
     Output: the ``n_x`` residual rows of the model at the collocation point.
 
     Args:
@@ -347,7 +360,7 @@ def build_trajectory(
     scheme: str = "backward_euler",
     duration: float | None = None,
     duration_bounds: tuple[float, float] = (0.2, 2.0),
-    pin_duration: bool = True,
+    pin_duration: bool = PIN_FIXED_DURATION,
     prog: MathematicalProgram | None = None,
 ) -> Trajectory:
     """Create the variables and the dynamics constraints of a trajectory.
@@ -360,9 +373,10 @@ def build_trajectory(
         duration: fixed duration ``T`` [s]; ``None`` makes ``T`` a decision variable
             bounded by ``duration_bounds`` [s].
         pin_duration: for a fixed ``duration``: make ``T`` a decision variable anyway,
-            bounded by ``duration_bounds`` widened to contain ``duration``, and pinned by
-            the linear equality ``T = duration`` (default; see the module docstring for
-            why); False puts the constant into the rows.
+            bounded by ``duration · (1 ± PIN_BOX)`` (``duration_bounds`` is not used),
+            and pinned by the linear equality ``T = duration``; False (default
+            :data:`PIN_FIXED_DURATION`, see the module docstring for why) puts the
+            constant into the rows.
         prog: add to this program instead of a new one.
 
     Returns:
@@ -387,13 +401,14 @@ def build_trajectory(
     if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
     if duration is None or pin_duration:
-        lo, hi = duration_bounds
-        if not 0 < lo <= hi:
-            raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {duration_bounds}")
-        if duration is not None:
-            lo, hi = min(lo, duration), max(hi, duration)
-            if lo == hi:  # IPOPT would remove a variable fixed by its bounds
-                lo, hi = 0.5 * duration, 2.0 * duration
+        if duration is None:
+            lo, hi = duration_bounds
+            if not 0 < lo <= hi:
+                raise ValueError(
+                    f"duration_bounds must satisfy 0 < lo <= hi, got {duration_bounds}"
+                )
+        else:  # a box that does not fix T (IPOPT would remove it) but keeps it near its pin
+            lo, hi = (1.0 - PIN_BOX) * duration, (1.0 + PIN_BOX) * duration
         T = prog.NewContinuousVariables(1, "T")[0]
         prog.AddBoundingBoxConstraint(lo, hi, T)
         if duration is not None:

@@ -65,8 +65,9 @@ class PowerSumCost:
 class RegularizationCost:
     """``scale · mean_j ((z_next,j − z_prev,j)/h)²`` of one interval.
 
-    Input ``z = [w_prev (m), w_next (m), T]`` (free duration) or ``[w_prev, w_next]``
-    with a fixed ``T``; ``h = T / n_intervals``; ``scale = weight / n_intervals``.
+    Input ``z = [w_prev (m), w_next (m), T]`` (``T`` a variable: free or pinned) or
+    ``[w_prev, w_next]`` with a constant ``T``; ``h = T / n_intervals``;
+    ``scale = weight / n_intervals``.
     """
 
     num_outputs = 1

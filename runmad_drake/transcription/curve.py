@@ -144,8 +144,9 @@ class CurveEvaluator:
         turn: ``"left"`` or ``"right"``.
         speed: ``(v_x, v_z)`` [m/s] if fixed, else ``None`` (speed inputs present).
         duration: fixed ``T`` [s], or ``None`` (``T`` input present).
-        max_duration: largest ``T`` [s] the solver may try (free duration), used to check
-            that ``r > ‖v‖ T_max / 2``; max_speed likewise for a free speed (norm).
+        max_duration: largest ``T`` [s] the solver may try (``T`` an input: the upper
+            bound of a free or pinned duration), used to check that
+            ``r > ‖v‖ T_max / 2``; max_speed likewise for a free speed (norm).
     """
 
     num_outputs = 5
@@ -317,16 +318,15 @@ def add_curve_constraint(
         fix_start: fix the pelvis at node 0 to :func:`start_position`.
 
     Raises:
-        ValueError: radius not > ‖v‖ T_max / 2 (T_max the fixed duration or the upper
-            bound of the free duration).
+        ValueError: radius not > ‖v‖ T_max / 2 (T_max the constant duration, or the
+            upper bound of a free or pinned duration: a pinned one's is
+            ``(1 + PIN_BOX)`` times its value).
     """
     if traj.n_intervals < 1:
         raise ValueError("the curve constraint needs a trajectory with at least one interval")
     speed = tuple(float(s) for s in speed)
     T_max = None
-    if traj.fixed_duration is not None:
-        T_max = float(traj.fixed_duration)
-    elif traj.duration is not None:
+    if traj.duration is not None:  # free or pinned: the largest T within its bounds
         T_max = -np.inf
         for b in traj.prog.bounding_box_constraints():
             for k, var in enumerate(b.variables()):

@@ -80,7 +80,7 @@ def guess_from_trajectory(
         traj: the target :class:`~runmad_drake.transcription.collocation.Trajectory`.
         x_nodes: ``(n_in, 250)`` states; resampled to ``traj.n_nodes``.
         u_nodes: ``(n_in, 102)`` controls.
-        duration: value for a free duration [s].
+        duration: value for a free duration [s] (a pinned duration keeps its fixed value).
         base: vector to start from (other variables keep these values); zeros otherwise.
     """
     prog = traj.prog
@@ -89,6 +89,8 @@ def guess_from_trajectory(
     us = resample_nodes(u_nodes, traj.n_nodes)
     z[traj.var_index(traj.x)] = xs
     z[traj.var_index(traj.u)] = us
+    if traj.duration is not None and traj.duration_pin is not None:
+        duration = traj.fixed_duration
     if traj.duration is not None and duration is not None:
         z[prog.FindDecisionVariableIndex(traj.duration)] = duration
     return z
@@ -101,7 +103,7 @@ def guess_from_coordinates(
 
     Rates by finite differences (``numpy.gradient`` with ``h = T / N``), contraction states
     ``s = 1`` (optimal fibre length), ``a = e = excitation``, arm controls 0, the duration
-    variable (if free) ``duration``.
+    variable (free or pinned) ``duration``.
 
     Args:
         traj: the trajectory (``N ≥ 1``).
