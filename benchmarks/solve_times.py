@@ -131,8 +131,9 @@ def run_one(
     """Solve one problem with one backend (in this process) and return the measurements.
 
     ``staged``: the package's default pipeline for a random start (soft-dynamics first
-    stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled),
-    as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call on the problem itself
+    stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled,
+    standing's multi-start), as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call
+    on the problem itself from one random guess
     (for iteration-capped s/iteration measurements and the scaling study). ``processes``:
     ``JobSettings.processes`` (None: the package default). ``impulse_band``,
     ``foot_impulse_band``: see :func:`build`. ``multibody``: ``RunmadDynamics``'s
@@ -171,6 +172,7 @@ def run_one(
         restart_when_stalled=staged,
         coarse_nodes=coarse_nodes if staged else None,
         soft_start_weight=JobSettings.soft_start_weight if staged else None,
+        random_attempts=JobSettings.random_attempts if staged else 1,
         processes=processes,
         options=opts,
     )
