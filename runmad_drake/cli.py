@@ -221,6 +221,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="one row per sphere pair (default, 121 per node) or one smooth-minimum row "
         "per segment pair (15 per node)",
     )
+    p.add_argument(
+        "--pin-duration",
+        action="store_true",
+        help="the fixed duration as a variable pinned by T = T_fixed: the same problem, "
+        "~30 %% cheaper iterations (not the default: its random starts went worse)",
+    )
     _add_impulse_band(p, on_by_default=CURVE_BANDS_BY_DEFAULT)
 
     p = sub.add_parser("show", help="play a result in meshcat")
@@ -371,6 +377,7 @@ def cmd_curve(args) -> int:
         n_intervals=args.nodes,
         clearance=not args.no_clearance,
         clearance_rows=args.clearance_rows,
+        pin_duration=args.pin_duration,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
     )

@@ -158,3 +158,6 @@ def test_curved_problem_row_layouts(model, dynamics):
         CurvedSettings(n_intervals=4, clearance_rows="pairs").validate()
     args = build_parser().parse_args(["curve", "--radius", "5", "--speed", "3"])
     assert args.clearance_rows == "spheres" == CurvedSettings().clearance_rows
+    assert args.pin_duration is False is CurvedSettings().pin_duration
+    args = build_parser().parse_args(["curve", "--radius", "5", "--speed", "3", "--pin-duration"])
+    assert args.pin_duration is True
