@@ -15,10 +15,11 @@ constant, and 40 iterations at N = 50 spend 14.5 s instead of 20.0 s in the line
 (``benchmarks/results/profile_N50.md``, session 7). But from random guesses, curved
 running with the pinned duration (seeds 0, 1, 2, the package's soft-stage recipe) ended all
 three exact stages in IPOPT's restoration phase, unconverged after 700-900 iterations,
-where the constant duration converged from seed 0 (objective 62.1) and was converging
-from seed 1 (``random_starts.md``, session 7): too few seeds to tell chaos from cause, so
-the constant stays the default. From the data guess both converged: pinned 801 iterations
-in 443 s to objective 38.6, constant 604 in 504 s to 68.7.
+where the constant duration converged from seed 0 (objective 62.1), was converging to a
+poor optimum from seed 1 and failed from seed 2 (``random_starts.md``, session 7): too
+few seeds to tell chaos from cause, so the constant stays the default. From the data
+guess both converged: pinned 801 iterations in 443 s to objective 38.6, constant 604 in
+504 s to 68.7.
 
 Schemes (one constraint binding per interval ``i → i+1``):
 
