@@ -16,8 +16,8 @@ constant, and 40 iterations at N = 50 spend 14.5 s instead of 20.0 s in the line
 running with the pinned duration (seeds 0, 1, 2, the package's soft-stage recipe) ended all
 three exact stages in IPOPT's restoration phase, unconverged after 700-900 iterations,
 where the constant duration converged from seed 0 (objective 62.1), was converging to a
-poor optimum from seed 1 and failed from seed 2 (``random_starts.md``, session 7): too
-few seeds to tell chaos from cause, so the constant stays the default. From the data
+poor optimum from seed 1 and failed from seed 2; from seed 3 both failed
+(``random_starts.md``, session 7): too few seeds to tell chaos from cause, so the constant stays the default. From the data
 guess both converged: pinned 801 iterations in 443 s to objective 38.6, constant 604 in
 504 s to 68.7.
 
