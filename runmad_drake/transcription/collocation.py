@@ -17,9 +17,9 @@ running with the pinned duration (seeds 0, 1, 2, the package's soft-stage recipe
 three exact stages in IPOPT's restoration phase, unconverged after 700-900 iterations,
 where the constant duration converged from seed 0 (objective 62.1), was converging to a
 poor optimum from seed 1 and failed from seed 2; from seed 3 both failed
-(``random_starts.md``, session 7): too few seeds to tell chaos from cause, so the constant stays the default. From the data
-guess both converged: pinned 801 iterations in 443 s to objective 38.6, constant 604 in
-504 s to 68.7.
+(``random_starts.md``, session 7): too few seeds to tell chaos from cause, so the
+constant stays the default. From the data guess both converged: pinned 801 iterations in
+443 s to objective 38.6, constant 604 in 504 s to 68.7.
 
 Schemes (one constraint binding per interval ``i → i+1``):
 
