@@ -89,7 +89,7 @@ def guess_from_trajectory(
     us = resample_nodes(u_nodes, traj.n_nodes)
     z[traj.var_index(traj.x)] = xs
     z[traj.var_index(traj.u)] = us
-    if traj.duration is not None and traj.duration_pin is not None:
+    if traj.duration_pin is not None:  # (a pin implies the T variable)
         duration = traj.fixed_duration
     if traj.duration is not None and duration is not None:
         z[prog.FindDecisionVariableIndex(traj.duration)] = duration
