@@ -32,11 +32,11 @@ import numpy as np
 
 from runmad_drake import __version__
 from runmad_drake.dynamics import layout
+from runmad_drake.dynamics.analysis import contact_body_loads
 from runmad_drake.io.atomic import atomic_write_text
 from runmad_drake.io.results import Result, SolverInfo
 from runmad_drake.model.paths import SDF_PATH, SIDECAR_PATH
 from runmad_drake.problems.base import DEFAULT_SOFT_START_MAX_ITER
-from runmad_drake.problems.standing import contact_body_loads
 from runmad_drake.solvers import SolverOptions, solve
 from runmad_drake.transcription.initial_guess import guess_from_trajectory, random_guess
 

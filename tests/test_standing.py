@@ -113,6 +113,8 @@ def test_flat_feet_check_agrees_with_the_load_split(model, dyn, problem):
     x = result.x[0]
     total = ground_reactions(dyn, x[None, layout.Q], x[None, layout.QDOT])["grf_bw"][0, [1, 4]]
     assert sum(split.values()) == pytest.approx(total.sum(), rel=1e-9)
+    assert split["calcn_r"] + split["toes_r"] == pytest.approx(total[0], rel=1e-9)
+    assert split["calcn_l"] + split["toes_l"] == pytest.approx(total[1], rel=1e-9)
     assert stands_on_flat_feet(problem, result) == (min(split.values()) >= FLAT_FOOT_MIN_LOAD_BW)
     x = result.x.copy()
     x[0, model.dof_names.index("pelvis_ty")] += 0.05

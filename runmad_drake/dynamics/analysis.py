@@ -31,6 +31,7 @@ __all__ = [
     "JointMoments",
     "MuscleQuantities",
     "center_of_pressure",
+    "contact_body_loads",
     "contact_kinematics",
     "ground_reactions",
     "joint_moments",
@@ -160,6 +161,26 @@ def ground_reactions(
         total_cop=tc,
         total_free_moment=tt,
     )
+
+
+def contact_body_loads(dynamics, q: ArrayLike, qd: ArrayLike) -> dict[str, float]:
+    """Vertical ground contact force [BW] carried by each contact body at one pose.
+
+    Args:
+        dynamics: a :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (its
+            ``contact_forces`` and ``contact_bodies``).
+        q: generalized positions (33,) [m, rad].
+        qd: generalized velocities (33,) [m/s, rad/s].
+
+    Returns:
+        ``{body name: F_y / BW}`` for ``calcn_r``, ``toes_r``, ``calcn_l``, ``toes_l``
+        (BW = ``constants.BODY_WEIGHT``; world y up).
+    """
+    F = dynamics.contact_forces(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
+    return {
+        body.name(): float(F[idx, 1].sum() / constants.BODY_WEIGHT)
+        for body, _, _, idx in dynamics.contact_bodies
+    }
 
 
 @dataclass

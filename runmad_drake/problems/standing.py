@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from runmad_drake import constants
 from runmad_drake.dynamics import layout
+from runmad_drake.dynamics.analysis import contact_body_loads
 from runmad_drake.problems.base import Problem, muscle_effort_coefficients
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.costs import add_power_sum_cost
@@ -49,16 +49,6 @@ RANDOM_ATTEMPTS = 8
 #: Vertical load each heel (calcn) and each toe segment must carry for
 #: :func:`stands_on_flat_feet` [BW].
 FLAT_FOOT_MIN_LOAD_BW = 0.02
-
-
-def contact_body_loads(dynamics, q: np.ndarray, qd: np.ndarray) -> dict[str, float]:
-    """Vertical contact force [BW] carried by each contact body (``calcn_r``, ``toes_r``,
-    ``calcn_l``, ``toes_l``) at one pose: ``q`` (33,) [m, rad], ``qd`` (33,) [m/s, rad/s]."""
-    F = dynamics.contact_forces(q, qd)
-    return {
-        body.name(): float(F[idx, 1].sum() / constants.BODY_WEIGHT)
-        for body, _, _, idx in dynamics.contact_bodies
-    }
 
 
 def stands_on_flat_feet(problem: Problem, result) -> bool:

@@ -2,7 +2,8 @@
 
 One flat, validated dataclass, :class:`SolverOptions`, holds the settings that matter for
 our trajectory optimisation problems, with defaults that suit them (limited-memory Hessian,
-``spral_scaling=none`` for Drake's IPOPT, the PORD ordering requested from MUMPS).  Anything
+``spral_scaling=none`` for Drake's IPOPT, the PORD ordering requested from MUMPS, which
+the casadi wheel's MUMPS replaces by its own choice).  Anything
 else is passed through unchanged with :attr:`SolverOptions.extra` (IPOPT, both backends) and
 :attr:`SolverOptions.snopt_extra` (SNOPT).
 
@@ -114,7 +115,10 @@ class SolverOptions:
             N = 50 the log of the casadi wheel's MUMPS reports "pivot_order 5" (METIS)
             with 4 and 5 alike, with the same factor size; on the one-node standing
             problem 4 and 5 give different iterates (seed 4: 651 iterations to the
-            optimum with 4, stalled at 6000 with 5), so 4 stays the default.
+            optimum with 4, stalled at 6000 with 5), so 4 stays the default. The casadi
+            wheel's MUMPS is built without PORD: with 4 its log says "PORD not
+            available. Ordering set to default" and MUMPS chooses for itself (METIS at
+            N = 50).
         mumps_mem_percent: MUMPS workspace increase in percent (IPOPT default 1000), >= 0.
         mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT's default
             1e-6, kept): a pivot smaller than this times its column's largest entry is
