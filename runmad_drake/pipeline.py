@@ -106,6 +106,11 @@ class JobSettings:
         soft_start_rows: ``"joints"`` (the 27 joint rows; the pelvis rows stay exact) or
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
+        soft_start_mu_strategy: IPOPT's barrier update (``mu_strategy``) in that first
+            stage, ``"monotone"`` or ``"adaptive"``; ``"auto"`` (default): the problem's
+            ``soft_start_mu_strategy`` (straight running adaptive, curved running
+            monotone). A ``mu_strategy`` in ``options`` wins. The exact stage uses
+            ``options``' (IPOPT's default: monotone).
         random_attempts: a random start (``init = "random"``, no initial result) tries
             the seeds ``seed, seed + 1, …`` up to this many times: it stops at the first
             solve that converges and that the problem accepts
@@ -144,6 +149,7 @@ class JobSettings:
     soft_start_max_iter: int | str = AUTO
     soft_start_rows: str = AUTO
     soft_start_nodes: int | str | None = AUTO
+    soft_start_mu_strategy: str = AUTO
     random_attempts: int | str = AUTO
     processes: int | None = None
     first_stage_options: dict[str, Any] = field(
@@ -444,9 +450,17 @@ def _solve_stages(
             max_iter=recipe.max_iter,
             restart_when_stalled=False,
         )
+        info = {"weight": float(soft), "rows": rows, "n_intervals": int(n_soft)}
+        if settings.solver != "snopt":
+            # IPOPT's barrier update of this stage: the recipe's unless the user set one
+            user = settings.options
+            mu = user.get("mu_strategy", user.get("extra", {}).get("mu_strategy"))
+            if mu is None:
+                mu = recipe.mu_strategy
+                first = replace(first, options={**first.options, "mu_strategy": mu})
+            info["mu_strategy"] = mu
         return _two_stages(
-            problem, relaxed, first, rest, initial_result, knee, "soft_start",
-            {"weight": float(soft), "rows": rows, "n_intervals": int(n_soft)},
+            problem, relaxed, first, rest, initial_result, knee, "soft_start", info
         )  # fmt: skip
     defaults = dict(problem.solver_defaults)
     if settings.max_iter is not None:
@@ -499,18 +513,21 @@ class SoftStartRecipe(NamedTuple):
     max_iter: int
     #: intervals N of the soft stage's problem
     n_intervals: int
+    #: IPOPT ``mu_strategy`` of the soft stage, ``"monotone"`` or ``"adaptive"``
+    mu_strategy: str = "monotone"
 
 
 def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
     """The soft first stage for ``problem``: ``settings``' values, ``"auto"`` resolved to
     the problem's own (``Problem.soft_start_weight``, ``soft_start_rows``,
-    ``soft_start_max_iter``, ``soft_start_node_fraction``).
+    ``soft_start_max_iter``, ``soft_start_node_fraction``, ``soft_start_mu_strategy``).
 
     Raises:
         ValueError: naming the field, for a weight that is not a number > 0, ``"auto"`` or
             None, rows other than ``"joints"``, ``"all"``, ``"auto"``, an iteration limit
-            that is not an integer >= 1 or ``"auto"``, or a node count that is not an
-            integer >= 2, ``"auto"`` or None.
+            that is not an integer >= 1 or ``"auto"``, a node count that is not an
+            integer >= 2, ``"auto"`` or None, or a barrier update other than
+            ``"monotone"``, ``"adaptive"``, ``"auto"``.
     """
     weight, rows = settings.soft_start_weight, settings.soft_start_rows
     iterations = settings.soft_start_max_iter
@@ -549,8 +566,16 @@ def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
         raise ValueError(
             f"JobSettings.soft_start_rows must be 'joints', 'all' or 'auto' (got {rows!r})"
         )
+    mu_strategy = settings.soft_start_mu_strategy
+    if mu_strategy == AUTO:
+        mu_strategy = getattr(problem, "soft_start_mu_strategy", "monotone")
+    if mu_strategy not in ("monotone", "adaptive"):
+        raise ValueError(
+            "JobSettings.soft_start_mu_strategy must be 'monotone', 'adaptive' or 'auto' "
+            f"(got {mu_strategy!r})"
+        )
     return SoftStartRecipe(
-        None if weight is None else float(weight), rows, int(iterations), int(nodes)
+        None if weight is None else float(weight), rows, int(iterations), int(nodes), mu_strategy
     )
 
 

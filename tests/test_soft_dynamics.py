@@ -233,20 +233,24 @@ def test_first_stages_stop_at_the_acceptable_level_and_user_options_win():
 
 def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     """``"auto"`` takes the problem's recipe (straight running: weight 100 on the joint
-    rows, 800 iterations; curved running: weight 10 on all rows, 1100 iterations);
-    explicit values win; None is off; bad values name the field."""
+    rows, 800 iterations, adaptive barrier; curved running: weight 10 on all rows, 1100
+    iterations, monotone barrier); explicit values win; None is off; bad values name the
+    field."""
     from runmad_drake.pipeline import soft_start_recipe
     from runmad_drake.problems import running
     from runmad_drake.problems.curved import CurvedSettings, build_curved
 
     straight = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance=False))
-    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 800, 4)
-    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all", 1100, 2)  # half of N
+    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 800, 4, "adaptive")
+    # curved running: half of N
+    assert soft_start_recipe(curved, JobSettings()) == (10.0, "all", 1100, 2, "monotone")
     assert running.SOFT_START_MAX_ITER == 800
     given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints", soft_start_max_iter=7,
-                        soft_start_nodes=3)  # fmt: skip
-    assert soft_start_recipe(curved, given) == (3.0, "joints", 7, 3)
+                        soft_start_nodes=3, soft_start_mu_strategy="adaptive")  # fmt: skip
+    assert soft_start_recipe(curved, given) == (3.0, "joints", 7, 3, "adaptive")
+    monotone = JobSettings(soft_start_mu_strategy="monotone")
+    assert soft_start_recipe(straight, monotone).mu_strategy == "monotone"
     assert soft_start_recipe(curved, JobSettings(soft_start_nodes=None)).n_intervals == 4
     assert soft_start_recipe(straight, JobSettings(soft_start_weight=None))[0] is None
     for bad, field in (
@@ -258,6 +262,8 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
         (JobSettings(soft_start_max_iter="long"), "soft_start_max_iter"),
         (JobSettings(soft_start_nodes=1), "soft_start_nodes"),
         (JobSettings(soft_start_nodes=2.5), "soft_start_nodes"),
+        (JobSettings(soft_start_mu_strategy="probing"), "soft_start_mu_strategy"),
+        (JobSettings(soft_start_mu_strategy=None), "soft_start_mu_strategy"),
     ):
         with pytest.raises(ValueError, match=field):
             soft_start_recipe(straight, bad)
@@ -271,6 +277,7 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     assert sr.details["soft_start"]["rows"] == "all"
     assert sr.details["soft_start"]["iterations"] == 2
     assert sr.details["soft_start"]["n_intervals"] == 2  # curved running: half of N = 4
+    assert sr.details["soft_start"]["mu_strategy"] == "monotone"
 
 
 def test_soft_stage_at_another_n(model, dynamics):
@@ -328,3 +335,38 @@ def test_coarse_stage_runs_its_soft_stage_at_the_coarse_n(model, dynamics, monke
             solve_problem(curved, JobSettings(progress=False, coarse_nodes=4,
                                               soft_start_nodes=given))  # fmt: skip
         assert seen[-1] == (4, expected)
+
+
+def test_the_soft_stage_gets_the_recipes_barrier_update(model, dynamics, monkeypatch):
+    """Straight running's soft stage runs IPOPT with ``mu_strategy = "adaptive"``, its
+    exact stage with the job's options (no ``mu_strategy``: IPOPT's monotone default); a
+    ``mu_strategy`` the user gives (as a field or in ``extra``) reaches both stages
+    unchanged; SNOPT gets none."""
+    from runmad_drake import pipeline
+
+    seen = {}
+
+    def capture(problem, first_problem, first_settings, settings, initial, knee, label, info):
+        seen["first"], seen["rest"], seen["info"] = first_settings, settings, info
+        raise StopIteration
+
+    monkeypatch.setattr(pipeline, "_two_stages", capture)
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
+
+    def stages(job):
+        with pytest.raises(StopIteration):
+            solve_problem(problem, job)
+        return seen["first"].options, seen["rest"].options, seen["info"]
+
+    first, rest, info = stages(JobSettings(progress=False))
+    assert first["mu_strategy"] == "adaptive" and info["mu_strategy"] == "adaptive"
+    assert "mu_strategy" not in rest and "mu_strategy" not in rest.get("extra", {})
+    assert pipeline.SolverOptions(**rest).mu_strategy == "monotone"
+    first, rest, info = stages(JobSettings(progress=False, options={"mu_strategy": "monotone"}))
+    assert first["mu_strategy"] == rest["mu_strategy"] == info["mu_strategy"] == "monotone"
+    user_extra = {"extra": {"mu_strategy": "monotone"}}
+    first, rest, info = stages(JobSettings(progress=False, options=user_extra))
+    assert "mu_strategy" not in first and first["extra"]["mu_strategy"] == "monotone"
+    assert info["mu_strategy"] == "monotone"
+    first, _, info = stages(JobSettings(solver="snopt", progress=False))
+    assert "mu_strategy" not in first and "mu_strategy" not in info

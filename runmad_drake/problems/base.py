@@ -39,6 +39,8 @@ class Problem:
             (``JobSettings.soft_start_max_iter = "auto"``).
         soft_start_node_fraction: that stage's N as a fraction of the problem's
             (``JobSettings.soft_start_nodes = "auto"``; rounded, at least 2).
+        soft_start_mu_strategy: IPOPT's barrier update in that stage, ``"monotone"`` or
+            ``"adaptive"`` (``JobSettings.soft_start_mu_strategy = "auto"``).
         random_attempts: random starts a random-start job tries, seed after seed, until
             one converges and is accepted (``JobSettings.random_attempts = "auto"``).
         accept_random_start: ``(problem, result) ↦ bool``: whether a converged random
@@ -61,6 +63,7 @@ class Problem:
     soft_start_rows: str = "joints"
     soft_start_max_iter: int = DEFAULT_SOFT_START_MAX_ITER
     soft_start_node_fraction: float = 1.0
+    soft_start_mu_strategy: str = "monotone"
     random_attempts: int = 1
     accept_random_start: object | None = None
 
