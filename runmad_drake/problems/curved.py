@@ -100,11 +100,11 @@ SOFT_START_MAX_ITER = 1100
 #: s in all. Straight running with its soft stage at N = 25 went to a worse basin
 #: (objective 50.8 after 1211 exact iterations), so it keeps its own N.
 SOFT_START_NODE_FRACTION = 0.5
-#: The soft stage keeps IPOPT's monotone barrier update (``Problem.soft_start_mu_strategy``
-#: default). Measured with the adaptive one (seed 0, N = 50, session 8): the soft stage
-#: converged (967 iterations at N = 25, 159.7 s, objective 59.1), but the exact stage was
-#: stopped by the 900 s stage limit after 1083 iterations (objective 40.1, violation
-#: 3.6e-5), where the monotone recipe converged in 1271 iterations in all, 666.5 s.
+# The soft stage keeps IPOPT's monotone barrier update (``Problem.soft_start_mu_strategy``
+# default). Measured with the adaptive one (seed 0, N = 50, session 8): the soft stage
+# converged (967 iterations at N = 25, 159.7 s, objective 59.1), but the exact stage was
+# stopped by the 900 s stage limit after 1083 iterations (objective 40.1, violation
+# 3.6e-5), where the monotone recipe converged in 1271 iterations in all, 666.5 s.
 
 
 @dataclass
