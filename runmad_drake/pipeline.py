@@ -51,7 +51,8 @@ def model_hash(knee: str = "spline") -> str:
 
 
 #: ``JobSettings.soft_start_weight`` / ``soft_start_rows`` / ``soft_start_max_iter`` /
-#: ``soft_start_nodes`` value meaning "the problem's own recipe" (``Problem.soft_start_*``).
+#: ``soft_start_nodes`` / ``soft_start_mu_strategy`` / ``random_attempts`` value meaning
+#: "the problem's own recipe" (``Problem.soft_start_*``, ``Problem.random_attempts``).
 AUTO = "auto"
 
 
@@ -107,10 +108,13 @@ class JobSettings:
             ``"all"`` (all 33 multibody rows) are softened; ``"auto"`` (default): the
             problem's ``soft_start_rows`` (straight running joints, curved running all).
         soft_start_mu_strategy: IPOPT's barrier update (``mu_strategy``) in that first
-            stage, ``"monotone"`` or ``"adaptive"``; ``"auto"`` (default): the problem's
+            stage, ``"monotone"`` or ``"adaptive"`` (it wins over a ``mu_strategy`` in
+            ``options`` there); ``"auto"`` (default): a ``mu_strategy`` given in
+            ``options`` or ``first_stage_options``, else the problem's
             ``soft_start_mu_strategy`` (straight running adaptive, curved running
-            monotone). A ``mu_strategy`` in ``options`` wins. The exact stage uses
-            ``options``' (IPOPT's default: monotone).
+            monotone) for a random start and monotone for a start from a static result.
+            The exact stage uses ``options``' (IPOPT's default: monotone). Not used by
+            SNOPT.
         random_attempts: a random start (``init = "random"``, no initial result) tries
             the seeds ``seed, seed + 1, …`` up to this many times: it stops at the first
             solve that converges and that the problem accepts
@@ -452,12 +456,9 @@ def _solve_stages(
         )
         info = {"weight": float(soft), "rows": rows, "n_intervals": int(n_soft)}
         if settings.solver != "snopt":
-            # IPOPT's barrier update of this stage: the recipe's unless the user set one
-            user = settings.options
-            mu = user.get("mu_strategy", user.get("extra", {}).get("mu_strategy"))
-            if mu is None:
-                mu = recipe.mu_strategy
-                first = replace(first, options={**first.options, "mu_strategy": mu})
+            mu = _soft_stage_mu_strategy(settings, first.options, recipe, initial_result)
+            extra = {**(first.options.get("extra") or {}), "mu_strategy": mu}
+            first = replace(first, options={**first.options, "extra": extra})
             info["mu_strategy"] = mu
         return _two_stages(
             problem, relaxed, first, rest, initial_result, knee, "soft_start", info
@@ -577,6 +578,22 @@ def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
     return SoftStartRecipe(
         None if weight is None else float(weight), rows, int(iterations), int(nodes), mu_strategy
     )
+
+
+def _soft_stage_mu_strategy(
+    settings: JobSettings, options: dict, recipe: SoftStartRecipe, initial_result
+) -> str:
+    """IPOPT ``mu_strategy`` of a soft first stage whose merged options are ``options``:
+    an explicit ``JobSettings.soft_start_mu_strategy``; else one the user set (``options``'
+    ``extra`` first, as IPOPT receives it, then the field); else the recipe's for a random
+    start, and IPOPT's default (monotone) for a start from a static result, for which
+    the recipe's was not measured."""
+    if settings.soft_start_mu_strategy != AUTO:
+        return recipe.mu_strategy
+    user = (options.get("extra") or {}).get("mu_strategy", options.get("mu_strategy"))
+    if user is not None:
+        return str(user)
+    return recipe.mu_strategy if initial_result is None else "monotone"
 
 
 def _first_stage(settings: JobSettings) -> JobSettings:

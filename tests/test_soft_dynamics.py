@@ -5,6 +5,7 @@ the relaxed bounds, and the two-stage solve in the pipeline."""
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -338,11 +339,14 @@ def test_coarse_stage_runs_its_soft_stage_at_the_coarse_n(model, dynamics, monke
 
 
 def test_the_soft_stage_gets_the_recipes_barrier_update(model, dynamics, monkeypatch):
-    """Straight running's soft stage runs IPOPT with ``mu_strategy = "adaptive"``, its
-    exact stage with the job's options (no ``mu_strategy``: IPOPT's monotone default); a
-    ``mu_strategy`` the user gives (as a field or in ``extra``) reaches both stages
-    unchanged; SNOPT gets none."""
+    """Straight running's soft stage hands IPOPT ``mu_strategy = "adaptive"`` (read off
+    the option dictionary IPOPT receives), its exact stage the job's options (IPOPT's
+    monotone default). A ``mu_strategy`` the user gives (field or ``extra``, in
+    ``options`` or ``first_stage_options``) is what the soft stage gets and records; an
+    explicit ``soft_start_mu_strategy`` beats it; a start from a static result keeps
+    monotone; SNOPT gets none."""
     from runmad_drake import pipeline
+    from runmad_drake.io.results import Result
 
     seen = {}
 
@@ -353,20 +357,37 @@ def test_the_soft_stage_gets_the_recipes_barrier_update(model, dynamics, monkeyp
     monkeypatch.setattr(pipeline, "_two_stages", capture)
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
 
-    def stages(job):
+    def stages(job, initial=None):
+        """(soft stage's IPOPT mu_strategy, exact stage's, recorded) for ``job``."""
         with pytest.raises(StopIteration):
-            solve_problem(problem, job)
-        return seen["first"].options, seen["rest"].options, seen["info"]
+            solve_problem(problem, job, initial_result=initial)
 
-    first, rest, info = stages(JobSettings(progress=False))
-    assert first["mu_strategy"] == "adaptive" and info["mu_strategy"] == "adaptive"
-    assert "mu_strategy" not in rest and "mu_strategy" not in rest.get("extra", {})
-    assert pipeline.SolverOptions(**rest).mu_strategy == "monotone"
-    first, rest, info = stages(JobSettings(progress=False, options={"mu_strategy": "monotone"}))
-    assert first["mu_strategy"] == rest["mu_strategy"] == info["mu_strategy"] == "monotone"
-    user_extra = {"extra": {"mu_strategy": "monotone"}}
-    first, rest, info = stages(JobSettings(progress=False, options=user_extra))
-    assert "mu_strategy" not in first and first["extra"]["mu_strategy"] == "monotone"
-    assert info["mu_strategy"] == "monotone"
-    first, _, info = stages(JobSettings(solver="snopt", progress=False))
-    assert "mu_strategy" not in first and "mu_strategy" not in info
+        def ipopt(settings):
+            opts = pipeline.SolverOptions(**settings.options).ipopt_options("ipopt-mumps")
+            return opts["mu_strategy"]
+
+        return ipopt(seen["first"]), ipopt(seen["rest"]), seen["info"].get("mu_strategy")
+
+    job = JobSettings(progress=False)
+    assert stages(job) == ("adaptive", "monotone", "adaptive")
+    for user in (
+        {"options": {"mu_strategy": "monotone"}},
+        {"options": {"extra": {"mu_strategy": "monotone"}}},
+        {"first_stage_options": {"mu_strategy": "monotone"}},
+        {"first_stage_options": {"extra": {"mu_strategy": "monotone"}}},
+    ):
+        assert stages(replace(job, **user))[::2] == ("monotone", "monotone"), user
+    # extra is what IPOPT receives, so it is what the stage records
+    both = {"mu_strategy": "adaptive", "extra": {"mu_strategy": "monotone"}}
+    assert stages(replace(job, options=both)) == ("monotone", "monotone", "monotone")
+    explicit = replace(job, soft_start_mu_strategy="adaptive", options={"mu_strategy": "monotone"})
+    assert stages(explicit) == ("adaptive", "monotone", "adaptive")
+    straight = Result.load(Path(__file__).parent / "data" / "straight_N10.npz")
+    x = straight.x[:1].copy()
+    x[:, layout.QDOT] = 0.0
+    standing = Result(time=np.zeros(1), x=x, u=straight.u[:1], duration=0.0, periodic=False)
+    assert stages(job, standing) == ("monotone", "monotone", "monotone")
+    with pytest.raises(StopIteration):
+        solve_problem(problem, JobSettings(solver="snopt", progress=False))
+    assert "mu_strategy" not in seen["info"]
+    assert "mu_strategy" not in (seen["first"].options.get("extra") or {})
