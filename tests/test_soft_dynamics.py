@@ -5,7 +5,6 @@ the relaxed bounds, and the two-stage solve in the pipeline."""
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -338,7 +337,9 @@ def test_coarse_stage_runs_its_soft_stage_at_the_coarse_n(model, dynamics, monke
         assert seen[-1] == (4, expected)
 
 
-def test_the_soft_stage_gets_the_recipes_barrier_update(model, dynamics, monkeypatch):
+def test_the_soft_stage_gets_the_recipes_barrier_update(
+    model, dynamics, monkeypatch, standing_like
+):
     """Straight running's soft stage hands IPOPT ``mu_strategy = "adaptive"`` (read off
     the option dictionary IPOPT receives), its exact stage the job's options (IPOPT's
     monotone default). A ``mu_strategy`` the user gives (field or ``extra``, in
@@ -346,7 +347,6 @@ def test_the_soft_stage_gets_the_recipes_barrier_update(model, dynamics, monkeyp
     explicit ``soft_start_mu_strategy`` beats it; a start from a static result keeps
     monotone; SNOPT gets none."""
     from runmad_drake import pipeline
-    from runmad_drake.io.results import Result
 
     seen = {}
 
@@ -382,11 +382,7 @@ def test_the_soft_stage_gets_the_recipes_barrier_update(model, dynamics, monkeyp
     assert stages(replace(job, options=both)) == ("monotone", "monotone", "monotone")
     explicit = replace(job, soft_start_mu_strategy="adaptive", options={"mu_strategy": "monotone"})
     assert stages(explicit) == ("adaptive", "monotone", "adaptive")
-    straight = Result.load(Path(__file__).parent / "data" / "straight_N10.npz")
-    x = straight.x[:1].copy()
-    x[:, layout.QDOT] = 0.0
-    standing = Result(time=np.zeros(1), x=x, u=straight.u[:1], duration=0.0, periodic=False)
-    assert stages(job, standing) == ("monotone", "monotone", "monotone")
+    assert stages(job, standing_like) == ("monotone", "monotone", "monotone")
     with pytest.raises(StopIteration):
         solve_problem(problem, JobSettings(solver="snopt", progress=False))
     assert "mu_strategy" not in seen["info"]

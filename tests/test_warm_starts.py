@@ -33,17 +33,9 @@ def _violation(prog, z, prefix: str) -> float:
     return max(v) if v else 0.0
 
 
-def _standing_like(model) -> Result:
-    """A one-node result: the straight-running N = 10 solution's first pose, at rest."""
-    straight = Result.load(DATA / "straight_N10.npz")
-    x = straight.x[:1].copy()
-    x[:, layout.QDOT] = 0.0
-    return Result(time=np.zeros(1), x=x, u=straight.u[:1], duration=0.0, periodic=False)
-
-
-def test_standing_start_advances_the_pelvis_at_the_running_speed(model, dynamics):
+def test_standing_start_advances_the_pelvis_at_the_running_speed(model, dynamics, standing_like):
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(6))
-    standing = _standing_like(model)
+    standing = standing_like
     assert is_static_start(problem, standing)
     z = initial_guess(problem, JobSettings(), standing)
     traj = problem.traj
@@ -61,7 +53,7 @@ def test_standing_start_advances_the_pelvis_at_the_running_speed(model, dynamics
     assert _violation(problem.prog, z, "LinearEquality") < 1e-9
 
 
-def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
+def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch, standing_like):
     """A standing pose is far from a running solution: no warm-start barrier options."""
     import runmad_drake.pipeline as pipeline
 
@@ -75,7 +67,7 @@ def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
     monkeypatch.setattr(pipeline, "solve", fake_solve)
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     with pytest.raises(RuntimeError, match="stop"):
-        pipeline.solve_problem(problem, JobSettings(progress=False), _standing_like(model))
+        pipeline.solve_problem(problem, JobSettings(progress=False), standing_like)
     assert not set(WARM_START_IPOPT_OPTIONS) & set(seen["extra"])
     straight = Result.load(DATA / "straight_N10.npz")
     with pytest.raises(RuntimeError, match="stop"):
@@ -84,7 +76,7 @@ def test_standing_start_uses_the_default_barrier(model, dynamics, monkeypatch):
     assert seen["prog"] is problem.prog  # a trajectory result: no soft first stage
 
 
-def test_standing_start_solves_the_soft_problem_first(model, dynamics, monkeypatch):
+def test_standing_start_solves_the_soft_problem_first(model, dynamics, monkeypatch, standing_like):
     """A standing pose is as far from running as a random guess: the soft-dynamics first
     stage runs on a relaxed copy (its own program), unless it is switched off."""
     import runmad_drake.pipeline as pipeline
@@ -97,7 +89,7 @@ def test_standing_start_solves_the_soft_problem_first(model, dynamics, monkeypat
 
     monkeypatch.setattr(pipeline, "solve", fake_solve)
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
-    standing = _standing_like(model)
+    standing = standing_like
     with pytest.raises(RuntimeError, match="stop"):
         pipeline.solve_problem(problem, JobSettings(progress=False), standing)
     assert seen[-1] is not problem.prog
