@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -157,6 +158,7 @@ def test_column_coloring_and_compressed_autodiff_jacobian():
         ({"print_level": 13}, r"print_level must be an integer in \[0, 12\]"),
         ({"mu_strategy": "fast"}, r"mu_strategy must be one of"),
         ({"mumps_pivot_order": 9}, r"mumps_pivot_order must be an integer in \[0, 7\]"),
+        ({"mumps_permuting_scaling": 8}, r"mumps_permuting_scaling must be an integer in \[0, 7\]"),
         ({"limited_memory_aug_solver": "dense"}, r"limited_memory_aug_solver must be one of"),
         ({"mumps_pivtol": 1.0}, r"mumps_pivtol must be in \(0, 1\)"),
         ({"mumps_pivtol": 0.0}, r"mumps_pivtol must be a finite number > 0"),
@@ -176,6 +178,8 @@ def test_options_dicts():
     d = o.ipopt_options("ipopt-mumps")
     assert d["linear_solver"] == "mumps" and d["mumps_pivot_order"] == 4
     assert d["mumps_pivtol"] == 1e-6 and "limited_memory_aug_solver" not in d
+    assert d["mumps_permuting_scaling"] == 7  # IPOPT's default, passed explicitly
+    assert o.replace(mumps_permuting_scaling=0).ipopt_options()["mumps_permuting_scaling"] == 0
     d = o.replace(limited_memory_aug_solver="extended").ipopt_options("ipopt-mumps")
     assert d["limited_memory_aug_solver"] == "extended"
     assert d["hessian_approximation"] == "limited-memory" and d["mu_init"] == 0.01
@@ -183,6 +187,7 @@ def test_options_dicts():
     d = o.ipopt_options("ipopt")
     assert d["linear_solver"] == "spral" and d["spral_scaling"] == "none"
     assert "mumps_pivot_order" not in d and "limited_memory_aug_solver" not in d
+    assert "mumps_permuting_scaling" not in d
     s = o.snopt_options()
     assert s["Major optimality tolerance"] == 1e-7 and s["Major feasibility tolerance"] == 1e-6
     with pytest.raises(ValueError):
@@ -355,3 +360,18 @@ def test_package_import_does_not_import_casadi():
     code = "import sys, runmad_drake.solvers; sys.exit(1 if 'casadi' in sys.modules else 0)"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
+
+
+def test_mumps_permuting_scaling_reaches_ipopt(tmp_path):
+    """The field is passed to the casadi wheel's IPOPT (its option list shows the value and
+    that IPOPT used it); without MUMPS's matching the small program reaches the default's
+    optimum (a KKT system this small factorises the same either way)."""
+    prog, x, _ = small_program()
+    base = SolverOptions(tol=1e-9, constr_viol_tol=1e-9)
+    r7 = solve(prog, "ipopt-mumps", options=base)
+    log = tmp_path / "ipopt.out"
+    extra = {"print_user_options": "yes", "output_file": str(log)}
+    r0 = solve(prog, "ipopt-mumps", options=base.replace(mumps_permuting_scaling=0, extra=extra))
+    assert r0.success and r7.success
+    assert re.search(r"mumps_permuting_scaling\s*=\s*0\s+yes", log.read_text())
+    np.testing.assert_allclose(r0.x, r7.x, atol=1e-8)

@@ -120,6 +120,17 @@ class SolverOptions:
             available. Ordering set to default" and MUMPS chooses for itself (METIS at
             N = 50).
         mumps_mem_percent: MUMPS workspace increase in percent (IPOPT default 1000), >= 0.
+        mumps_permuting_scaling: MUMPS ``ICNTL(6)``, 0..7: the maximum-weight matching
+            (column permutation) MUMPS computes at the analysis; for a symmetric matrix
+            it also guides the fill-reducing ordering. 0 = none, 7 = automatic (IPOPT's
+            default, kept). Measured at N = 50 from the data guess
+            (first factorisation, MUMPS ``INFO(9)``): curved running's factor has 4.63
+            million entries with 0 against 6.39 million with 7 (5: 6.39, 3: 6.61, 6:
+            6.82), and 40 iterations took 12.5 s instead of 18.0 s in the linear solver;
+            straight running's (free duration) is unchanged (10.5 against 10.1 s). Not
+            a default anywhere: it changes the iterates, and curved running's random
+            start from seed 0 then ended in a poor optimum (objective 245, not a running
+            gait; 62.1 with 7).
         mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT's default
             1e-6, kept): a pivot smaller than this times its column's largest entry is
             delayed, which adds fill; IPOPT raises it (up to ``mumps_pivtolmax``, 0.1) when
@@ -169,6 +180,7 @@ class SolverOptions:
     spral_scaling: str = "none"
     mumps_pivot_order: int = 4
     mumps_mem_percent: int = 1000
+    mumps_permuting_scaling: int = 7
     mumps_pivtol: float = 1e-6
     print_timing_statistics: bool = False
     extra: dict[str, OptionValue] = field(default_factory=dict)
@@ -208,6 +220,7 @@ class SolverOptions:
         _check_choice("spral_scaling", self.spral_scaling, _SPRAL_SCALING)
         _check_int("mumps_pivot_order", self.mumps_pivot_order, 0, 7)
         _check_int("mumps_mem_percent", self.mumps_mem_percent, 0)
+        _check_int("mumps_permuting_scaling", self.mumps_permuting_scaling, 0, 7)
         _check_positive("mumps_pivtol", self.mumps_pivtol)
         if not self.mumps_pivtol < 1:
             raise ValueError(
@@ -273,6 +286,7 @@ class SolverOptions:
             if o["linear_solver"] == "mumps":
                 o["mumps_pivot_order"] = int(self.mumps_pivot_order)
                 o["mumps_mem_percent"] = int(self.mumps_mem_percent)
+                o["mumps_permuting_scaling"] = int(self.mumps_permuting_scaling)
                 o["mumps_pivtol"] = float(self.mumps_pivtol)
         else:
             o["linear_solver"] = self.linear_solver or "spral"
