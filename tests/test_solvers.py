@@ -362,16 +362,15 @@ def test_package_import_does_not_import_casadi():
     assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
 
 
-def test_mumps_permuting_scaling_reaches_ipopt(tmp_path):
-    """The field is passed to the casadi wheel's IPOPT (its option list shows the value and
-    that IPOPT used it); without MUMPS's matching the small program reaches the default's
-    optimum (a KKT system this small factorises the same either way)."""
+def test_mumps_permuting_scaling_reaches_ipopt():
+    """The field reaches the casadi wheel's IPOPT: its table of user-set options lists the
+    value as read ("yes"). That MUMPS then skips its matching is not observable here; the
+    solve without it still reaches the default's optimum."""
     prog, x, _ = small_program()
     base = SolverOptions(tol=1e-9, constr_viol_tol=1e-9)
     r7 = solve(prog, "ipopt-mumps", options=base)
-    log = tmp_path / "ipopt.out"
-    extra = {"print_user_options": "yes", "output_file": str(log)}
+    extra = {"print_user_options": "yes"}
     r0 = solve(prog, "ipopt-mumps", options=base.replace(mumps_permuting_scaling=0, extra=extra))
     assert r0.success and r7.success
-    assert re.search(r"mumps_permuting_scaling\s*=\s*0\s+yes", log.read_text())
+    assert re.search(r"mumps_permuting_scaling\s*=\s*0\s+yes", r0.log)
     np.testing.assert_allclose(r0.x, r7.x, atol=1e-8)
