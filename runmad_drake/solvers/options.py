@@ -124,14 +124,14 @@ class SolverOptions:
             (column permutation) MUMPS computes at the analysis; by MUMPS's manual, for a
             symmetric matrix it also feeds the fill-reducing ordering, and the automatic
             scaling (IPOPT's ``mumps_scaling``, left at its automatic 77) depends on it.
-            0 = none, 7 = automatic (IPOPT's default, kept). Measured at N = 50 from the data guess
-            (first factorisation, MUMPS ``INFO(9)``): curved running's factor has 4.63
-            million entries with 0 against 6.39 million with 7 (5: 6.39, 3: 6.61, 6:
-            6.82), and 40 iterations took 12.5 s instead of 18.0 s in the linear solver;
-            straight running's (free duration) is unchanged (10.5 against 10.1 s). Not
-            a default anywhere: it changes the iterates, and curved running's random
-            start from seed 0 was then stopped by the 900 s stage limit at objective 245,
-            not a running gait (with 7: converged to 62.1).
+            0 = none, 7 = automatic (IPOPT's default, kept). Measured at N = 50 from the
+            data guess (first factorisation, MUMPS ``INFO(9)``): curved running's factor
+            has 4.63 million entries with 0 against 6.39 million with 7 (5: 6.39, 3:
+            6.61, 6: 6.82), and 40 iterations took 12.5 s instead of 18.0 s in the
+            linear solver; straight running's (free duration) is unchanged (10.5 against
+            10.1 s). Not a default anywhere: it changes the iterates, and curved
+            running's random start from seed 0 was then stopped by the 900 s stage limit
+            at objective 245, not a running gait (with 7: converged to 62.1).
         mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT's default
             1e-6, kept): a pivot smaller than this times its column's largest entry is
             delayed, which adds fill; IPOPT raises it (up to ``mumps_pivtolmax``, 0.1) when

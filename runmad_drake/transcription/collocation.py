@@ -21,10 +21,11 @@ poor optimum from seed 1 and failed from seed 2; from seed 3 both failed
 constant stays the default. From the data guess both converged: pinned 801 iterations in
 443 s to objective 38.6, constant 604 in 504 s to 68.7.
 
-The ``T`` column works through MUMPS's maximum-weight matching, which MUMPS computes at
-the analysis and uses for its ordering: with the matching switched off
-(``SolverOptions.mumps_permuting_scaling = 0``) the constant duration's factor has 4.63
-million entries at N = 50 as well (``profile_N50.md``, session 9).
+The ``T`` column most likely acts through MUMPS's maximum-weight matching, which MUMPS
+computes at the analysis and uses for its ordering: with the matching switched off
+(``SolverOptions.mumps_permuting_scaling = 0``) the constant duration's factor has a
+similar 4.63 million entries at N = 50, and ``T`` with the matching off has 4.71 million,
+so the two do not add up (``profile_N50.md``, session 9).
 
 Schemes (one constraint binding per interval ``i → i+1``):
 
