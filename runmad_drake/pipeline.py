@@ -36,8 +36,12 @@ from runmad_drake.dynamics.analysis import contact_body_loads
 from runmad_drake.io.atomic import atomic_write_text
 from runmad_drake.io.results import Result, SolverInfo
 from runmad_drake.model.paths import SDF_PATH, SIDECAR_PATH
-from runmad_drake.problems.base import DEFAULT_SOFT_START_MAX_ITER
+from runmad_drake.problems.base import (
+    DEFAULT_SOFT_START_MAX_ITER,
+    DEFAULT_SOFT_START_MU_STRATEGY,
+)
 from runmad_drake.solvers import SolverOptions, solve
+from runmad_drake.solvers.options import MU_STRATEGIES
 from runmad_drake.transcription.initial_guess import guess_from_trajectory, random_guess
 
 
@@ -515,7 +519,7 @@ class SoftStartRecipe(NamedTuple):
     #: intervals N of the soft stage's problem
     n_intervals: int
     #: IPOPT ``mu_strategy`` of the soft stage, ``"monotone"`` or ``"adaptive"``
-    mu_strategy: str = "monotone"
+    mu_strategy: str = DEFAULT_SOFT_START_MU_STRATEGY
 
 
 def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
@@ -569,8 +573,8 @@ def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
         )
     mu_strategy = settings.soft_start_mu_strategy
     if mu_strategy == AUTO:
-        mu_strategy = getattr(problem, "soft_start_mu_strategy", "monotone")
-    if mu_strategy not in ("monotone", "adaptive"):
+        mu_strategy = getattr(problem, "soft_start_mu_strategy", DEFAULT_SOFT_START_MU_STRATEGY)
+    if mu_strategy not in MU_STRATEGIES:
         raise ValueError(
             "JobSettings.soft_start_mu_strategy must be 'monotone', 'adaptive' or 'auto' "
             f"(got {mu_strategy!r})"
@@ -593,7 +597,7 @@ def _soft_stage_mu_strategy(
     user = (options.get("extra") or {}).get("mu_strategy", options.get("mu_strategy"))
     if user is not None:
         return str(user)
-    return recipe.mu_strategy if initial_result is None else "monotone"
+    return recipe.mu_strategy if initial_result is None else DEFAULT_SOFT_START_MU_STRATEGY
 
 
 def _first_stage(settings: JobSettings) -> JobSettings:

@@ -12,6 +12,10 @@ from runmad_drake.transcription.collocation import Trajectory
 #: Iteration limit of a soft first stage (``JobSettings.soft_start_weight``) for a
 #: problem that does not set its own (``Problem.soft_start_max_iter``).
 DEFAULT_SOFT_START_MAX_ITER = 1500
+#: IPOPT barrier update of a soft first stage for a problem that does not set its own
+#: (``Problem.soft_start_mu_strategy``), and of any soft stage started from a static
+#: result: IPOPT's default.
+DEFAULT_SOFT_START_MU_STRATEGY = "monotone"
 
 
 @dataclass
@@ -63,7 +67,7 @@ class Problem:
     soft_start_rows: str = "joints"
     soft_start_max_iter: int = DEFAULT_SOFT_START_MAX_ITER
     soft_start_node_fraction: float = 1.0
-    soft_start_mu_strategy: str = "monotone"
+    soft_start_mu_strategy: str = DEFAULT_SOFT_START_MU_STRATEGY
     random_attempts: int = 1
     accept_random_start: object | None = None
 

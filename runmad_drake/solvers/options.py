@@ -24,7 +24,8 @@ __all__ = ["SolverOptions", "SOLVER_NAMES"]
 SOLVER_NAMES: tuple[str, ...] = ("ipopt-mumps", "ipopt", "snopt")
 
 _HESSIAN = ("limited-memory", "exact")
-_MU_STRATEGY = ("monotone", "adaptive")
+#: IPOPT ``mu_strategy`` values (``SolverOptions.mu_strategy``, the soft stage's too).
+MU_STRATEGIES = ("monotone", "adaptive")
 _NLP_SCALING = ("gradient-based", "none", "equilibration-based", "user-scaling")
 _SPRAL_SCALING = ("none", "mc64", "mc77", "matching", "auction")
 _LOW_RANK_SOLVERS = ("sherman-morrison", "extended")
@@ -214,7 +215,7 @@ class SolverOptions:
             _check_choice(
                 "limited_memory_aug_solver", self.limited_memory_aug_solver, _LOW_RANK_SOLVERS
             )
-        _check_choice("mu_strategy", self.mu_strategy, _MU_STRATEGY)
+        _check_choice("mu_strategy", self.mu_strategy, MU_STRATEGIES)
         _check_choice("nlp_scaling_method", self.nlp_scaling_method, _NLP_SCALING)
         if self.linear_solver is not None:
             _check_choice("linear_solver", self.linear_solver, _LINEAR_SOLVERS)
