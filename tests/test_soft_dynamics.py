@@ -233,7 +233,7 @@ def test_first_stages_stop_at_the_acceptable_level_and_user_options_win():
 
 def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     """``"auto"`` takes the problem's recipe (straight running: weight 100 on the joint
-    rows, 800 iterations, adaptive barrier; curved running: weight 10 on all rows, 1100
+    rows, 400 iterations, adaptive barrier; curved running: weight 10 on all rows, 1100
     iterations, monotone barrier); explicit values win; None is off; bad values name the
     field."""
     from runmad_drake.pipeline import soft_start_recipe
@@ -242,10 +242,10 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
 
     straight = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance=False))
-    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 800, 4, "adaptive")
+    assert soft_start_recipe(straight, JobSettings()) == (100.0, "joints", 400, 4, "adaptive")
     # curved running: half of N
     assert soft_start_recipe(curved, JobSettings()) == (10.0, "all", 1100, 2, "monotone")
-    assert running.SOFT_START_MAX_ITER == 800
+    assert running.SOFT_START_MAX_ITER == 400
     given = JobSettings(soft_start_weight=3.0, soft_start_rows="joints", soft_start_max_iter=7,
                         soft_start_nodes=3, soft_start_mu_strategy="adaptive")  # fmt: skip
     assert soft_start_recipe(curved, given) == (3.0, "joints", 7, 3, "adaptive")
@@ -311,7 +311,7 @@ def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypat
     with pytest.raises(StopIteration):
         solve_problem(problem, JobSettings(progress=False, restart_when_stalled=True))
     assert seen["first"].restart_when_stalled is False
-    assert seen["first"].max_iter == problem.soft_start_max_iter == 800
+    assert seen["first"].max_iter == problem.soft_start_max_iter == 400
     assert seen["rest"].restart_when_stalled is True
 
 

@@ -50,12 +50,15 @@ MIN_GRF_VARIANCE = 0.0004
 #: start with residual torques below 0.4 BW·m instead of 2.1.
 SOFT_START_WEIGHT = 100.0
 SOFT_START_ROWS = "joints"
-#: Its iteration limit. Measured (same seed and bands, session 6, MUMPS pivot tolerance
-#: 1e-6): stopped at 1500 iterations (soft objective 57.5) the exact stage converged in
-#: 743 more to 7.15; at 800 (207, still falling) in 738 to 7.19; at 500 (636) in 850
-#: to 7.34 -- all running gaits (every check passed). The stage's late iterations are its
-#: slowest (0.45 s each) and bought nothing the exact stage needs; 800 keeps a margin.
-SOFT_START_MAX_ITER = 800
+#: Its iteration limit. Measured at N = 50 from random guesses with the bands, the
+#: adaptive barrier and the exact stage from the pickled soft stage
+#: (``benchmarks/results/random_starts.md``, sessions 10-11): stopped at 400 iterations,
+#: seed 0 converged in 1400 iterations in all to 6.70 (800: 1678 to 6.57), seed 1 in 1977
+#: to 12.81 (800: 2279 to 10.02), both running gaits; seeds 2 and 3 fail either way (non-
+#: running optima). Stopped at 500, seed 1 was lost (objective 355). The stage's late
+#: iterations are its slowest (MUMPS's factor grows by delayed pivots), so 400 saves more
+#: time than iterations.
+SOFT_START_MAX_ITER = 400
 #: IPOPT's barrier update in that stage (the exact stage keeps IPOPT's monotone default).
 #: Measured at N = 50 from random guesses with the bands (session 8, two solves side by
 #: side, ``random_starts.md``): seed 0 converged in 1678 iterations, 726.5 s, to objective
