@@ -102,7 +102,7 @@ class JobSettings:
             switches the stage off.
         soft_start_max_iter: iteration limit of that first stage (an integer >= 1, at
             most ``max_iter``); ``"auto"`` (default): the problem's ``soft_start_max_iter``
-            (straight running 800, curved running 1100).
+            (straight running 400, curved running 1100).
         soft_start_nodes: solve that first stage at this many intervals (an integer
             >= 2; the exact problem then starts from its solution, phase-resampled); None:
             at the problem's own N; ``"auto"`` (default): the problem's

@@ -60,15 +60,15 @@ SOFT_START_ROWS = "joints"
 #: time than iterations.
 SOFT_START_MAX_ITER = 400
 #: IPOPT's barrier update in that stage (the exact stage keeps IPOPT's monotone default).
-#: Measured at N = 50 from random guesses with the bands (session 8, two solves side by
-#: side, ``random_starts.md``): seed 0 converged in 1678 iterations, 726.5 s, to objective
-#: 6.57, where the monotone soft stage took 2173 iterations, 982.8 s, to 9.95; seed 1 in
-#: 2279 iterations, 873.1 s, to 10.02 (monotone: 1782 iterations, 653.2 s, to 91.0, not
-#: a running gait: left stance 56 %). Both adaptive runs passed every gait check. The
-#: adaptive stage costs more per iteration (0.33-0.44 s against 0.21-0.22 s) but leaves
-#: the exact stage a far better start (soft objective 105 against 5272 for seed 0, 169
-#: against 3970 for seed 1). Adaptive in both stages failed (seed 0: the exact stage
-#: reached the 900 s stage limit at objective 1311).
+#: Measured at N = 50 from random guesses with the bands (session 8, the 800-iteration
+#: soft stage of then, two solves side by side, ``random_starts.md``): seed 0 converged
+#: in 1678 iterations, 726.5 s, to objective 6.57, where the monotone soft stage took 2173
+#: iterations, 982.8 s, to 9.95; seed 1 in 2279 iterations, 873.1 s, to 10.02 (monotone:
+#: 1782 iterations, 653.2 s, to 91.0, not a running gait: left stance 56 %). Both adaptive
+#: runs passed every gait check. The adaptive stage costs more per iteration (0.33-0.44 s
+#: against 0.21-0.22 s) but leaves the exact stage a far better start (soft objective 105
+#: against 5272 for seed 0, 169 against 3970 for seed 1). Adaptive in both stages failed
+#: (seed 0: the exact stage reached the 900 s stage limit at objective 1311).
 SOFT_START_MU_STRATEGY = "adaptive"
 
 
