@@ -116,9 +116,8 @@ class JobSettings:
             ``options`` there); ``"auto"`` (default): a ``mu_strategy`` given in
             ``options`` or ``first_stage_options``, else the problem's
             ``soft_start_mu_strategy`` (straight running adaptive, curved running
-            monotone) for a random start and monotone for a start from a static result.
-            The exact stage uses ``options``' (IPOPT's default: monotone). Not used by
-            SNOPT.
+            monotone), for random and static starts alike. The exact stage uses
+            ``options``' (IPOPT's default: monotone). Not used by SNOPT.
         random_attempts: a random start (``init = "random"``, no initial result) tries
             the seeds ``seed, seed + 1, …`` up to this many times: it stops at the first
             solve that converges and that the problem accepts
@@ -471,7 +470,7 @@ def _solve_stages(
         if settings.solver != "snopt":
             if own:  # the field values the stage runs with
                 info["solver_options"] = {key: first.options[key] for key in own}
-            mu = _soft_stage_mu_strategy(settings, first.options, recipe, initial_result)
+            mu = _soft_stage_mu_strategy(settings, first.options, recipe)
             extra = {**(first.options.get("extra") or {}), "mu_strategy": mu}
             first = replace(first, options={**first.options, "extra": extra})
             info["mu_strategy"] = mu
@@ -595,20 +594,19 @@ def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
     )
 
 
-def _soft_stage_mu_strategy(
-    settings: JobSettings, options: dict, recipe: SoftStartRecipe, initial_result
-) -> str:
+def _soft_stage_mu_strategy(settings: JobSettings, options: dict, recipe: SoftStartRecipe) -> str:
     """IPOPT ``mu_strategy`` of a soft first stage whose merged options are ``options``:
     an explicit ``JobSettings.soft_start_mu_strategy``; else one the user set (``options``'
-    ``extra`` first, as IPOPT receives it, then the field); else the recipe's for a random
-    start, and IPOPT's default (monotone) for a start from a static result, for which
-    the recipe's was not measured."""
+    ``extra`` first, as IPOPT receives it, then the field); else the recipe's, for a random
+    start and a start from a static result alike (measured on straight running from the
+    standing result at N = 50, ``random_starts.md``, session 11: with the adaptive soft
+    stage a running gait, objective 6.20; with the monotone one a non-running optimum)."""
     if settings.soft_start_mu_strategy != AUTO:
         return recipe.mu_strategy
     user = (options.get("extra") or {}).get("mu_strategy", options.get("mu_strategy"))
     if user is not None:
         return str(user)
-    return recipe.mu_strategy if initial_result is None else DEFAULT_SOFT_START_MU_STRATEGY
+    return recipe.mu_strategy
 
 
 #: Option keys a problem's ``soft_start_solver_options`` may not set: the soft-start recipe

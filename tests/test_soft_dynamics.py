@@ -344,8 +344,8 @@ def test_the_soft_stage_gets_the_recipes_barrier_update(
     the option dictionary IPOPT receives), its exact stage the job's options (IPOPT's
     monotone default). A ``mu_strategy`` the user gives (field or ``extra``, in
     ``options`` or ``first_stage_options``) is what the soft stage gets and records; an
-    explicit ``soft_start_mu_strategy`` beats it; a start from a static result keeps
-    monotone; SNOPT gets none."""
+    explicit ``soft_start_mu_strategy`` beats it; a start from a static result gets the
+    recipe's too (curved running's recipe: monotone); SNOPT gets none."""
     from runmad_drake import pipeline
 
     seen = {}
@@ -357,10 +357,10 @@ def test_the_soft_stage_gets_the_recipes_barrier_update(
     monkeypatch.setattr(pipeline, "_two_stages", capture)
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
 
-    def stages(job, initial=None):
+    def stages(job, initial=None, solved=problem):
         """(soft stage's IPOPT mu_strategy, exact stage's, recorded) for ``job``."""
         with pytest.raises(StopIteration):
-            solve_problem(problem, job, initial_result=initial)
+            solve_problem(solved, job, initial_result=initial)
 
         def ipopt(settings):
             opts = pipeline.SolverOptions(**settings.options).ipopt_options("ipopt-mumps")
@@ -382,7 +382,13 @@ def test_the_soft_stage_gets_the_recipes_barrier_update(
     assert stages(replace(job, options=both)) == ("monotone", "monotone", "monotone")
     explicit = replace(job, soft_start_mu_strategy="adaptive", options={"mu_strategy": "monotone"})
     assert stages(explicit) == ("adaptive", "monotone", "adaptive")
-    assert stages(job, standing_like) == ("monotone", "monotone", "monotone")
+    assert stages(job, standing_like) == ("adaptive", "monotone", "adaptive")
+    user = replace(job, first_stage_options={"mu_strategy": "monotone"})
+    assert stages(user, standing_like)[::2] == ("monotone", "monotone")
+    from runmad_drake.problems.curved import CurvedSettings, build_curved
+
+    curved = build_curved(model, dynamics, None, CurvedSettings(n_intervals=4, clearance=False))
+    assert stages(job, standing_like, curved)[::2] == ("monotone", "monotone")
     with pytest.raises(StopIteration):
         solve_problem(problem, JobSettings(solver="snopt", progress=False))
     assert "mu_strategy" not in seen["info"]

@@ -68,7 +68,10 @@ SOFT_START_MAX_ITER = 400
 #: runs passed every gait check. The adaptive stage costs more per iteration (0.33-0.44 s
 #: against 0.21-0.22 s) but leaves the exact stage a far better start (soft objective 105
 #: against 5272 for seed 0, 169 against 3970 for seed 1). Adaptive in both stages failed
-#: (seed 0: the exact stage reached the 900 s stage limit at objective 1311).
+#: (seed 0: the exact stage reached the 900 s stage limit at objective 1311). From the
+#: standing result (session 11, 400 soft iterations) the adaptive soft stage led to a
+#: running gait, objective 6.20 after 1510 iterations; the monotone one to a non-running
+#: optimum (72.0). So a static start uses it too.
 SOFT_START_MU_STRATEGY = "adaptive"
 
 
