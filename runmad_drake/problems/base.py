@@ -13,8 +13,7 @@ from runmad_drake.transcription.collocation import Trajectory
 #: problem that does not set its own (``Problem.soft_start_max_iter``).
 DEFAULT_SOFT_START_MAX_ITER = 1500
 #: IPOPT barrier update of a soft first stage for a problem that does not set its own
-#: (``Problem.soft_start_mu_strategy``), and of any soft stage started from a static
-#: result: IPOPT's default.
+#: (``Problem.soft_start_mu_strategy``): IPOPT's default.
 DEFAULT_SOFT_START_MU_STRATEGY = "monotone"
 
 
