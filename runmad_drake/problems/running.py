@@ -55,8 +55,8 @@ SOFT_START_ROWS = "joints"
 #: (``benchmarks/results/random_starts.md``, sessions 10-11): stopped at 400 iterations,
 #: seed 0 converged in 1400 iterations in all to 6.70 (800: 1678 to 6.57), seed 1 in 1977
 #: to 12.81 (800: 2279 to 10.02), seed 4 in 1538 to 7.26 (800: 2389 to 7.10), all running
-#: gaits; seeds 2 and 3 fail either way (not running when stopped). Stopped at 500, seed
-#: 1 was lost (objective 355). The stage's late iterations are its slowest (MUMPS's factor
+#: gaits; seeds 2, 3 and 5 fail either way (not running). Stopped at 500, seed 1 was
+#: lost (objective 355). The stage's late iterations are its slowest (MUMPS's factor
 #: grows by delayed pivots), so 400 saves more time than iterations.
 SOFT_START_MAX_ITER = 400
 #: IPOPT's barrier update in that stage (the exact stage keeps IPOPT's monotone default).
