@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import platform
 import re
 import signal
 import subprocess
@@ -166,6 +167,7 @@ def test_column_coloring_and_compressed_autodiff_jacobian():
         ({"hessian_approximation": "bfgs"}, r"hessian_approximation must be one of"),
         ({"extra": {"warm_start_init_point": True}}, r"extra\['warm_start_init_point'\]"),
         ({"snopt_major_optimality_tol": 0}, r"snopt_major_optimality_tol must be"),
+        ({"retain_freed_memory": 1}, r"SolverOptions\.retain_freed_memory must be a bool"),
     ],
 )
 def test_options_validation(kwargs, match):
@@ -374,3 +376,66 @@ def test_mumps_permuting_scaling_reaches_ipopt():
     assert r0.success and r7.success
     assert re.search(r"mumps_permuting_scaling\s*=\s*0\s+yes", r0.log)
     np.testing.assert_allclose(r0.x, r7.x, atol=1e-8)
+
+
+_PAGE_FAULTS_SCRIPT = """
+import json, resource, sys
+import numpy as np
+if sys.argv[1] == "retain":
+    from runmad_drake.solvers.allocator import retain_freed_memory
+    print(json.dumps(retain_freed_memory()))
+else:
+    print("{}")
+faults = []
+for _ in range(4):  # allocate, touch and free 64 MiB, as MUMPS's workspace per iteration
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    block = np.empty(8 << 20)
+    block[::512] = 1.0  # one write per 4 KiB page
+    del block
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+print(json.dumps(faults))
+"""
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
+    reason="glibc's mallopt only",
+)
+def test_retain_freed_memory_reuses_pages():
+    """Independent path: the kernel's count of minor page faults (getrusage). With glibc's
+    defaults, a 64 MiB block is mmap-ed and unmapped, so every cycle faults its pages in
+    anew; after ``retain_freed_memory`` the freed block is reused without a fault."""
+    import json
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    out = {}
+    for mode in ("default", "retain"):
+        run = subprocess.run(
+            [sys.executable, "-c", _PAGE_FAULTS_SCRIPT, mode],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        applied, faults = (json.loads(line) for line in run.stdout.splitlines())
+        out[mode] = (applied, faults)
+    applied, faults = out["retain"]
+    assert applied == {"mmap_threshold": True, "trim_threshold": True, "top_pad": True}
+    _, default_faults = out["default"]
+    # 16 384 pages of 4 KiB; with transparent huge pages at least the 32 of 2 MiB
+    assert min(default_faults) >= 32, default_faults
+    assert max(faults[1:]) <= 0.02 * min(default_faults), (faults, default_faults)
+
+
+def test_retain_freed_memory_is_recorded_and_optional():
+    prog, x, _ = small_program()
+    base = SolverOptions(tol=1e-9, constr_viol_tol=1e-9)
+    r_on = solve(prog, "ipopt-mumps", options=base)
+    r_off = solve(prog, "ipopt-mumps", options=base.replace(retain_freed_memory=False))
+    assert r_off.details["retain_freed_memory"] is None
+    assert set(r_on.details["retain_freed_memory"]) == {
+        "mmap_threshold",
+        "trim_threshold",
+        "top_pad",
+    }
+    np.testing.assert_array_equal(r_on.x, r_off.x)  # the allocator changes no arithmetic

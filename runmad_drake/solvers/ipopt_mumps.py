@@ -46,6 +46,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.solvers import MathematicalProgram
 from pydrake.symbolic import Variable
 
+from .allocator import retain_freed_memory
 from .options import SolverOptions
 from .result import IterationRecord, SolveResult, build_result, parse_ipopt_output
 from .solve import SolveMonitor
@@ -758,18 +759,22 @@ def solve_ipopt_mumps(
     Args:
         prog: the program (see :class:`AssembledNLP` for supported bindings).
         x0: initial guess (num_vars,).
-        options: settings (``options.ipopt_options("ipopt-mumps")``).
+        options: settings (``options.ipopt_options("ipopt-mumps")``;
+            ``options.retain_freed_memory`` changes glibc's malloc settings for the whole
+            process, see :mod:`runmad_drake.solvers.allocator`).
         monitor: progress/history/stop bookkeeping.
 
     Returns:
         A :class:`SolveResult` with casadi's ``return_status`` (IPOPT's ApplicationReturnStatus
         name) or ``"interrupted"``, ``iter_count`` iterations, history from IPOPT's
         per-iteration statistics (``inf_pr``/``inf_du`` as IPOPT printed them) with our time
-        stamps, and ``details`` holding casadi's timing stats and evaluation counts.
+        stamps, and ``details`` holding casadi's timing stats, evaluation counts and which
+        allocator settings were applied (``retain_freed_memory``: None when not asked).
     """
     import casadi as ca  # only here: casadi and opensim cannot share a process
 
     t_setup = time.perf_counter()
+    allocator = retain_freed_memory() if options.retain_freed_memory else None
     nlp = AssembledNLP(prog)
     opts = options.ipopt_options("ipopt-mumps")
     tmpdir = None
@@ -834,6 +839,7 @@ def solve_ipopt_mumps(
             hist = list(monitor.history)
     details = {
         "setup_s": setup_s,
+        "retain_freed_memory": allocator,
         "num_evaluations": nlp.num_evaluations,
         "num_jacobian_evaluations": nlp.num_jacobian_evaluations,
         "eval_time_s": nlp.eval_time_s,

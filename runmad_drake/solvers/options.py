@@ -149,6 +149,10 @@ class SolverOptions:
             and about 320 of the next 734 exact ones, and both running problems' exact
             stages went astray (objective 700 and 560 where 7 and 42 were reached).
         print_timing_statistics: ask IPOPT to print its timing statistics (output file).
+        retain_freed_memory: ``ipopt-mumps`` only: before solving, tell glibc's malloc to
+            keep freed memory for reuse (:func:`runmad_drake.solvers.allocator.
+            retain_freed_memory`), so that MUMPS's per-iteration workspace is not faulted
+            in anew; process-wide, iterates unchanged. False leaves the allocator alone.
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:
@@ -190,6 +194,7 @@ class SolverOptions:
     mumps_permuting_scaling: int = IPOPT_MUMPS_PERMUTING_SCALING
     mumps_pivtol: float = 1e-6
     print_timing_statistics: bool = False
+    retain_freed_memory: bool = True
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT
     snopt_major_feasibility_tol: float | None = None
@@ -233,11 +238,11 @@ class SolverOptions:
             raise ValueError(
                 f"SolverOptions.mumps_pivtol must be in (0, 1) (got {self.mumps_pivtol!r})"
             )
-        if not isinstance(self.print_timing_statistics, bool):
-            raise ValueError(
-                "SolverOptions.print_timing_statistics must be a bool "
-                f"(got {self.print_timing_statistics!r})"
-            )
+        for name in ("print_timing_statistics", "retain_freed_memory"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"SolverOptions.{name} must be a bool (got {getattr(self, name)!r})"
+                )
         _check_extra("extra", self.extra)
         for name in (
             "snopt_major_feasibility_tol",
