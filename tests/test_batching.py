@@ -109,3 +109,73 @@ def test_collocation_batched_equals_per_binding(dyn, scheme):
     assert V.shape == (3, layout.N_STATES)
     for i in range(3):
         np.testing.assert_allclose(V[i], ev.value(Z[i]), rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- costs
+@pytest.mark.parametrize("exponent", [2.0, 3.0])
+def test_power_sum_cost_batch_rows_equal_single_bit_for_bit(exponent):
+    from runmad_drake.transcription.costs import PowerSumCost
+
+    rng = np.random.default_rng(5)
+    for m in (1, 10, 92, 351):
+        ev = PowerSumCost(rng.uniform(0, 1, m), exponent, 0.37)
+        Z = rng.normal(size=(51, m))
+        V, D = ev.batch_value_and_jacobian(Z)
+        assert V.shape == (51, 1) and D.shape == (51, m)
+        np.testing.assert_array_equal(ev.batch_value(Z), V)
+        for i in range(Z.shape[0]):
+            v, d = ev.value_and_jacobian(Z[i])
+            assert V[i, 0] == v[0] == ev.value(Z[i])[0]
+            np.testing.assert_array_equal(D[i], d)
+
+
+@pytest.mark.parametrize("duration", [None, 0.733])
+def test_regularization_cost_batch_rows_equal_single_bit_for_bit(duration):
+    from runmad_drake.transcription.costs import RegularizationCost
+
+    rng = np.random.default_rng(6)
+    for m in (3, 352):
+        ev = RegularizationCost(m, 50, 0.02, duration)
+        Z = rng.normal(size=(50, ev.num_inputs))
+        if duration is None:
+            Z[:, -1] = rng.uniform(0.2, 2.0, 50)
+        V, D = ev.batch_value_and_jacobian(Z)
+        assert V.shape == (50, 1) and D.shape == (50, ev.num_inputs)
+        np.testing.assert_array_equal(ev.batch_value(Z), V)
+        for i in range(Z.shape[0]):
+            v, d = ev.value_and_jacobian(Z[i])
+            assert V[i, 0] == v[0] == ev.value(Z[i])[0]
+            np.testing.assert_array_equal(D[i], d)
+
+
+def test_running_objective_batched_equals_per_binding_bit_for_bit(dyn):
+    """The whole straight-running objective: batched cost bindings give the same f and
+    gradient to the last bit as block-by-block evaluation (so IPOPT's iterates do not
+    change), in both the values-only and the derivative path."""
+    from runmad_drake.data.tracking import load_bundled
+    from runmad_drake.problems.running import RunningSettings, build_running
+
+    settings = RunningSettings(n_intervals=6, vertical_impulse_band=(0.98, 1.02))
+    problem = build_running(dyn.model, dyn, load_bundled("straight"), settings)
+    prog = problem.prog
+    batched = AssembledNLP(prog)
+    single = AssembledNLP(prog, batch=False)
+    table = batched._cost_table
+    assert len(table.groups) >= 3  # muscle effort, torque effort, regularisation
+    assert not single._cost_table.groups
+    grouped = sum(pos.size for _, _, pos, _ in table.groups)
+    assert grouped + len(table.singles) == len(batched.gen_costs)
+    lb, ub = batched.lbx.copy(), batched.ubx.copy()
+    lb[~np.isfinite(lb)], ub[~np.isfinite(ub)] = -1.0, 1.0
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x = lb + (ub - lb) * rng.uniform(0.2, 0.8, lb.size)
+        fb, gb = batched.evaluate_values(x)
+        fs, gs = single.evaluate_values(x)
+        assert fb == fs
+        np.testing.assert_array_equal(gb, gs)
+        fb, gradb, _, jb = batched.evaluate(x)
+        fs, grads, _, js = single.evaluate(x)
+        assert fb == fs
+        np.testing.assert_array_equal(gradb, grads)
+        np.testing.assert_array_equal(jb, js)

@@ -18,7 +18,8 @@ and scipy only,
 without derivatives; ``grad f, jac g`` (and ``f, g`` again) at the points where IPOPT asks
 for derivatives; both are cached on ``x``. Registered sparse constraints that share one
 evaluator object with ``batch_value_and_jacobian`` (and optionally ``batch_value``), such
-as the collocation defects of all intervals, are evaluated in one batched call per point.
+as the collocation defects of all intervals, are evaluated in one batched call per point;
+so are registered costs sharing a batch-capable evaluator (same sums, same order).
 (pydrake holds the GIL in ``CalcInverseDynamics``, so a thread pool would not help; see
 ``benchmarks/bench_residual.py``.)
 
@@ -217,6 +218,76 @@ def _batch_groups(blocks: list[_Block]) -> tuple[list[_BatchGroup], list[_Block]
     return groups, singles
 
 
+class _CostTable:
+    """The generic cost blocks of a program, evaluated together.
+
+    Blocks that share one evaluator offering ``batch_value`` and
+    ``batch_value_and_jacobian`` (``Z (n_b, k)`` -> values ``(n_b, 1)``, gradient data
+    ``(n_b, nnz)``) are evaluated with one call per point; the others one by one. The
+    values are returned in binding order and the gradient data concatenated in binding
+    order, so the caller's sum and its single ``np.add.at`` perform the same floating-point
+    operations in the same order as block-by-block evaluation (for evaluators whose
+    batched rows equal their single results bit for bit, as the package's do).
+
+    Attributes:
+        blocks: the cost blocks (binding order); grad_index ``(Σ nnz,)``: the variable of
+        each gradient entry; groups: ``(evaluator, idx (n_b, k), positions (n_b,),
+        d_index (n_b, nnz))``; singles: ``(position, block, data offset)``.
+    """
+
+    def __init__(self, blocks: list[_Block], batch: bool) -> None:
+        self.blocks = blocks
+        sizes = [bl.cols.size for bl in blocks]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.nnz = int(offsets[-1])
+        self.grad_index = (
+            np.concatenate([bl.idx[bl.cols] for bl in blocks]) if blocks else np.zeros(0, np.int64)
+        )
+        by_ev: dict[int, list[int]] = {}
+        if batch:
+            for i, bl in enumerate(blocks):
+                ev = getattr(bl, "ev", None)
+                if (
+                    isinstance(bl, _SparseBlock)
+                    and hasattr(ev, "batch_value")
+                    and hasattr(ev, "batch_value_and_jacobian")
+                ):
+                    by_ev.setdefault(id(ev), []).append(i)
+        self.groups = []
+        grouped: set[int] = set()
+        for members in by_ev.values():
+            if len(members) < 2 or len({blocks[i].idx.size for i in members}) != 1:
+                continue
+            pos = np.array(members, dtype=np.int64)
+            nnz = sizes[members[0]]
+            d_index = offsets[pos][:, None] + np.arange(nnz)[None, :]
+            idx = np.stack([blocks[i].idx for i in members])
+            self.groups.append((blocks[members[0]].ev, idx, pos, d_index))
+            grouped.update(members)
+        self.singles = [(i, bl, int(offsets[i])) for i, bl in enumerate(blocks) if i not in grouped]
+
+    def evaluate(self, x: np.ndarray, gradient: bool) -> tuple[list[float], np.ndarray | None]:
+        """Values (binding order) and, if ``gradient``, the gradient data ``(Σ nnz,)``."""
+        values = np.empty(len(self.blocks))
+        data = np.empty(self.nnz) if gradient else None
+        for ev, idx, pos, d_index in self.groups:
+            Z = x[idx]
+            if gradient:
+                v, d = ev.batch_value_and_jacobian(Z)
+                data[d_index] = d
+            else:
+                v = ev.batch_value(Z)
+            values[pos] = np.asarray(v, dtype=float)[:, 0]
+        for i, bl, off in self.singles:
+            if gradient:
+                v, d = bl.eval(x[bl.idx])
+                data[off : off + d.size] = d
+            else:
+                v = bl.value(x[bl.idx])
+            values[i] = v[0]
+        return values.tolist(), data
+
+
 class _AutoDiffBlock(_Block):
     """Any Drake evaluator through ``Eval`` with AutoDiffXd and a compressed seed."""
 
@@ -267,7 +338,10 @@ class AssembledNLP:
     (``eval_grad_f``/``eval_jac_g``); each is cached on ``x``. Registered sparse
     constraints that share one evaluator object offering ``batch_value_and_jacobian``
     (e.g. the collocation defects of all intervals) are evaluated with one batched call per
-    point (``batch_value`` for values only); all others binding by binding.
+    point (``batch_value`` for values only); so are registered costs that share one
+    evaluator offering ``batch_value`` and ``batch_value_and_jacobian`` (the per-node effort
+    and regularisation terms), summed in binding order so that ``f`` and ``grad f`` equal
+    the binding-by-binding results bit for bit; all others binding by binding.
 
     Args:
         prog: the program; bindings are read once (later changes are not seen).
@@ -347,6 +421,7 @@ class AssembledNLP:
                 self.gen_costs.append(_SparseBlock(self._name(b), self._idx(b), sev, one, one))
             else:
                 self.gen_costs.append(_AutoDiffBlock(self._name(b), self._idx(b), ev, one, one))
+        self._cost_table = _CostTable(self.gen_costs, batch)
         self.lazy_jacobian = bool(lazy_jacobian)
         if batch:
             self.groups, self._singles = _batch_groups(self.blocks)
@@ -466,13 +541,11 @@ class AssembledNLP:
             f += 0.5 * float(z @ Qz) + float(b @ z) + c
             if gradient:
                 np.add.at(grad, idx, 0.5 * (Qz + Q.T @ z) + b)
-        for bl in self.gen_costs:
-            if gradient:
-                v, d = bl.eval(x[bl.idx])
-                np.add.at(grad, bl.idx[bl.cols], d)
-            else:
-                v = bl.value(x[bl.idx])
-            f += float(v[0])
+        values, data = self._cost_table.evaluate(x, gradient)
+        for v in values:  # binding order, as block-by-block evaluation adds them
+            f += v
+        if gradient and data.size:
+            np.add.at(grad, self._cost_table.grad_index, data)
         return f, grad
 
     def _constraints(self, x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:

@@ -2,6 +2,9 @@
 
 Every term is added as one binding per node (or per interval), so Drake's solvers see
 small AutoDiff problems and the IPOPT+MUMPS backend gets dense per-binding gradients.
+The effort and regularisation terms share one evaluator per term, which also evaluates
+all its nodes in one call (``batch_value``, ``batch_value_and_jacobian``; each row equal
+to the single-node result bit for bit), used by the IPOPT+MUMPS backend.
 All terms are dimensionless; each has a ``weight`` and is normalised by the number of
 nodes (a *mean* over nodes), so weights keep their meaning when ``N`` changes.
 
@@ -61,6 +64,22 @@ class PowerSumCost:
         grad = self.scale * self.coefficients * p * a ** (p - 1) * np.sign(z)
         return np.array([val]), grad
 
+    def batch_value(self, Z: np.ndarray) -> np.ndarray:
+        """Values ``(n_b, 1)`` of ``n_b`` nodes' inputs ``Z`` ``(n_b, m)``, equal bit for
+        bit to :meth:`value` row by row (same operations, row-wise sums)."""
+        return (self.scale * np.sum(self.coefficients * np.abs(Z) ** self.exponent, axis=1))[
+            :, None
+        ]
+
+    def batch_value_and_jacobian(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(n_b, 1)`` and gradients ``(n_b, m)``; rows equal
+        :meth:`value_and_jacobian` bit for bit."""
+        p = self.exponent
+        A = np.abs(Z)
+        val = self.scale * np.sum(self.coefficients * A**p, axis=1)
+        grad = self.scale * self.coefficients * p * A ** (p - 1) * np.sign(Z)
+        return val[:, None], grad
+
 
 class RegularizationCost:
     """``scale · mean_j ((z_next,j − z_prev,j)/h)²`` of one interval.
@@ -105,6 +124,33 @@ class RegularizationCost:
         if self.duration is None:
             grad = np.concatenate([grad, [-2.0 * val / T]])
         return np.array([val]), grad
+
+    def _batch_parts(self, Z):
+        m = self.m
+        T = Z[:, 2 * m] if self.duration is None else self.duration
+        h = T / self.n_intervals
+        hc = h[:, None] if self.duration is None else h
+        D = (Z[:, m : 2 * m] - Z[:, :m]) / hc
+        return D, h, hc, T
+
+    def batch_value(self, Z: np.ndarray) -> np.ndarray:
+        """Values ``(n_b, 1)`` of ``n_b`` intervals' inputs ``Z`` ``(n_b, num_inputs)``,
+        equal bit for bit to :meth:`value` row by row (same operations, row-wise means)."""
+        D, _, _, _ = self._batch_parts(Z)
+        return (self.scale * np.mean(D * D, axis=1))[:, None]
+
+    def batch_value_and_jacobian(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(n_b, 1)`` and gradients ``(n_b, num_inputs)``; rows equal
+        :meth:`value_and_jacobian` bit for bit."""
+        D, h, hc, T = self._batch_parts(Z)
+        m = self.m
+        val = self.scale * np.mean(D * D, axis=1)
+        mh = m * h
+        G = self.scale * 2.0 * D / (mh[:, None] if self.duration is None else mh)
+        parts = [-G, G]
+        if self.duration is None:
+            parts.append((-2.0 * val / T)[:, None])
+        return val[:, None], np.concatenate(parts, axis=1)
 
 
 class TrackingCost:
