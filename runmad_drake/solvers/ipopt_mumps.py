@@ -201,20 +201,28 @@ class _BatchGroup:
         return self.eval(x)[0]
 
 
+def _shared_evaluator_groups(blocks: list[_Block], methods: tuple[str, ...]) -> list[list[int]]:
+    """Positions of the blocks that can be batched, one list per evaluator: >= 2 sparse
+    blocks (binding order) sharing one evaluator that has all ``methods``, with the same
+    input size."""
+    by_ev: dict[int, list[int]] = {}
+    for i, bl in enumerate(blocks):
+        if isinstance(bl, _SparseBlock) and all(hasattr(bl.ev, m) for m in methods):
+            by_ev.setdefault(id(bl.ev), []).append(i)
+    return [
+        members
+        for members in by_ev.values()
+        if len(members) >= 2 and len({blocks[i].idx.size for i in members}) == 1
+    ]
+
+
 def _batch_groups(blocks: list[_Block]) -> tuple[list[_BatchGroup], list[_Block]]:
     """Split constraint blocks into batch groups (>= 2 sparse blocks sharing one evaluator
     with ``batch_value_and_jacobian``, same input size) and the remaining single blocks."""
-    by_ev: dict[int, list[_SparseBlock]] = {}
-    for bl in blocks:
-        if isinstance(bl, _SparseBlock) and hasattr(bl.ev, "batch_value_and_jacobian"):
-            by_ev.setdefault(id(bl.ev), []).append(bl)
-    groups, grouped = [], set()
-    for members in by_ev.values():
-        if len(members) < 2 or len({bl.idx.size for bl in members}) != 1:
-            continue
-        groups.append(_BatchGroup(members[0].ev, members))
-        grouped |= {id(bl) for bl in members}
-    singles = [bl for bl in blocks if id(bl) not in grouped]
+    positions = _shared_evaluator_groups(blocks, ("batch_value_and_jacobian",))
+    groups = [_BatchGroup(blocks[m[0]].ev, [blocks[i] for i in m]) for m in positions]
+    grouped = {i for m in positions for i in m}
+    singles = [bl for i, bl in enumerate(blocks) if i not in grouped]
     return groups, singles
 
 
@@ -243,21 +251,10 @@ class _CostTable:
         self.grad_index = (
             np.concatenate([bl.idx[bl.cols] for bl in blocks]) if blocks else np.zeros(0, np.int64)
         )
-        by_ev: dict[int, list[int]] = {}
-        if batch:
-            for i, bl in enumerate(blocks):
-                ev = getattr(bl, "ev", None)
-                if (
-                    isinstance(bl, _SparseBlock)
-                    and hasattr(ev, "batch_value")
-                    and hasattr(ev, "batch_value_and_jacobian")
-                ):
-                    by_ev.setdefault(id(ev), []).append(i)
+        methods = ("batch_value", "batch_value_and_jacobian")
         self.groups = []
         grouped: set[int] = set()
-        for members in by_ev.values():
-            if len(members) < 2 or len({blocks[i].idx.size for i in members}) != 1:
-                continue
+        for members in _shared_evaluator_groups(blocks, methods) if batch else []:
             pos = np.array(members, dtype=np.int64)
             nnz = sizes[members[0]]
             d_index = offsets[pos][:, None] + np.arange(nnz)[None, :]

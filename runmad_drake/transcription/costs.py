@@ -126,27 +126,28 @@ class RegularizationCost:
         return np.array([val]), grad
 
     def _batch_parts(self, Z):
+        """``D (n_b, m)``, ``h`` as a column ``(n_b, 1)`` (or the constant's scalar), ``T``."""
         m = self.m
         T = Z[:, 2 * m] if self.duration is None else self.duration
         h = T / self.n_intervals
-        hc = h[:, None] if self.duration is None else h
-        D = (Z[:, m : 2 * m] - Z[:, :m]) / hc
-        return D, h, hc, T
+        if self.duration is None:
+            h = h[:, None]
+        D = (Z[:, m : 2 * m] - Z[:, :m]) / h
+        return D, h, T
 
     def batch_value(self, Z: np.ndarray) -> np.ndarray:
         """Values ``(n_b, 1)`` of ``n_b`` intervals' inputs ``Z`` ``(n_b, num_inputs)``,
         equal bit for bit to :meth:`value` row by row (same operations, row-wise means)."""
-        D, _, _, _ = self._batch_parts(Z)
+        D, _, _ = self._batch_parts(Z)
         return (self.scale * np.mean(D * D, axis=1))[:, None]
 
     def batch_value_and_jacobian(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values ``(n_b, 1)`` and gradients ``(n_b, num_inputs)``; rows equal
         :meth:`value_and_jacobian` bit for bit."""
-        D, h, hc, T = self._batch_parts(Z)
+        D, h, T = self._batch_parts(Z)
         m = self.m
         val = self.scale * np.mean(D * D, axis=1)
-        mh = m * h
-        G = self.scale * 2.0 * D / (mh[:, None] if self.duration is None else mh)
+        G = self.scale * 2.0 * D / (m * h)
         parts = [-G, G]
         if self.duration is None:
             parts.append((-2.0 * val / T)[:, None])
