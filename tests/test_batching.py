@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 from pydrake.solvers import MathematicalProgram
 
+from runmad_drake import constants
 from runmad_drake.dynamics import layout
 from runmad_drake.dynamics.residual import RunmadDynamics
 from runmad_drake.model import load_runmad
 from runmad_drake.solvers import add_sparse_constraint
 from runmad_drake.solvers.ipopt_mumps import AssembledNLP
+from runmad_drake.solvers.sparse import registered_evaluator
 from runmad_drake.transcription.collocation import build_trajectory
 
 
@@ -148,6 +150,162 @@ def test_regularization_cost_batch_rows_equal_single_bit_for_bit(duration):
             np.testing.assert_array_equal(D[i], d)
 
 
+def _tracking_terms(rng, num_inputs, k):
+    """An identity term (k = num_inputs) and a nonlinear one with a matrix signal."""
+    from runmad_drake.transcription.costs import IDENTITY, TrackingTerm
+
+    n = 50
+    targets, variances = rng.normal(size=(n, k)), rng.uniform(0.01, 2.0, (n, k))
+    eye = np.eye(k)
+    identity = TrackingTerm(
+        lambda z, d=True: (z, eye), None, k, targets, variances, 0.3, jacobian=IDENTITY
+    )
+    A = rng.normal(size=(k, num_inputs))
+
+    def signal(z, derivatives=True):
+        y = np.sin(A @ z)
+        return y, (np.cos(A @ z)[:, None] * A if derivatives else None)
+
+    def batch_signal(Z, derivatives=True):
+        rows = [signal(z, derivatives) for z in Z]
+        Y = np.stack([r[0] for r in rows])
+        return Y, (np.stack([r[1] for r in rows]) if derivatives else None)
+
+    nonlinear = TrackingTerm(signal, batch_signal, num_inputs, targets, variances, 0.02)
+    return identity, nonlinear
+
+
+@pytest.mark.parametrize("k", [1, 6, 31])
+def test_tracking_term_batch_rows_equal_per_node_costs_bit_for_bit(k):
+    """Each batched row equals that node's TrackingCost (values and gradients, both the
+    identity signal and a signal with a Jacobian), for any subset and order of rows."""
+    rng = np.random.default_rng(11)
+    identity, nonlinear = _tracking_terms(rng, 66, k)
+    rows = np.array([3, 0, 49, 17, 17, 8])
+    for term in (identity, nonlinear):
+        assert len(term.nodes) == 50
+        for ev in term.nodes[:3]:
+            assert ev.batch_term is term
+        Z = rng.normal(size=(rows.size, term.num_inputs))
+        V, G = term.batch_value_and_jacobian(Z, rows)
+        assert V.shape == (rows.size, 1) and G.shape == (rows.size, term.num_inputs)
+        Vv = term.batch_value(Z, rows)
+        for b, r in enumerate(rows):
+            node = term.nodes[r]
+            v, g = node.value_and_jacobian(Z[b])
+            assert V[b, 0] == v[0]
+            assert Vv[b, 0] == node.value(Z[b])[0]
+            np.testing.assert_array_equal(G[b], g)
+        # and the definition, scale * mean((y - target)^2 / variance), to the rounding
+        Y = Z if term is identity else np.stack([term.signal(z, False)[0] for z in Z])
+        expected = 0.3 if term is identity else 0.02
+        expected *= np.mean((Y - term.targets[rows]) ** 2 / term.variances[rows], axis=1)
+        np.testing.assert_allclose(V[:, 0], expected, rtol=1e-14)
+
+
+def test_tracking_term_checks_its_inputs():
+    from runmad_drake.transcription.costs import IDENTITY, TrackingTerm
+
+    sig = lambda z, d=True: (z, None)  # noqa: E731
+    with pytest.raises(ValueError, match="same shape"):
+        TrackingTerm(sig, None, 3, np.zeros((4, 3)), np.ones((4, 2)), 1.0, jacobian=IDENTITY)
+    with pytest.raises(ValueError, match="k == num_inputs"):
+        TrackingTerm(sig, None, 5, np.zeros((4, 3)), np.ones((4, 3)), 1.0, jacobian=IDENTITY)
+    with pytest.raises(ValueError, match="batch_signal"):
+        TrackingTerm(sig, None, 3, np.zeros((4, 3)), np.ones((4, 3)), 1.0)
+    with pytest.raises(ValueError, match="variance"):
+        TrackingTerm(sig, None, 3, np.zeros((4, 3)), np.zeros((4, 3)), 1.0, jacobian=IDENTITY)
+
+
+def test_grf_batch_rows_equal_per_node_grf(dyn):
+    """grf_batch returns what grf / grf_and_jacobian return node by node, bit for bit,
+    whether the nodes are in the foot-force cache (after a residual pass) or not; and the
+    forces agree with the contact model's point forces summed per foot."""
+    rng = np.random.default_rng(12)
+    n = 5
+    x = np.tile(rng.uniform(0.4, 0.6, layout.N_STATES), (n, 1))
+    x[:, layout.Q] = rng.uniform(-0.2, 0.2, (n, layout.N_DOF))
+    x[:, layout.Q.start + dyn.model.dof_names.index("pelvis_ty")] = rng.uniform(0.9, 0.95, n)
+    x[:, layout.QDOT] = rng.normal(scale=0.5, size=(n, layout.N_DOF))
+    q, qd = x[:, layout.Q], x[:, layout.QDOT]
+    fresh = RunmadDynamics(dyn.model)
+    for derivatives in (False, True):
+        fresh.clear_grf_cache()
+        G, dG = fresh.grf_batch(q, qd, derivatives)  # cache misses: computed per node
+        assert G.shape == (n, 6) and (dG is None) == (not derivatives)
+        fresh.clear_grf_cache()
+        fresh.residual_and_jacobian(x, np.zeros_like(x), np.zeros((n, layout.N_CONTROLS)))
+        Gc, dGc = fresh.grf_batch(q, qd, derivatives)  # hits from the residual pass
+        for k in range(n):
+            if derivatives:
+                g, dg = fresh.grf_and_jacobian(q[k], qd[k])
+                np.testing.assert_array_equal(dGc[k], dg)
+                np.testing.assert_allclose(dG[k], dg, rtol=1e-9, atol=1e-9)
+            else:
+                g = fresh.grf(q[k], qd[k])
+            np.testing.assert_array_equal(Gc[k], g)
+            np.testing.assert_allclose(G[k], g, rtol=1e-9, atol=1e-9)
+            F = fresh.contact_forces(q[k], qd[k])  # (16, 3) [N]
+            foot = fresh._foot_sum  # (2, 16) 0/1 rows: right, left
+            np.testing.assert_allclose(
+                G[k], (foot @ F).reshape(-1) / constants.BODY_WEIGHT, rtol=1e-9, atol=1e-9
+            )
+
+
+def test_grf_batch_repeated_call_follows_the_cache(dyn):
+    """A repeated grf_batch at the same nodes answers from its memo only while the foot-
+    force cache is unchanged: after a residual pass replaces the entries (values-only
+    entries by ones with Jacobians), it returns the new entries, as grf() does."""
+    rng = np.random.default_rng(14)
+    n = 4
+    x = np.tile(rng.uniform(0.4, 0.6, layout.N_STATES), (n, 1))
+    x[:, layout.Q] = rng.uniform(-0.2, 0.2, (n, layout.N_DOF))
+    x[:, layout.Q.start + dyn.model.dof_names.index("pelvis_ty")] = 0.93
+    q, qd = x[:, layout.Q], x[:, layout.QDOT]
+    fresh = RunmadDynamics(dyn.model)
+    G1, _ = fresh.grf_batch(q, qd)  # values by the float kinematics, per node
+    G2, _ = fresh.grf_batch(q, qd)
+    np.testing.assert_array_equal(G1, G2)
+    G2[:] = 0.0  # answers are copies
+    np.testing.assert_array_equal(fresh.grf_batch(q, qd)[0], G1)
+    fresh.residual_and_jacobian(x, np.zeros_like(x), np.zeros((n, layout.N_CONTROLS)))
+    G3, dG3 = fresh.grf_batch(q, qd, True)
+    for k in range(n):
+        g, dg = fresh.grf_and_jacobian(q[k], qd[k])
+        np.testing.assert_array_equal(G3[k], g)
+        np.testing.assert_array_equal(dG3[k], dg)
+        np.testing.assert_array_equal(fresh.grf_batch(q, qd)[0][k], fresh.grf(q[k], qd[k]))
+
+
+def test_impulse_band_rows_equal_the_node_by_node_sum_bit_for_bit(dyn):
+    """The impulse bands' value and Jacobian equal the node-by-node sums of grf /
+    grf_and_jacobian (the formula before batching) bit for bit."""
+    from runmad_drake.transcription.tracking import (
+        _VERTICAL_GRF_ROWS,
+        add_vertical_impulse_band,
+    )
+
+    traj = build_trajectory(dyn, 4)
+    rng = np.random.default_rng(13)
+    n, nq = 4, layout.N_DOF
+    for foot in (None, "r", "l"):
+        binding = add_vertical_impulse_band(traj, dyn, 0.4, 0.6, foot=foot)
+        vertical = np.array(_VERTICAL_GRF_ROWS[foot])
+        z = rng.normal(scale=0.3, size=n * 2 * nq)
+        zs = z.reshape(n, 2 * nq)
+        zs[:, dyn.model.dof_names.index("pelvis_ty")] = 0.93
+        total, jac = 0.0, np.empty((n, 2 * nq))
+        for k, zk in enumerate(zs):
+            g, dg = dyn.grf_and_jacobian(zk[:nq], zk[nq:])
+            total += g[vertical].sum()
+            jac[k] = dg[vertical].sum(axis=0)
+        sparse = registered_evaluator(traj.prog, binding)
+        v, d = sparse.value_and_jacobian(z)
+        assert v[0] == total / n
+        np.testing.assert_array_equal(d, jac.reshape(-1) / n)
+        assert sparse.value(z)[0] == sum(dyn.grf(zk[:nq], zk[nq:])[vertical].sum() for zk in zs) / n
+
+
 def test_running_objective_batched_equals_per_binding_bit_for_bit(dyn):
     """The whole straight-running objective: batched cost bindings give the same f and
     gradient to the last bit as block-by-block evaluation (so IPOPT's iterates do not
@@ -163,7 +321,7 @@ def test_running_objective_batched_equals_per_binding_bit_for_bit(dyn):
     table = batched._cost_table
     assert len(table.groups) >= 3  # muscle effort, torque effort, regularisation
     assert not single._cost_table.groups
-    grouped = sum(pos.size for _, _, pos, _ in table.groups)
+    grouped = sum(grp.positions.size for grp in table.groups)
     assert grouped + len(table.singles) == len(batched.gen_costs)
     lb, ub = batched.lbx.copy(), batched.ubx.copy()
     lb[~np.isfinite(lb)], ub[~np.isfinite(ub)] = -1.0, 1.0

@@ -262,6 +262,10 @@ class RunmadDynamics:
         #: Foot forces [BW] (and d/d[q, qdot]) computed by the residual passes, keyed by
         #: the exact bytes of (q, qdot): GRF tracking costs at the same points reuse them.
         self._grf_cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray | None]] = OrderedDict()
+        #: Count of changes to ``_grf_cache``, and :meth:`grf_batch`'s last answer
+        #: ``(count, q, qdot, grf, dgrf)``, valid while the count is unchanged.
+        self._grf_generation = 0
+        self._grf_batch_memo: tuple | None = None
         #: Worker processes for the AutoDiff node passes (:meth:`set_processes`).
         self._workers = None
         # Reused buffers and constant seeds of the Drake passes.
@@ -531,6 +535,7 @@ class RunmadDynamics:
         only, which never replace a stored Jacobian) under ``key``."""
         if dgrf is None and key in self._grf_cache and self._grf_cache[key][1] is not None:
             return
+        self._grf_generation += 1
         self._grf_cache[key] = (grf, dgrf)
         self._grf_cache.move_to_end(key)
         while len(self._grf_cache) > GRF_CACHE_SIZE:
@@ -575,6 +580,59 @@ class RunmadDynamics:
         self._remember_grf(key, F, dF)
         grf, dgrf = self._grf_cache[key]
         return grf.copy(), dgrf.copy()
+
+    def grf_batch(
+        self, q: np.ndarray, qdot: np.ndarray, derivatives: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`grf` (or :meth:`grf_and_jacobian`) of ``n`` nodes at once.
+
+        Args:
+            q, qdot: ``(n, 33)`` coordinates and rates of the nodes.
+            derivatives: also return the Jacobians.
+
+        Returns:
+            ``grf`` ``(n, 6)`` [BW] and, with ``derivatives``, ``d grf / d[q, qdot]``
+            ``(n, 6, 66)`` (else ``None``); row ``k`` is what :meth:`grf` /
+            :meth:`grf_and_jacobian` return for node ``k``, bit for bit (the same cache
+            entries; a node not in the cache is computed by them). A repeated call with
+            the same nodes and an unchanged cache returns copies of the last answer.
+        """
+        q = np.asarray(q, dtype=float).reshape(-1, N_Q)
+        qdot = np.asarray(qdot, dtype=float).reshape(-1, N_Q)
+        memo = self._grf_batch_memo
+        if (
+            memo is not None
+            and memo[0] == self._grf_generation
+            and (memo[4] is not None or not derivatives)
+            and np.array_equal(memo[1], q)
+            and np.array_equal(memo[2], qdot)
+        ):
+            return memo[3].copy(), (memo[4].copy() if derivatives else None)
+        n = q.shape[0]
+        grf = np.empty((n, 6))
+        dgrf = np.empty((n, 6, 2 * N_Q)) if derivatives else None
+        cache = self._grf_cache
+        # the same bytes as _grf_key(q[k], qdot[k]), built for all nodes at once
+        keys = np.ascontiguousarray(np.concatenate([q, qdot], axis=1))
+        for k in range(n):
+            hit = cache.get(keys[k].tobytes())
+            if hit is None or (derivatives and hit[1] is None):
+                if derivatives:
+                    grf[k], dgrf[k] = self.grf_and_jacobian(q[k], qdot[k])
+                else:
+                    grf[k] = self.grf(q[k], qdot[k])
+                continue
+            grf[k] = hit[0]
+            if derivatives:
+                dgrf[k] = hit[1]
+        self._grf_batch_memo = (self._grf_generation, q.copy(), qdot.copy(), grf, dgrf)
+        return grf.copy(), (None if dgrf is None else dgrf.copy())
+
+    def clear_grf_cache(self) -> None:
+        """Forget all remembered foot forces (the next queries compute them anew)."""
+        self._grf_cache.clear()
+        self._grf_generation += 1
+        self._grf_batch_memo = None
 
     def contact_forces(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Contact forces on the 16 points in the world frame [N], shape ``(16, 3)``."""

@@ -36,10 +36,12 @@ costs, binary variables) raise ``NotImplementedError`` naming the type.
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 import time
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -201,14 +203,22 @@ class _BatchGroup:
         return self.eval(x)[0]
 
 
+def _batch_owner(ev: Any) -> Any:
+    """What evaluates ``ev``'s bindings together: its ``batch_term`` (a shared object that
+    evaluates given rows of a table, e.g. :class:`~runmad_drake.transcription.costs.
+    TrackingTerm`) if it has one, else the evaluator itself."""
+    term = getattr(ev, "batch_term", None)
+    return ev if term is None else term
+
+
 def _shared_evaluator_groups(blocks: list[_Block], methods: tuple[str, ...]) -> list[list[int]]:
-    """Positions of the blocks that can be batched, one list per evaluator: >= 2 sparse
-    blocks (binding order) sharing one evaluator that has all ``methods``, with the same
-    input size."""
+    """Positions of the blocks that can be batched, one list per owner
+    (:func:`_batch_owner`): >= 2 sparse blocks (binding order) sharing one owner that has
+    all ``methods``, with the same input size."""
     by_ev: dict[int, list[int]] = {}
     for i, bl in enumerate(blocks):
-        if isinstance(bl, _SparseBlock) and all(hasattr(bl.ev, m) for m in methods):
-            by_ev.setdefault(id(bl.ev), []).append(i)
+        if isinstance(bl, _SparseBlock) and all(hasattr(_batch_owner(bl.ev), m) for m in methods):
+            by_ev.setdefault(id(_batch_owner(bl.ev)), []).append(i)
     return [
         members
         for members in by_ev.values()
@@ -219,28 +229,47 @@ def _shared_evaluator_groups(blocks: list[_Block], methods: tuple[str, ...]) -> 
 def _batch_groups(blocks: list[_Block]) -> tuple[list[_BatchGroup], list[_Block]]:
     """Split constraint blocks into batch groups (>= 2 sparse blocks sharing one evaluator
     with ``batch_value_and_jacobian``, same input size) and the remaining single blocks."""
-    positions = _shared_evaluator_groups(blocks, ("batch_value_and_jacobian",))
+    positions = [
+        m
+        for m in _shared_evaluator_groups(blocks, ("batch_value_and_jacobian",))
+        if _batch_owner(blocks[m[0]].ev) is blocks[m[0]].ev  # constraints have no terms
+    ]
     groups = [_BatchGroup(blocks[m[0]].ev, [blocks[i] for i in m]) for m in positions]
     grouped = {i for m in positions for i in m}
     singles = [bl for i, bl in enumerate(blocks) if i not in grouped]
     return groups, singles
 
 
+class _CostGroup(NamedTuple):
+    """Cost blocks evaluated with one call: ``value(Z)`` -> ``(n_b, 1)``,
+    ``value_and_jacobian(Z)`` -> ``(n_b, 1), (n_b, nnz)`` for the blocks' inputs ``Z = x[idx]``
+    ``(n_b, k)``; ``positions`` ``(n_b,)`` in the table, ``d_index`` ``(n_b, nnz)`` into the
+    gradient data."""
+
+    value: Callable[[np.ndarray], np.ndarray]
+    value_and_jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    idx: np.ndarray
+    positions: np.ndarray
+    d_index: np.ndarray
+
+
 class _CostTable:
     """The generic cost blocks of a program, evaluated together.
 
-    Blocks that share one evaluator offering ``batch_value`` and
-    ``batch_value_and_jacobian`` (``Z (n_b, k)`` -> values ``(n_b, 1)``, gradient data
-    ``(n_b, nnz)``) are evaluated with one call per point; the others one by one. The
-    values are returned in binding order and the gradient data concatenated in binding
-    order, so the caller's sum and its single ``np.add.at`` perform the same floating-point
-    operations in the same order as block-by-block evaluation (for evaluators whose
-    batched rows equal their single results bit for bit, as the package's do).
+    Blocks whose evaluators share one owner (:func:`_batch_owner`) offering
+    ``batch_value`` and ``batch_value_and_jacobian`` are evaluated with one call per point:
+    a shared evaluator as ``batch_value(Z)``, a term (each node's evaluator with its
+    ``batch_row``) as ``batch_value(Z, rows)``; ``Z (n_b, k)`` -> values ``(n_b, 1)``,
+    gradient data ``(n_b, nnz)``. The others are evaluated one by one. The values are
+    returned in binding order and the gradient data concatenated in binding order, so the
+    caller's sum and its single ``np.add.at`` perform the same floating-point operations in
+    the same order as block-by-block evaluation (for evaluators whose batched rows equal
+    their single results bit for bit, as the package's do).
 
     Attributes:
         blocks: the cost blocks (binding order); grad_index ``(Σ nnz,)``: the variable of
-        each gradient entry; groups: ``(evaluator, idx (n_b, k), positions (n_b,),
-        d_index (n_b, nnz))``; singles: ``(position, block, data offset)``.
+        each gradient entry; groups: :class:`_CostGroup` list; singles: ``(position, block,
+        data offset)``.
     """
 
     def __init__(self, blocks: list[_Block], batch: bool) -> None:
@@ -259,7 +288,14 @@ class _CostTable:
             nnz = sizes[members[0]]
             d_index = offsets[pos][:, None] + np.arange(nnz)[None, :]
             idx = np.stack([blocks[i].idx for i in members])
-            self.groups.append((blocks[members[0]].ev, idx, pos, d_index))
+            owner = _batch_owner(blocks[members[0]].ev)
+            if owner is blocks[members[0]].ev:
+                value, value_and_jacobian = owner.batch_value, owner.batch_value_and_jacobian
+            else:
+                rows = np.array([blocks[i].ev.batch_row for i in members], dtype=np.intp)
+                value = functools.partial(owner.batch_value, rows=rows)
+                value_and_jacobian = functools.partial(owner.batch_value_and_jacobian, rows=rows)
+            self.groups.append(_CostGroup(value, value_and_jacobian, idx, pos, d_index))
             grouped.update(members)
         self.singles = [(i, bl, int(offsets[i])) for i, bl in enumerate(blocks) if i not in grouped]
 
@@ -267,14 +303,14 @@ class _CostTable:
         """Values (binding order) and, if ``gradient``, the gradient data ``(Σ nnz,)``."""
         values = np.empty(len(self.blocks))
         data = np.empty(self.nnz) if gradient else None
-        for ev, idx, pos, d_index in self.groups:
-            Z = x[idx]
+        for grp in self.groups:
+            Z = x[grp.idx]
             if gradient:
-                v, d = ev.batch_value_and_jacobian(Z)
-                data[d_index] = d
+                v, d = grp.value_and_jacobian(Z)
+                data[grp.d_index] = d
             else:
-                v = ev.batch_value(Z)
-            values[pos] = np.asarray(v, dtype=float)[:, 0]
+                v = grp.value(Z)
+            values[grp.positions] = np.asarray(v, dtype=float)[:, 0]
         for i, bl, off in self.singles:
             if gradient:
                 v, d = bl.eval(x[bl.idx])

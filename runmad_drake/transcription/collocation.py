@@ -169,7 +169,9 @@ class IntervalDynamicsEvaluator:
         n_raw = r.size
         self.sparsity_rows, self.sparsity_cols, slot = _merge_pattern(r, c, self.num_inputs)
         self.nnz = self.sparsity_rows.size
-        #: Rows of the last batch, see :meth:`_remember`.
+        #: Rows of the last batch, see :meth:`_remember`: the batch ``(z, f, jac)`` and its
+        #: rows keyed by the bytes of ``z`` (built at the first lookup).
+        self._memo_batch: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self._memo: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
         # raw entries (n, n_raw) @ gather (n_raw, nnz) sums duplicates into unique slots.
         self._gather = sp.csr_matrix(
@@ -208,15 +210,25 @@ class IntervalDynamicsEvaluator:
 
     def _remember(self, z: np.ndarray, f: np.ndarray, jac: np.ndarray | None) -> None:
         """Keep the rows of the last batch (keyed by the exact bytes of each ``z`` row) so
-        that costs built on these residuals at the same points reuse them."""
-        self._memo = {
-            np.ascontiguousarray(z[k]).tobytes(): (f[k], None if jac is None else jac[k])
-            for k in range(z.shape[0])
-        }
+        that costs built on these residuals at the same points reuse them (the keys are
+        made at the first lookup: the exact problem never looks)."""
+        self._memo_batch = (np.array(z, dtype=float), f, jac)
+        self._memo = {}
+
+    def _lookup(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """The last batch's row at exactly ``z``, or ``None``."""
+        if self._memo_batch is not None:
+            zb, f, jac = self._memo_batch
+            self._memo = {
+                np.ascontiguousarray(zb[k]).tobytes(): (f[k], None if jac is None else jac[k])
+                for k in range(zb.shape[0])
+            }
+            self._memo_batch = None
+        return self._memo.get(np.ascontiguousarray(z, dtype=float).tobytes())
 
     def value(self, z: np.ndarray) -> np.ndarray:
         """Residual rows ``(n_x,)`` at ``z`` ``(num_inputs,)``."""
-        hit = self._memo.get(np.ascontiguousarray(z, dtype=float).tobytes())
+        hit = self._lookup(z)
         if hit is not None:
             return hit[0].copy()
         return self.batch_value(np.atleast_2d(z))[0]
@@ -233,7 +245,7 @@ class IntervalDynamicsEvaluator:
     def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residual ``(n_x,)`` and Jacobian values ``(nnz,)`` in ``sparsity`` order (taken
         from the last batch if it contained exactly this ``z``)."""
-        hit = self._memo.get(np.ascontiguousarray(z, dtype=float).tobytes())
+        hit = self._lookup(z)
         if hit is not None and hit[1] is not None:
             return hit[0].copy(), hit[1].copy()
         f, jac = self.batch_value_and_jacobian(np.atleast_2d(z))

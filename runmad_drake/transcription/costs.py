@@ -17,12 +17,14 @@ Definitions (``n`` = number of nodes the mean runs over):
 * :class:`RegularizationCost`: ``weight / N · mean_j ((z_{i+1,j} − z_{i,j}) / h)²`` per
   interval over all states and controls ``j`` (``h = T/N``, ``T`` free or fixed).
 * :class:`TrackingCost` (tracking, added by the running problems): per node
-  ``weight / n · mean_j (y_j(z) − ȳ_j)² / σ_j²`` for a measured signal ``y``.
+  ``weight / n · mean_j (y_j(z) − ȳ_j)² / σ_j²`` for a measured signal ``y``. The
+  per-node evaluators of one term can share a :class:`TrackingTerm` (the whole table of
+  targets and variances, and a batched signal), which evaluates all its nodes at once.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -189,6 +191,10 @@ class TrackingCost:
             np.zeros(self.num_inputs, dtype=np.int64),
             np.arange(self.num_inputs, dtype=np.int64),
         )
+        #: The :class:`TrackingTerm` this node belongs to and its row there (set by
+        #: :meth:`TrackingTerm.node`; ``None`` for a stand-alone cost).
+        self.batch_term: TrackingTerm | None = None
+        self.batch_row: int | None = None
 
     def value(self, z: np.ndarray) -> np.ndarray:
         """Cost value as a ``(1,)`` array."""
@@ -204,6 +210,107 @@ class TrackingCost:
         val = self.scale * np.mean(e * e / self.variance)
         grad = (self.scale * 2.0 / k) * ((e / self.variance) @ dy)
         return np.array([val]), grad
+
+
+#: ``jacobian`` of a :class:`TrackingTerm` whose signal is the input itself (``y = z``).
+IDENTITY = "identity"
+
+
+class TrackingTerm:
+    """One tracking term over ``n`` nodes: the table of targets and variances, the
+    per-node :class:`TrackingCost` evaluators (:meth:`node`) and a batched evaluation
+    of any subset of its nodes, equal bit for bit to the per-node evaluators.
+
+    Args:
+        signal: the per-node signal of :class:`TrackingCost`.
+        batch_signal: ``(Z (n_b, num_inputs), derivatives) ↦ (Y (n_b, k), dY)`` with
+            ``dY`` ``(n_b, k, num_inputs)`` (``None`` for values only), each row equal to
+            ``signal`` bit for bit; or ``None`` with ``jacobian =`` :data:`IDENTITY` for
+            ``y = z``.
+        num_inputs: length of one node's ``z``.
+        targets, variances: ``(n, k)`` measured means and variances (> 0).
+        scale: ``weight / n``, the same for every node.
+        jacobian: ``"signal"`` (``dY`` from ``batch_signal``) or :data:`IDENTITY`
+            (``dy/dz = I``, ``k == num_inputs``; the product with it is skipped, which
+            changes no bit: each entry is one product with 1 plus zeros).
+    """
+
+    def __init__(
+        self,
+        signal: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]],
+        batch_signal: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]] | None,
+        num_inputs: int,
+        targets: np.ndarray,
+        variances: np.ndarray,
+        scale: float,
+        jacobian: str = "signal",
+    ) -> None:
+        self.targets = np.asarray(targets, dtype=float)
+        self.variances = np.asarray(variances, dtype=float)
+        if self.targets.ndim != 2 or self.targets.shape != self.variances.shape:
+            raise ValueError(
+                "targets and variances must be (n, k) arrays of the same shape, got "
+                f"{self.targets.shape} and {self.variances.shape}"
+            )
+        if jacobian not in ("signal", IDENTITY):
+            raise ValueError(f"jacobian must be 'signal' or {IDENTITY!r}, got {jacobian!r}")
+        if jacobian == IDENTITY and self.targets.shape[1] != num_inputs:
+            raise ValueError(
+                f"an identity signal needs k == num_inputs, got {self.targets.shape[1]} "
+                f"and {num_inputs}"
+            )
+        if jacobian == "signal" and batch_signal is None:
+            raise ValueError("batch_signal is required unless jacobian is 'identity'")
+        self.signal = signal
+        self.batch_signal = batch_signal
+        self.num_inputs = int(num_inputs)
+        self.scale = float(scale)
+        self.jacobian = jacobian
+        self.nodes = [self.node(r) for r in range(self.targets.shape[0])]
+
+    def node(self, row: int) -> TrackingCost:
+        """The per-node evaluator of row ``row`` (a new one; :attr:`nodes` holds one per
+        row)."""
+        ev = TrackingCost(
+            self.signal, self.num_inputs, self.targets[row], self.variances[row], self.scale
+        )
+        ev.batch_term, ev.batch_row = self, int(row)
+        return ev
+
+    def _signal(self, Z: np.ndarray, derivatives: bool):
+        if self.jacobian == IDENTITY:
+            return Z, None
+        return self.batch_signal(Z, derivatives)
+
+    def batch_value(self, Z: np.ndarray, rows: Sequence[int]) -> np.ndarray:
+        """Values ``(n_b, 1)`` of the nodes ``rows`` ``(n_b,)`` at their inputs ``Z``
+        ``(n_b, num_inputs)``; row ``b`` equals ``nodes[rows[b]].value(Z[b])`` bit for bit
+        (the same operations, row-wise means)."""
+        rows = np.asarray(rows, dtype=np.intp)
+        Y, _ = self._signal(np.atleast_2d(Z), False)
+        R = (Y - self.targets[rows]) ** 2 / self.variances[rows]
+        return (self.scale * np.mean(R, axis=1))[:, None]
+
+    def batch_value_and_jacobian(
+        self, Z: np.ndarray, rows: Sequence[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Values ``(n_b, 1)`` and gradients ``(n_b, num_inputs)``; row ``b`` equals
+        ``nodes[rows[b]].value_and_jacobian(Z[b])`` bit for bit (each node's product
+        ``(e / σ²) @ dy`` is the same matrix–vector product as there)."""
+        rows = np.asarray(rows, dtype=np.intp)
+        Y, dY = self._signal(np.atleast_2d(Z), True)
+        E = Y - self.targets[rows]
+        W = E / self.variances[rows]
+        k = E.shape[1]
+        val = self.scale * np.mean(E * E / self.variances[rows], axis=1)
+        c = self.scale * 2.0 / k
+        if self.jacobian == IDENTITY:
+            grad = c * W
+        else:
+            grad = np.empty((E.shape[0], self.num_inputs))
+            for b in range(E.shape[0]):
+                grad[b] = c * (W[b] @ dY[b])
+        return val[:, None], grad
 
 
 def add_power_sum_cost(

@@ -18,7 +18,7 @@ import numpy as np
 
 from runmad_drake.dynamics import layout
 from runmad_drake.solvers import FunctionSparseEvaluator, add_sparse_constraint, add_sparse_cost
-from runmad_drake.transcription.costs import TrackingCost
+from runmad_drake.transcription.costs import IDENTITY, TrackingTerm
 
 
 def _cycle_nodes(traj, nodes: Sequence[int] | None) -> list[int]:
@@ -70,11 +70,11 @@ def add_angle_tracking(
     def signal(z, derivatives=True):
         return z, eye
 
-    out = []
-    for row, i in enumerate(nodes):
-        ev = TrackingCost(signal, k, mean[row], var[row], weight / len(nodes))
-        out.append(add_sparse_cost(traj.prog, ev, traj.x[i, layout.Q][idx], f"{description}[{i}]"))
-    return out
+    term = TrackingTerm(signal, None, k, mean, var, weight / len(nodes), jacobian=IDENTITY)
+    return [
+        add_sparse_cost(traj.prog, ev, traj.x[i, layout.Q][idx], f"{description}[{i}]")
+        for ev, i in zip(term.nodes, nodes, strict=True)
+    ]
 
 
 def add_grf_tracking(
@@ -105,12 +105,14 @@ def add_grf_tracking(
             return dynamics.grf(z[:nq], z[nq:]), None
         return dynamics.grf_and_jacobian(z[:nq], z[nq:])
 
-    out = []
-    for row, i in enumerate(nodes):
-        ev = TrackingCost(signal, 2 * nq, mean[row], var[row], weight / len(nodes))
-        zvars = _node_state(traj, i)
-        out.append(add_sparse_cost(traj.prog, ev, zvars, f"{description}[{i}]"))
-    return out
+    def batch_signal(Z, derivatives=True):
+        return dynamics.grf_batch(Z[:, :nq], Z[:, nq:], derivatives)
+
+    term = TrackingTerm(signal, batch_signal, 2 * nq, mean, var, weight / len(nodes))
+    return [
+        add_sparse_cost(traj.prog, ev, _node_state(traj, i), f"{description}[{i}]")
+        for ev, i in zip(term.nodes, nodes, strict=True)
+    ]
 
 
 def add_periodicity(
@@ -217,19 +219,24 @@ def add_vertical_impulse_band(
     nq, n = layout.N_DOF, len(nodes)
     vertical = np.array(_VERTICAL_GRF_ROWS[foot])
 
+    def mean_force(per_node: np.ndarray) -> np.ndarray:
+        # the nodes' forces added one after the other, in node order
+        total = 0.0
+        for v in per_node:
+            total += v
+        return np.array([total / n])
+
     def value(z):
         zs = z.reshape(n, 2 * nq)
-        total = sum(dynamics.grf(zk[:nq], zk[nq:])[vertical].sum() for zk in zs)
-        return np.array([total / n])
+        grf, _ = dynamics.grf_batch(zs[:, :nq], zs[:, nq:], False)
+        return mean_force(grf[:, vertical].sum(axis=1))
 
     def value_and_jacobian(z):
         zs = z.reshape(n, 2 * nq)
-        total, jac = 0.0, np.empty((n, 2 * nq))
-        for k, zk in enumerate(zs):
-            g, dg = dynamics.grf_and_jacobian(zk[:nq], zk[nq:])
-            total += g[vertical].sum()
-            jac[k] = dg[vertical].sum(axis=0)
-        return np.array([total / n]), jac.reshape(-1) / n
+        grf, dgrf = dynamics.grf_batch(zs[:, :nq], zs[:, nq:], True)
+        return mean_force(grf[:, vertical].sum(axis=1)), dgrf[:, vertical].sum(axis=1).reshape(
+            -1
+        ) / n
 
     ev = FunctionSparseEvaluator(
         value_and_jacobian, n * 2 * nq, 1, np.zeros(n * 2 * nq), np.arange(n * 2 * nq), value
