@@ -838,21 +838,38 @@ def _make_iteration_callback(ca: Any, nlp: AssembledNLP, monitor: SolveMonitor) 
                 return ca.Sparsity.dense(m, 1)
             return ca.Sparsity(0, 0)
 
-        def eval(self, arg: list) -> list:
-            x = np.asarray(arg[0], dtype=float).ravel()
-            g = np.asarray(arg[2], dtype=float).ravel()
+        def _record(self, x: np.ndarray, f: float, g: np.ndarray) -> int:
+            """Report IPOPT's current iterate ``x`` (n,) (kept), ``f``, ``g`` (ipopt_m,);
+            1 asks IPOPT to stop."""
             self.last_x = x
             t = monitor.elapsed()
             self.times.append(t)
             rec = IterationRecord(
                 iter=self.count,
-                objective=float(np.asarray(arg[1]).ravel()[0]),
+                objective=f,
                 inf_pr=nlp.primal_infeasibility(x, g, nlp.ipopt_lbg, nlp.ipopt_ubg),
                 elapsed_s=t,
             )
             self.count += 1
             monitor.report(rec)
-            return [1 if monitor.stop_requested else 0]
+            return 1 if monitor.stop_requested else 0
+
+        def eval(self, arg: list) -> list:
+            x = np.asarray(arg[0], dtype=float).ravel()
+            g = np.asarray(arg[2], dtype=float).ravel()
+            return [self._record(x, float(np.asarray(arg[1]).ravel()[0]), g)]
+
+        def has_eval_buffer(self) -> bool:
+            return True
+
+        def eval_buffer(self, arg: tuple, res: tuple) -> int:
+            # casadi's buffers directly: building DMs of x, g and the multipliers and
+            # converting them cost ~3 ms per iteration at N = 50
+            x = np.frombuffer(arg[0], dtype=np.float64).copy()
+            f = float(np.frombuffer(arg[1], dtype=np.float64)[0])
+            g = np.frombuffer(arg[2], dtype=np.float64)
+            _write(res[0], np.array([float(self._record(x, f, g))]))
+            return 0
 
     return IterCallback()
 
