@@ -161,3 +161,31 @@ def test_curved_problem_row_layouts(model, dynamics):
     assert args.pin_duration is False is CurvedSettings().pin_duration
     args = build_parser().parse_args(["curve", "--radius", "5", "--speed", "3", "--pin-duration"])
     assert args.pin_duration is True
+
+
+def test_batched_rows_equal_single_node_rows_bit_for_bit(model, ev, seg):
+    """Both evaluators' batch paths (all nodes in one call, the knee map vectorised) give
+    each node's single-node values and Jacobians to the last bit, with knee angles inside
+    and outside the knee spline's range; the model's vectorised knee map equals the
+    per-node one too."""
+    rng = np.random.default_rng(21)
+    n = 7
+    Q = np.tile(model.dofs.default, (n, 1)) + rng.normal(scale=0.3, size=(n, 33))
+    knees = model.knee_dof_index
+    Q[0, knees] = -2.5  # below the spline range (±2.0944 rad)
+    Q[1, knees] = 2.5  # above it
+    qf = model.full_positions(Q)
+    G = model.position_map_jacobian(Q)
+    for k in range(n):
+        np.testing.assert_array_equal(qf[k], model.full_positions(Q[k]))
+        np.testing.assert_array_equal(G[k], model.position_map_jacobian(Q[k]))
+    for evaluator in (ev, seg):
+        V = evaluator.batch_value(Q)
+        Vj, D = evaluator.batch_value_and_jacobian(Q)
+        assert V.shape == (n, evaluator.num_outputs)
+        assert D.shape == (n, evaluator.sparsity[0].size)
+        for k in range(n):
+            v, d = evaluator.value_and_jacobian(Q[k])
+            np.testing.assert_array_equal(V[k], evaluator.value(Q[k]))
+            np.testing.assert_array_equal(Vj[k], v)
+            np.testing.assert_array_equal(D[k], d)

@@ -245,7 +245,17 @@ class SphereKinematics:
 
     def positions(self, q: np.ndarray) -> np.ndarray:
         """Sphere centres (n_spheres, 3) [m, world] at ``q`` (33,)."""
-        self.plant.SetPositions(self.context, self.model.full_positions(q))
+        return self._positions_at(self.model.full_positions(q))
+
+    def positions_batch(self, Q: np.ndarray) -> list[np.ndarray]:
+        """:meth:`positions` of ``n`` nodes ``Q`` (n, 33): a list of ``n`` arrays
+        (n_spheres, 3), each equal to ``positions(Q[k])`` bit for bit (the knee map is
+        evaluated for all nodes at once, by the same formulas)."""
+        qf = self.model.full_positions(np.atleast_2d(np.asarray(Q, dtype=float)))
+        return [self._positions_at(qf_k) for qf_k in qf]
+
+    def _positions_at(self, q_full: np.ndarray) -> np.ndarray:
+        self.plant.SetPositions(self.context, q_full)
         out = np.empty((len(self.spheres), 3))
         world = self.plant.world_frame()
         for frame, pts, idx in zip(self._frames, self._points, self._index, strict=True):
@@ -255,8 +265,22 @@ class SphereKinematics:
     def positions_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centres (n_s, 3) [m] and ``∂p/∂q`` (n_s, 3, 33) [m/rad or m/m]."""
         q = np.asarray(q, dtype=float)
-        self.plant.SetPositions(self.context, self.model.full_positions(q))
-        G = self.model.position_map_jacobian(q)
+        return self._positions_and_jacobians_at(
+            self.model.full_positions(q), self.model.position_map_jacobian(q)
+        )
+
+    def positions_and_jacobians_batch(self, Q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """:meth:`positions_and_jacobians` of ``n`` nodes ``Q`` (n, 33), each pair equal
+        to the single-node result bit for bit (the knee map for all nodes at once)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        qf = self.model.full_positions(Q)
+        G = self.model.position_map_jacobian(Q)
+        return [self._positions_and_jacobians_at(qf[k], G[k].copy()) for k in range(Q.shape[0])]
+
+    def _positions_and_jacobians_at(
+        self, q_full: np.ndarray, G: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        self.plant.SetPositions(self.context, q_full)
         n = len(self.spheres)
         p = np.empty((n, 3))
         J = np.empty((n, 3, layout.N_DOF))
@@ -308,13 +332,28 @@ class ClearanceEvaluator:
 
     def value(self, q: np.ndarray) -> np.ndarray:
         """``g`` (n_pairs,) [m²]."""
-        p = self.kin.positions(q)
-        d = p[self.pairs[:, 0]] - p[self.pairs[:, 1]]
-        return np.einsum("ij,ij->i", d, d) - self.min_dist**2
+        return self._gaps(self.kin.positions(q))
 
     def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``g`` (n_pairs,) and Jacobian values (nnz,) in ``sparsity`` order [m²/rad, m]."""
-        p, J = self.kin.positions_and_jacobians(q)
+        return self._gaps_and_jacobian(*self.kin.positions_and_jacobians(q))
+
+    def batch_value(self, Q: np.ndarray) -> np.ndarray:
+        """``g`` of ``n`` nodes ``Q`` (n, 33): (n, n_pairs), rows equal to :meth:`value`
+        bit for bit (the ``ipopt-mumps`` backend evaluates all nodes in one call)."""
+        return np.stack([self._gaps(p) for p in self.kin.positions_batch(Q)])
+
+    def batch_value_and_jacobian(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``g`` (n, n_pairs) and Jacobian values (n, nnz) of ``n`` nodes ``Q`` (n, 33),
+        rows equal to :meth:`value_and_jacobian` bit for bit."""
+        rows = [self._gaps_and_jacobian(p, J) for p, J in self.kin.positions_and_jacobians_batch(Q)]
+        return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
+
+    def _gaps(self, p: np.ndarray) -> np.ndarray:
+        d = p[self.pairs[:, 0]] - p[self.pairs[:, 1]]
+        return np.einsum("ij,ij->i", d, d) - self.min_dist**2
+
+    def _gaps_and_jacobian(self, p: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b = self.pairs[:, 0], self.pairs[:, 1]
         d = p[a] - p[b]
         g = np.einsum("ij,ij->i", d, d) - self.min_dist**2
@@ -382,7 +421,22 @@ class SegmentClearanceEvaluator:
 
     def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``KS`` (n_groups,) and Jacobian values (nnz,) in ``sparsity`` order [m/rad, 1]."""
-        g, data = self.pairs.value_and_jacobian(q)
+        return self._from_pairs(*self.pairs.value_and_jacobian(q))
+
+    def batch_value(self, Q: np.ndarray) -> np.ndarray:
+        """``KS`` of ``n`` nodes ``Q`` (n, 33): (n, n_groups), rows equal to :meth:`value`
+        bit for bit."""
+        G = self.pairs.batch_value(Q)
+        return np.stack([self._smooth_min(g * self._scale)[0] for g in G])
+
+    def batch_value_and_jacobian(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``KS`` (n, n_groups) and Jacobian values (n, nnz) of ``n`` nodes, rows equal
+        to :meth:`value_and_jacobian` bit for bit."""
+        G, D = self.pairs.batch_value_and_jacobian(Q)
+        rows = [self._from_pairs(g.copy(), d.copy()) for g, d in zip(G, D, strict=True)]
+        return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
+
+    def _from_pairs(self, g: np.ndarray, data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ks, weights = self._smooth_min(g * self._scale)
         dh = np.zeros((self.pairs.num_outputs, layout.N_DOF))
         dh[self._pair_rows, self._pair_cols] = data
