@@ -217,8 +217,11 @@ def _shared_evaluator_groups(blocks: list[_Block], methods: tuple[str, ...]) -> 
     all ``methods``, with the same input size."""
     by_ev: dict[int, list[int]] = {}
     for i, bl in enumerate(blocks):
-        if isinstance(bl, _SparseBlock) and all(hasattr(_batch_owner(bl.ev), m) for m in methods):
-            by_ev.setdefault(id(_batch_owner(bl.ev)), []).append(i)
+        if not isinstance(bl, _SparseBlock):
+            continue
+        owner = _batch_owner(bl.ev)
+        if all(hasattr(owner, m) for m in methods):
+            by_ev.setdefault(id(owner), []).append(i)
     return [
         members
         for members in by_ev.values()
@@ -371,10 +374,12 @@ class AssembledNLP:
     (``eval_grad_f``/``eval_jac_g``); each is cached on ``x``. Registered sparse
     constraints that share one evaluator object offering ``batch_value_and_jacobian``
     (e.g. the collocation defects of all intervals) are evaluated with one batched call per
-    point (``batch_value`` for values only); so are registered costs that share one
-    evaluator offering ``batch_value`` and ``batch_value_and_jacobian`` (the per-node effort
-    and regularisation terms), summed in binding order so that ``f`` and ``grad f`` equal
-    the binding-by-binding results bit for bit; all others binding by binding.
+    point (``batch_value`` for values only); so are registered costs whose evaluators share
+    one owner offering ``batch_value`` and ``batch_value_and_jacobian`` (the per-node
+    effort and regularisation terms, and the tracking terms' per-node evaluators through
+    their ``batch_term``; :class:`_CostTable`), summed in binding order so that ``f`` and
+    ``grad f`` equal the binding-by-binding results bit for bit; all others binding by
+    binding.
 
     Args:
         prog: the program; bindings are read once (later changes are not seen).

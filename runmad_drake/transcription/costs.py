@@ -299,10 +299,11 @@ class TrackingTerm:
         ``(e / σ²) @ dy`` is the same matrix–vector product as there)."""
         rows = np.asarray(rows, dtype=np.intp)
         Y, dY = self._signal(np.atleast_2d(Z), True)
+        V = self.variances[rows]
         E = Y - self.targets[rows]
-        W = E / self.variances[rows]
+        W = E / V
         k = E.shape[1]
-        val = self.scale * np.mean(E * E / self.variances[rows], axis=1)
+        val = self.scale * np.mean(E * E / V, axis=1)
         c = self.scale * 2.0 / k
         if self.jacobian == IDENTITY:
             grad = c * W

@@ -234,9 +234,8 @@ def add_vertical_impulse_band(
     def value_and_jacobian(z):
         zs = z.reshape(n, 2 * nq)
         grf, dgrf = dynamics.grf_batch(zs[:, :nq], zs[:, nq:], True)
-        return mean_force(grf[:, vertical].sum(axis=1)), dgrf[:, vertical].sum(axis=1).reshape(
-            -1
-        ) / n
+        jac = dgrf[:, vertical].sum(axis=1)  # (n, 66): each node's vertical rows added
+        return mean_force(grf[:, vertical].sum(axis=1)), jac.reshape(-1) / n
 
     ev = FunctionSparseEvaluator(
         value_and_jacobian, n * 2 * nq, 1, np.zeros(n * 2 * nq), np.arange(n * 2 * nq), value
