@@ -127,6 +127,7 @@ def run_one(
     save_to: str | None = None,
     start_label: str | None = None,
     stage_wall_limit_s: float | None = None,
+    mumps_blas: str | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -144,7 +145,8 @@ def run_one(
     barrier), recorded as ``start_label`` (default: the file's stem); ``save_to``: save
     the solution there (for a later row's ``warm_start``). ``stage_wall_limit_s``: IPOPT's
     ``max_wall_time`` for each stage (a stage that reaches it ends with
-    ``Maximum_WallTime_Exceeded`` and its last iterate)."""
+    ``Maximum_WallTime_Exceeded`` and its last iterate). ``mumps_blas``:
+    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import (
@@ -163,6 +165,8 @@ def run_one(
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     if stage_wall_limit_s is not None:
         opts["max_wall_time_s"] = float(stage_wall_limit_s)
+    if mumps_blas is not None:
+        opts["mumps_blas"] = mumps_blas
     job = JobSettings(
         solver=solver,
         init=init,
@@ -217,9 +221,23 @@ def run_one(
         "objective": float(sr.objective),
         "constraint_violation": float(sr.constraint_violation),
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "blas": blas_text((sr.details or {}).get("blas")),
     }
     row.update(time_split(sr))
     return row
+
+
+def blas_text(blas: dict | None) -> str | None:
+    """``SolveResult.details["blas"]`` (ipopt-mumps) in a few words; None for the other
+    backends."""
+    if not blas:
+        return None
+    if blas["library"] == "casadi":
+        return "casadi's OpenBLAS 0.3.24 (Core 2 kernels)"
+    return (
+        f"scipy-openblas32 {blas.get('version', '')} ({blas.get('core', '?')} kernels, "
+        f"{blas['threads']} thread{'s' if blas['threads'] != 1 else ''})"
+    )
 
 
 def timeout_row(spec: dict, timeout_s: float) -> dict:
@@ -406,6 +424,9 @@ def markdown(rows: list[dict], concurrent: dict[str, dict] | None = None) -> str
                 f"thread each); the solves' own wall times, measured side by side, add up "
                 f"to {total / 60:.1f} min"
             )
+        blas = sorted({r["blas"] for r in mine if r.get("blas")})
+        if blas:
+            text += f"; MUMPS's BLAS: {', '.join(blas)}"
         foot.append(text + ("" if ok else "; not all converged"))
     for w in warm:  # chained: the random-start rows before it, this row instead of its own
         base = [r for r in rows if r["solver"] == w["solver"] and r["problem"] != w["problem"]]
@@ -566,6 +587,12 @@ def main(argv: list[str] | None = None) -> int:
         "process with cpu_count/jobs BLAS threads (the table's total then also gives the "
         "wall clock of the group)",
     )
+    ap.add_argument(
+        "--mumps-blas",
+        choices=["casadi", "scipy-openblas"],
+        default=None,
+        help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, casadi)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -634,6 +661,8 @@ def main(argv: list[str] | None = None) -> int:
                 }  # fmt: skip
                 if not capped and args.stage_wall_limit is not None:
                     spec["stage_wall_limit_s"] = args.stage_wall_limit
+                if solver == "ipopt-mumps" and args.mumps_blas is not None:
+                    spec["mumps_blas"] = args.mumps_blas
                 if chain and name == "straight":
                     spec["save_to"] = saved
                 specs.append(spec)

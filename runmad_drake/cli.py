@@ -118,6 +118,13 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         default=None,
         help="processes evaluating the dynamics (default: 2 on a machine with >= 4 CPUs)",
     )
+    p.add_argument(
+        "--mumps-blas",
+        choices=["casadi", "scipy-openblas"],
+        default="casadi",
+        help="ipopt-mumps: the BLAS of casadi's MUMPS (default casadi; scipy-openblas: "
+        "OpenBLAS with this CPU's kernels, 20-27%% less linear-solver time, other iterates)",
+    )
 
 
 def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
@@ -267,7 +274,13 @@ def _job(args):
         coarse_nodes=getattr(args, "coarse_nodes", None),
         random_attempts="auto" if args.random_attempts is None else args.random_attempts,
         processes=args.processes,
+        options=_solver_options(args),
     )
+
+
+def _solver_options(args) -> dict:
+    """SolverOptions fields set on the command line (``--mumps-blas``)."""
+    return {"mumps_blas": args.mumps_blas} if args.mumps_blas != "casadi" else {}
 
 
 def _load_result(path: Path):
@@ -336,7 +349,12 @@ def _initial_result(args, model, dyn):
         from runmad_drake.pipeline import JobSettings
         from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 
-        job = JobSettings(solver=args.solver, seed=DEFAULT_SEED, progress=not args.quiet)
+        job = JobSettings(
+            solver=args.solver,
+            seed=DEFAULT_SEED,
+            progress=not args.quiet,
+            options=_solver_options(args),
+        )
         standing, _ = solve_problem(build_standing(model, dyn), job)
         if not standing.solver.success:
             raise UserError(f"standing (for --init standing) failed: {standing.solver.status}")

@@ -132,6 +132,31 @@ def test_random_attempts_reach_the_job(monkeypatch, tmp_path):
         assert seen[-1] == expected
 
 
+def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
+    """``--mumps-blas scipy-openblas`` becomes the job's ``SolverOptions`` field; without
+    it the job sets nothing (the package default, casadi's BLAS); a bad value is refused."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append(dict(job.options))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    for extra, expected in (
+        ([], {}),
+        (["--mumps-blas", "scipy-openblas"], {"mumps_blas": "scipy-openblas"}),
+    ):
+        with pytest.raises(SystemExit):
+            main(["standing", "--out", str(tmp_path / "o"), "--quiet", *extra])
+        assert seen[-1] == expected
+    proc = run_cli("standing", "--mumps-blas", "mkl")
+    assert (
+        proc.returncode == 2 and "--mumps-blas" in proc.stderr and "scipy-openblas" in proc.stderr
+    )
+
+
 @pytest.mark.parametrize(
     ("command", "flag", "band", "fragment"),
     [

@@ -50,6 +50,7 @@ from pydrake.solvers import MathematicalProgram
 from pydrake.symbolic import Variable
 
 from .allocator import retain_freed_memory
+from .blas import blas_in_use, use_scipy_openblas
 from .options import SolverOptions
 from .result import IterationRecord, SolveResult, build_result, parse_ipopt_output
 from .solve import SolveMonitor
@@ -889,7 +890,9 @@ def solve_ipopt_mumps(
         x0: initial guess (num_vars,).
         options: settings (``options.ipopt_options("ipopt-mumps")``;
             ``options.retain_freed_memory`` changes glibc's malloc settings for the whole
-            process, see :mod:`runmad_drake.solvers.allocator`).
+            process, see :mod:`runmad_drake.solvers.allocator`; ``options.mumps_blas``
+            may swap the BLAS of casadi's MUMPS for the whole process, see
+            :mod:`runmad_drake.solvers.blas`).
         monitor: progress/history/stop bookkeeping.
 
     Returns:
@@ -897,12 +900,16 @@ def solve_ipopt_mumps(
         name) or ``"interrupted"``, ``iter_count`` iterations, history from IPOPT's
         per-iteration statistics (``inf_pr``/``inf_du`` as IPOPT printed them) with our time
         stamps, and ``details`` holding casadi's timing stats, evaluation counts and which
-        allocator settings were applied (``retain_freed_memory``: None when not asked).
+        allocator settings were applied (``retain_freed_memory``: None when not asked)
+        and which BLAS MUMPS called (``blas``, :func:`~runmad_drake.solvers.blas.
+        blas_in_use`).
     """
     import casadi as ca  # only here: casadi and opensim cannot share a process
 
     t_setup = time.perf_counter()
     allocator = retain_freed_memory() if options.retain_freed_memory else None
+    if options.mumps_blas == "scipy-openblas":
+        use_scipy_openblas(options.mumps_blas_threads)
     nlp = AssembledNLP(prog)
     opts = options.ipopt_options("ipopt-mumps")
     tmpdir = None
@@ -968,6 +975,7 @@ def solve_ipopt_mumps(
     details = {
         "setup_s": setup_s,
         "retain_freed_memory": allocator,
+        "blas": blas_in_use(),
         "num_evaluations": nlp.num_evaluations,
         "num_jacobian_evaluations": nlp.num_jacobian_evaluations,
         "eval_time_s": nlp.eval_time_s,

@@ -26,6 +26,8 @@ SOLVER_NAMES: tuple[str, ...] = ("ipopt-mumps", "ipopt", "snopt")
 _HESSIAN = ("limited-memory", "exact")
 #: IPOPT ``mu_strategy`` values (``SolverOptions.mu_strategy``, the soft stage's too).
 MU_STRATEGIES = ("monotone", "adaptive")
+#: ``SolverOptions.mumps_blas`` values.
+MUMPS_BLAS = ("casadi", "scipy-openblas")
 _NLP_SCALING = ("gradient-based", "none", "equilibration-based", "user-scaling")
 _SPRAL_SCALING = ("none", "mc64", "mc77", "matching", "auction")
 _LOW_RANK_SOLVERS = ("sherman-morrison", "extended")
@@ -153,6 +155,19 @@ class SolverOptions:
             keep freed memory for reuse (:func:`runmad_drake.solvers.allocator.
             retain_freed_memory`), so that MUMPS's per-iteration workspace is not faulted
             in anew; process-wide, iterates unchanged. False leaves the allocator alone.
+        mumps_blas: ``ipopt-mumps`` only: the BLAS that casadi's MUMPS and IPOPT call.
+            ``"casadi"`` (default): the casadi wheel's own OpenBLAS (Core 2 kernels).
+            ``"scipy-openblas"``: before the process's first IPOPT solve, swap in
+            scipy-openblas32, OpenBLAS with kernels for this CPU
+            (:func:`runmad_drake.solvers.blas.use_scipy_openblas`; process-wide and
+            permanent; where it cannot swap it keeps casadi's BLAS and says why in
+            ``SolveResult.details["blas"]``). Measured on IPOPT's own KKT systems of
+            straight running at N = 50: 20-27 % less time in the linear solver. Not the
+            default because the kernels round differently: a random start then takes
+            another path, and straight running's seed 0 converged to a gait that fails
+            the checks (``benchmarks/results/profile_N50.md``, session 14).
+        mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
+            default 1, as casadi's single-threaded BLAS).
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:
@@ -195,6 +210,8 @@ class SolverOptions:
     mumps_pivtol: float = 1e-6
     print_timing_statistics: bool = False
     retain_freed_memory: bool = True
+    mumps_blas: str = "casadi"
+    mumps_blas_threads: int = 1
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT
     snopt_major_feasibility_tol: float | None = None
@@ -238,6 +255,8 @@ class SolverOptions:
             raise ValueError(
                 f"SolverOptions.mumps_pivtol must be in (0, 1) (got {self.mumps_pivtol!r})"
             )
+        _check_choice("mumps_blas", self.mumps_blas, MUMPS_BLAS)
+        _check_int("mumps_blas_threads", self.mumps_blas_threads, 1)
         for name in ("print_timing_statistics", "retain_freed_memory"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(
