@@ -123,7 +123,7 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         choices=["casadi", "scipy-openblas"],
         default="casadi",
         help="ipopt-mumps: the BLAS of casadi's MUMPS (default casadi; scipy-openblas: "
-        "OpenBLAS with this CPU's kernels, 20-27%% less linear-solver time, other iterates)",
+        "OpenBLAS with this CPU's kernels: 24-46%% less linear-solver time, other iterates)",
     )
 
 

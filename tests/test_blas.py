@@ -113,22 +113,28 @@ print(json.dumps({
 """
 
 
+def _run_script(script: str, arg: str, env: dict[str, str] | None = None) -> dict:
+    """Run ``script`` with ``arg`` in a fresh Python process (this one's sys.path, plus
+    ``env``) and return the JSON of its last output line."""
+    full_env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), **(env or {})}
+    run = subprocess.run(
+        [sys.executable, "-c", script, arg],
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
 @needs_forwarder
 def test_forwarded_routines_compute_like_numpy():
     """dgemm_ (a transpose, alpha and beta), ddot_, idamax_ and dlamch_ called through the
     forwarding library (Fortran ABI: every argument by reference, hidden string lengths
     last) against numpy; in a subprocess, so that this one keeps its libraries as they
     are."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    run = subprocess.run(
-        [sys.executable, "-c", _ROUTINES_SCRIPT, FORWARDER],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert run.returncode == 0, run.stderr[-3000:]
-    out = json.loads(run.stdout)
+    out = _run_script(_ROUTINES_SCRIPT, FORWARDER)
     assert out["dgemm_error"] < 1e-13
     assert out["ddot"][0] == pytest.approx(out["ddot"][1], rel=1e-14)
     assert out["idamax"][0] == out["idamax"][1]
@@ -167,24 +173,10 @@ print(json.dumps({"x": r.x.tolist(), "success": r.success, "blas": r.details["bl
 def _solve_in_subprocess(mode: str, tmp_path: Path, bind_now: bool = False) -> tuple[dict, str]:
     """Run _SOLVE_SCRIPT in a fresh process with the loader's binding log; returns the
     script's record and the log lines about libcoinmumps's dgemm_."""
-    log = tmp_path / f"ld_{mode}"
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join(sys.path),
-        "LD_DEBUG": "bindings",
-        "LD_DEBUG_OUTPUT": str(log),
-    }
+    env = {"LD_DEBUG": "bindings", "LD_DEBUG_OUTPUT": str(tmp_path / f"ld_{mode}")}
     if bind_now:
         env["LD_BIND_NOW"] = "1"
-    run = subprocess.run(
-        [sys.executable, "-c", _SOLVE_SCRIPT, mode],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert run.returncode == 0, run.stderr[-3000:]
-    record = json.loads(run.stdout.strip().splitlines()[-1])
+    record = _run_script(_SOLVE_SCRIPT, mode, env)
     lines = []
     for part in tmp_path.glob(f"ld_{mode}.*"):
         with open(part, errors="replace") as fh:

@@ -22,23 +22,20 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+/* A tail jump to scipy_<name> ("%function": GNU as reads it on both architectures). */
 #if defined(__x86_64__)
-#define RUNMAD_FORWARD(name)                                                                 \
-    __asm__(".text\n"                                                                        \
-            ".globl " #name "\n"                                                             \
-            ".type " #name ", @function\n" #name ":\n"                                       \
-            "\tjmp scipy_" #name "@PLT\n"                                                    \
-            ".size " #name ", .-" #name "\n");
+#define RUNMAD_TAIL_JUMP(name) "\tjmp scipy_" #name "@PLT\n"
 #elif defined(__aarch64__)
-#define RUNMAD_FORWARD(name)                                                                 \
-    __asm__(".text\n"                                                                        \
-            ".globl " #name "\n"                                                             \
-            ".type " #name ", %function\n" #name ":\n"                                       \
-            "\tb scipy_" #name "\n"                                                          \
-            ".size " #name ", .-" #name "\n");
+#define RUNMAD_TAIL_JUMP(name) "\tb scipy_" #name "\n"
 #else
 #error "runmad_drake._blas_forward: only x86_64 and aarch64 are supported"
 #endif
+
+#define RUNMAD_FORWARD(name)                                                                 \
+    __asm__(".text\n"                                                                        \
+            ".globl " #name "\n"                                                             \
+            ".type " #name ", %function\n" #name ":\n" RUNMAD_TAIL_JUMP(name)                \
+            ".size " #name ", .-" #name "\n");
 
 /* The list must match FORWARDED_SYMBOLS in blas.py (a test checks it): every BLAS and
  * LAPACK routine that casadi 3.8.2's libcoinmumps.so.3 and libipopt.so.3 import. */

@@ -28,10 +28,11 @@ slightly different iterates. It applies to the whole process and cannot be undon
 casadi's IPOPT was already loaded before the first call, nothing can be swapped any more
 and :func:`use_scipy_openblas` says so.
 
-Measured (``benchmarks/results/profile_N50.md``, session 14): 40 iterations of straight
-running at N = 50 from the data guess, three alternating pairs, one solve at a time:
-linear-solver time 10.4 / 9.1 / 10.3 s with casadi's BLAS, 8.4 / 7.3 / 9.8 s with
-scipy-openblas32; ``dgemm_kernel`` went from 26.9 % to 13.6 % of the samples.
+Measured (``benchmarks/results/profile_N50.md`` and ``random_starts.md``, session 14),
+straight running at N = 50: on the same KKT systems (``benchmarks/bench_mumps_blas.py``)
+24-46 % less time in the linear solver; 300 iterations from the data guess, both side by
+side, 29-34 % less. Random starts take other paths: seeds 1-5 of straight running and
+0-1 of curved running reached running gaits, seed 0 of straight running did not.
 """
 
 from __future__ import annotations

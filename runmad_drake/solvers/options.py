@@ -161,11 +161,12 @@ class SolverOptions:
             scipy-openblas32, OpenBLAS with kernels for this CPU
             (:func:`runmad_drake.solvers.blas.use_scipy_openblas`; process-wide and
             permanent; where it cannot swap it keeps casadi's BLAS and says why in
-            ``SolveResult.details["blas"]``). Measured on IPOPT's own KKT systems of
-            straight running at N = 50: 20-27 % less time in the linear solver. Not the
-            default because the kernels round differently: a random start then takes
-            another path, and straight running's seed 0 converged to a gait that fails
-            the checks (``benchmarks/results/profile_N50.md``, session 14).
+            ``SolveResult.details["blas"]``). Measured on straight running at N = 50:
+            24-46 % less time in the linear solver on the same KKT systems, 29-34 % less
+            over 300 iterations from the data guess. Not the default because the kernels
+            round differently: a random start then takes another path, and straight
+            running's seed 0, the default, converged to a gait that fails the checks
+            (seeds 1-5 passed; ``benchmarks/results/random_starts.md``, session 14).
         mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
             default 1, as casadi's single-threaded BLAS).
         extra: further IPOPT options passed through verbatim (override the above).
