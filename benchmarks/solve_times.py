@@ -43,6 +43,7 @@ from pathlib import Path
 
 from runmad_drake.cli import band_argument
 from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
+from runmad_drake.solvers.options import MUMPS_BLAS
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: Paper (Nitschke et al. 2020, MATLAB + IPOPT): all three problems, random guesses [min].
@@ -233,7 +234,7 @@ def blas_text(blas: dict | None) -> str | None:
     if not blas:
         return None
     if blas["library"] == "casadi":
-        return "casadi's OpenBLAS 0.3.24 (Core 2 kernels)"
+        return blas["description"]
     return (
         f"scipy-openblas32 {blas.get('version', '')} ({blas.get('core', '?')} kernels, "
         f"{blas['threads']} thread{'s' if blas['threads'] != 1 else ''})"
@@ -589,7 +590,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--mumps-blas",
-        choices=["casadi", "scipy-openblas"],
+        choices=list(MUMPS_BLAS),
         default=None,
         help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, casadi)",
     )

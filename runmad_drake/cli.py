@@ -91,6 +91,8 @@ def _existing_file(text: str) -> Path:
 
 
 def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
+    from runmad_drake.solvers.options import MUMPS_BLAS
+
     p.add_argument(
         "--seed", type=int, default=None, help="random initial-guess seed (default: per problem)"
     )
@@ -120,7 +122,7 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
     p.add_argument(
         "--mumps-blas",
-        choices=["casadi", "scipy-openblas"],
+        choices=list(MUMPS_BLAS),
         default="casadi",
         help="ipopt-mumps: the BLAS of casadi's MUMPS (default casadi; scipy-openblas: "
         "OpenBLAS with this CPU's kernels: 24-46%% less linear-solver time, other iterates)",
