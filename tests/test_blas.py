@@ -230,3 +230,17 @@ def test_blas_options_validation(kwargs, match):
 def test_use_scipy_openblas_rejects_bad_threads(threads):
     with pytest.raises(ValueError, match="threads must be an integer >= 1"):
         use_scipy_openblas(threads)
+
+
+def test_without_the_forwarding_library_casadi_blas_is_kept(monkeypatch):
+    """An install without a C compiler has no forwarding library: nothing is loaded, and
+    the record names the reason (checked before anything touches this process)."""
+    from runmad_drake.solvers import blas
+
+    monkeypatch.setattr(blas, "forwarding_library_path", lambda: None)
+    loaded = len(blas._handles)
+    record = blas._swap(1)
+    assert record["library"] == "casadi"
+    if sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc":
+        assert "was not built" in record["reason"]
+    assert len(blas._handles) == loaded  # nothing was loaded
