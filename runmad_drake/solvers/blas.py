@@ -32,7 +32,8 @@ Measured (``benchmarks/results/profile_N50.md`` and ``random_starts.md``, sessio
 straight running at N = 50: on the same KKT systems (``benchmarks/bench_mumps_blas.py``)
 24-46 % less time in the linear solver; 300 iterations from the data guess, both side by
 side, 29-34 % less. Random starts take other paths: seeds 1-5 of straight running and
-0-1 of curved running reached running gaits, seed 0 of straight running did not.
+0, 1 and 3 of curved running reached running gaits, seed 0 of straight running and seed 2
+of curved running did not.
 """
 
 from __future__ import annotations
