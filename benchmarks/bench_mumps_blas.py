@@ -34,6 +34,7 @@ import json
 import os
 import platform
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -42,8 +43,6 @@ from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
 VARIANTS = ("casadi", "scipy-openblas")
-IMPULSE_BAND = (0.98, 1.02)
-FOOT_IMPULSE_BAND = (0.4, 0.6)
 
 
 def _child(variant: str, iterations: int, nodes: int, result: str | None) -> dict:
@@ -62,10 +61,16 @@ def _child(variant: str, iterations: int, nodes: int, result: str | None) -> dic
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.solvers.ipopt_mumps import AssembledNLP
+    from runmad_drake.transcription.tracking import (
+        RECOMMENDED_FOOT_IMPULSE_BAND,
+        RECOMMENDED_IMPULSE_BAND,
+    )
 
     model = load_runmad()
     dyn = RunmadDynamics(model)
-    problem = solve_times.build("straight", model, dyn, nodes, IMPULSE_BAND, FOOT_IMPULSE_BAND)
+    # the benchmark command's bands (README) are the recommended ones
+    bands = (RECOMMENDED_IMPULSE_BAND, RECOMMENDED_FOOT_IMPULSE_BAND)
+    problem = solve_times.build("straight", model, dyn, nodes, *bands)
     if result is None:
         x0 = problem.data_guess(problem)
     else:
@@ -119,12 +124,6 @@ def _run_child(variant: str, args: argparse.Namespace) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _median(values: list[float]) -> float:
-    s = sorted(values)
-    k = len(s) // 2
-    return s[k] if len(s) % 2 else 0.5 * (s[k - 1] + s[k])
-
-
 def markdown(runs: list[dict], args: argparse.Namespace) -> str:
     """The runs as a Markdown table plus a per-variant summary."""
     start = "the data guess" if not args.result else f"`{Path(args.result).name}`"
@@ -160,7 +159,7 @@ def markdown(runs: list[dict], args: argparse.Namespace) -> str:
     med = {}
     for variant in VARIANTS:
         mine = [r["linear_solver_s"] for r in runs if r["variant"] == variant]
-        med[variant] = _median(mine)
+        med[variant] = statistics.median(mine)
         lines.append(
             f"* {variant}: linear solver min {min(mine):.2f} s, median {med[variant]:.2f} s"
         )
@@ -196,9 +195,10 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"mumps_blas{'_' + args.tag if args.tag else ''}.md"
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    from runmad_drake.io.atomic import atomic_open
+
+    with atomic_open(path, "w") as fh:
+        fh.write(text)
     print(f"wrote {path}")
     return 0
 
