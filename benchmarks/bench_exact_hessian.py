@@ -377,17 +377,19 @@ def _markdown(rows: list[dict]) -> str:
     lines = [
         "# IPOPT's exact-Hessian mode against L-BFGS (finite-difference Hessian)",
         "",
-        "`benchmarks/bench_exact_hessian.py`; one row per solve, in the order run. Stages: "
-        "the soft first stage (random starts) and the exact problem.",
+        "`benchmarks/bench_exact_hessian.py`; one row per solve. Random starts: the soft "
+        "first stage (L-BFGS in every row) and the exact problem, with the Hessian named. "
+        "`interrupted`: stopped by Ctrl-C (SIGINT), the last iterate reported.",
         "",
         "| problem | N | start | Hessian | status | gait | iterations (stages) | wall [s] | "
         "objective | Hessian: colours, s per call | H v check (rel. error) | date, commit |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        st = r.get("stages") or {}
-        parts = [str(v.get("iterations")) for v in st.values() if isinstance(v, dict)]
-        its = f"{r['iterations']}" + (f" ({' + '.join(parts)} + rest)" if parts else "")
+        soft = (r.get("stages") or {}).get("soft_start") or {}
+        its = str(r["iterations"])
+        if soft.get("iterations") is not None:
+            its += f" (soft {soft['iterations']} + exact {r['iterations'] - soft['iterations']})"
         ex = [s for s in r["ipopt_stages"] if s.get("hessian") == "exact"]
         colours = "; ".join(
             f"{sum(s['colours'])}, {s['hessian_s'] / max(s['hessian_calls'], 1):.2f} s" for s in ex
