@@ -121,7 +121,9 @@ def _is_loaded(path: str) -> bool:
 def _casadi_blas(reason: str) -> dict[str, Any]:
     return {
         "library": "casadi",
-        "description": "the casadi wheel's OpenBLAS 0.3.24 (Core 2 kernels, single-threaded)",
+        "description": (
+            "the casadi wheel's OpenBLAS 0.3.24 (Core 2 kernels; its threads: OPENBLAS_NUM_THREADS)"
+        ),
         "threads": 1,
         "reason": reason,
     }
@@ -149,8 +151,9 @@ def use_scipy_openblas(threads: int = 1) -> dict[str, Any]:
     Later calls only set the thread count again.
 
     Args:
-        threads: OpenBLAS threads (>= 1). 1 keeps one solve on one core, as casadi's
-            single-threaded BLAS did; the benchmark runs two solves side by side.
+        threads: OpenBLAS threads (>= 1). 1 keeps one solve on one core, as the
+            benchmark's ``OPENBLAS_NUM_THREADS=1`` does for casadi's BLAS; the benchmark
+            runs two solves side by side.
 
     Returns:
         :func:`blas_in_use`'s record. ``library`` is ``"casadi"`` (with the reason) when

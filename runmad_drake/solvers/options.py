@@ -168,7 +168,7 @@ class SolverOptions:
             running's seed 0, the default, converged to a gait that fails the checks
             (seeds 1-5 passed; ``benchmarks/results/random_starts.md``, session 14).
         mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
-            default 1, as casadi's single-threaded BLAS).
+            default 1, as the benchmark's ``OPENBLAS_NUM_THREADS=1`` for casadi's BLAS).
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:
