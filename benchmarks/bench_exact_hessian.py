@@ -153,22 +153,16 @@ class FiniteDifferenceHessian:
         return ((total + total.T) != 0).tocsc()
 
     def _colour(self, columns: np.ndarray, row_ok: np.ndarray) -> list[list[int]]:
-        """Greedy colouring: no two columns of a colour share a row with ``row_ok``."""
-        pat = self.pattern
-        groups: list[list[int]] = []
-        taken: list[set[int]] = []
-        for c in columns:
-            r = pat.indices[pat.indptr[c] : pat.indptr[c + 1]]
-            rows = set(r[row_ok[r]].tolist())
-            for k, used in enumerate(taken):
-                if not used & rows:
-                    used |= rows
-                    groups[k].append(int(c))
-                    break
-            else:
-                taken.append(rows)
-                groups.append([int(c)])
-        return groups
+        """Greedy colouring (``ipopt_mumps.column_coloring``): no two of ``columns`` in a
+        colour share a row with ``row_ok``."""
+        from runmad_drake.solvers.ipopt_mumps import column_coloring
+
+        coo = self.pattern.tocoo()
+        mine = np.zeros(self.n, bool)
+        mine[columns] = True
+        keep = mine[coo.col] & row_ok[coo.row]
+        colour = column_coloring(coo.row[keep], coo.col[keep], self.n)[columns]
+        return [columns[colour == k].tolist() for k in range(int(colour.max(initial=-1)) + 1)]
 
     def triu_values(self, x: np.ndarray, sigma: float, lam: np.ndarray) -> np.ndarray:
         """The upper triangle's values in the CSC order of :attr:`triu`."""

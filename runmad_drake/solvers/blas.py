@@ -124,7 +124,7 @@ def _casadi_blas(reason: str) -> dict[str, Any]:
         "description": (
             "the casadi wheel's OpenBLAS 0.3.24 (Core 2 kernels; its threads: OPENBLAS_NUM_THREADS)"
         ),
-        "threads": 1,
+        "threads": None,  # OpenBLAS's own: OPENBLAS_NUM_THREADS, else the CPUs
         "reason": reason,
     }
 
@@ -134,9 +134,10 @@ def blas_in_use() -> dict[str, Any]:
 
     Returns:
         ``{"library": "scipy-openblas32" | "casadi", "description", "threads",
-        "reason"}``, plus ``"version"`` and ``"core"`` (the kernel family OpenBLAS chose)
-        for scipy-openblas32. Before any call of :func:`use_scipy_openblas`, casadi's
-        own BLAS (reason: not asked).
+        "reason"}`` (``threads`` None for casadi's BLAS: it takes them from
+        ``OPENBLAS_NUM_THREADS``), plus ``"version"`` and ``"core"`` (the kernel family
+        OpenBLAS chose) for scipy-openblas32. Before any call of
+        :func:`use_scipy_openblas`, casadi's own BLAS (reason: not asked).
     """
     if _state is None:
         return _casadi_blas("not asked (SolverOptions.mumps_blas)")
