@@ -40,6 +40,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from statistics import median
 
 from runmad_drake.cli import band_argument
 from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
@@ -372,6 +373,12 @@ def markdown(rows: list[dict], concurrent: dict[str, dict] | None = None) -> str
     """The solve-time table of ``rows`` as Markdown, with a per-backend total (the sum of
     the solves' wall times, and, for a backend in ``concurrent`` (``{solver: {"jobs",
     "wall_s", "blas_threads"}}``), the wall clock of its solves run side by side)."""
+    return rows_table(rows) + "\n" + "\n".join(totals(rows, concurrent)) + "\n"
+
+
+def rows_table(rows: list[dict]) -> str:
+    """One Markdown table row per solve (status, gait check, iterations, stages, times,
+    the time split, objective, violation, peak memory)."""
     head = (
         "| problem | start | N | backend | multibody rows | processes | status | running gait | "
         "iterations | stages | wall time [s] | "
@@ -395,9 +402,16 @@ def markdown(rows: list[dict], concurrent: dict[str, dict] | None = None) -> str
             f"{_fmt(r['ipopt_other_s'])} | {_fmt(r['objective'], '.6g')} | "
             f"{_fmt(r['constraint_violation'], '.1e')} | {_fmt(r['peak_rss_MiB'], '.0f')} |"
         )
+    return head + "\n".join(lines) + "\n"
+
+
+def totals(
+    rows: list[dict], concurrent: dict[str, dict] | None = None, paper: bool = True
+) -> list[str]:
+    """The per-backend total lines of :func:`markdown` (``* ipopt-mumps: … min …``)."""
     foot = []
     reference = {r["problem"]: r for r in rows if r["solver"] == rows[0]["solver"]}
-    warm = [r for r in rows if str(r.get("init", "")).startswith("warm")]
+    warm = [r for r in rows if _warm(r)]
     rows = [r for r in rows if r not in warm]
     for solver in dict.fromkeys(r["solver"] for r in rows):
         mine = [r for r in rows if r["solver"] == solver]
@@ -438,8 +452,85 @@ def markdown(rows: list[dict], concurrent: dict[str, dict] | None = None) -> str
             f"* {w['solver']}, chained ({names}): {total / 60:.1f} min"
             + ("" if ok else "; not all converged")
         )
-    foot.append(f"* paper (MATLAB + IPOPT): {PAPER_TOTAL_MIN:.0f} min for all three")
-    return head + "\n".join(lines) + "\n\n" + "\n".join(foot) + "\n"
+    if paper:
+        foot.append(f"* paper (MATLAB + IPOPT): {PAPER_TOTAL_MIN:.0f} min for all three")
+    return foot
+
+
+def _cell(r: dict) -> str:
+    """A solve in a few words: ``converged, pass, 1400 it, 482.8 s``."""
+    parts = ["converged" if r["success"] else r["status"]]
+    gait = r.get("gait_check")
+    if gait:
+        parts.append(gait if gait == "pass" else f"**gait fails**: {gait}")
+    if r["iterations"] is not None:
+        parts.append(f"{r['iterations']} it")
+    parts.append(f"{r['wall_time_s']:.1f} s")
+    return ", ".join(parts)
+
+
+def group_passes(group_rows: list[dict]) -> bool:
+    """Every solve of a group converged and every running gait passed its checks."""
+    return bool(group_rows) and all(
+        r["success"] and (r["problem"] not in RUNNING_PROBLEMS or r.get("gait_check") == "pass")
+        for r in group_rows
+    )
+
+
+def seeds_markdown(rows: list[dict], groups: list[dict]) -> str:
+    """``--seeds``: per uncapped backend a table of the groups (one per seed: each
+    problem's outcome, the group's wall clock, whether it passes), how many groups pass
+    and their wall clocks; then every solve's row and each group's totals."""
+    out = []
+    problems = list(dict.fromkeys(r["problem"] for r in rows))
+    for solver in dict.fromkeys(g["solver"] for g in groups if not g["capped"]):
+        mine = [g for g in groups if g["solver"] == solver]
+        out.append(f"**{solver}**, one group per seed ({mine[0]['jobs']} solves at a time):\n")
+        out.append(
+            "| seed | " + " | ".join(problems) + " | group wall clock [min] | passes |\n"
+            "|---|" + "---|" * len(problems) + "---|---|"
+        )
+        walls, passing = [], []
+        for g in mine:
+            gr = [r for r in rows if r["solver"] == solver and r.get("group_seed") == g["seed"]]
+            by_problem = {r["problem"]: r for r in gr if not _warm(r)}
+            ok = group_passes(list(by_problem.values()))
+            walls.append(g["wall_s"] / 60)
+            if ok:
+                passing.append(g["wall_s"] / 60)
+            cells = [_cell(by_problem[p]) if p in by_problem else "" for p in problems]
+            out.append(
+                f"| {g['seed']} | " + " | ".join(cells)
+                + f" | {g['wall_s'] / 60:.1f} | {'yes' if ok else 'no'} |"
+            )  # fmt: skip
+        text = f"\n* {len(passing)} of {len(mine)} groups pass (every solve converged, every "
+        text += "running gait passes its checks)"
+        if walls:
+            text += f"; group wall clock: median {median(walls):.1f} min, "
+            text += f"range {min(walls):.1f}–{max(walls):.1f} min"
+        if passing:
+            text += f"; passing groups: median {median(passing):.1f} min"
+        out.append(text + "\n")
+    out.append(rows_table(rows))
+
+    def of_group(g: dict) -> list[dict]:
+        return [r for r in rows if r["solver"] == g["solver"] and r.get("group_seed") == g["seed"]]
+
+    for g in groups:
+        lines = totals(of_group(g), {g["solver"]: g} if g["jobs"] > 1 else None, paper=False)
+        reference = next((h for h in groups if not h["capped"] and h["seed"] == g["seed"]), None)
+        if g["capped"] and reference is not None:  # extrapolated at the reference's counts
+            lines = totals(of_group(reference) + of_group(g), paper=False)
+            lines = [line for line in lines if line.startswith(f"* {g['solver']}:")]
+        label = "" if g["seed"] is None else f"seed {g['seed']}: "
+        out.extend(line.replace("* ", f"* {label}", 1) for line in lines)
+    out.append(f"* paper (MATLAB + IPOPT): {PAPER_TOTAL_MIN:.0f} min for all three")
+    return "\n".join(out) + "\n"
+
+
+def _warm(r: dict) -> bool:
+    """A row warm-started from another solve (``--chain``), not a random start."""
+    return str(r.get("init", "")).startswith("warm")
 
 
 def scaling_markdown(rows: list[dict]) -> str:
@@ -522,6 +613,14 @@ def main(argv: list[str] | None = None) -> int:
         help="per-backend iteration limit for the slow backends (s/iteration only)",
     )
     ap.add_argument("--seed", type=int, default=None, help="default: per problem")
+    ap.add_argument(
+        "--seeds",
+        default=None,
+        metavar="S,S,...",
+        help="uncapped backends: run the whole group once per seed (the running problems' "
+        "random starts; standing keeps its own multi-start seed) and add a per-seed "
+        "summary; capped backends run the first seed only",
+    )
     ap.add_argument("--tag", default=None)
     ap.add_argument("--scaling", default=None, help="comma-separated N for the scaling study")
     ap.add_argument("--scaling-iterations", type=int, default=40)
@@ -615,6 +714,16 @@ def main(argv: list[str] | None = None) -> int:
         bands[key] = None if band is None else list(band)
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1 (got {args.jobs})")
+    seeds = [args.seed]
+    if args.seeds is not None:
+        if args.seed is not None:
+            ap.error("--seed and --seeds exclude each other")
+        try:
+            seeds = [int(v) for v in args.seeds.split(",")]
+        except ValueError:
+            ap.error(f"--seeds: expected comma-separated integers >= 0 (got {args.seeds!r})")
+        if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+            ap.error(f"--seeds: expected distinct integers >= 0 (got {args.seeds!r})")
     processes = args.processes or None
     band_problems = [p for p in args.band_problems.split(",") if p]
     for p in band_problems:
@@ -641,54 +750,68 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     caps = _caps(args.iteration_cap)
-    rows = []
-    concurrent: dict[str, dict] = {}
+    rows: list[dict] = []
+    groups: list[dict] = []  # one per (solver, seed) run side by side
     problems = args.problems.split(",")
+    tag = args.tag or "solve_times"
+    title = f"Solve times from random initial guesses, N = {args.nodes}"
     with tempfile.TemporaryDirectory(prefix="runmad_bench_") as tmp:
         for solver in args.solvers.split(","):
             capped = solver in caps
             chain = args.chain and not capped and {"straight", "curved"} <= set(problems)
-            saved = os.path.join(tmp, f"straight_{solver}.npz")
-            specs = []
-            for name in problems:
-                seed = SEEDS.get(name, 0) if args.seed is None else args.seed
-                max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
-                spec = {
-                    "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
-                    "max_iter": max_iter, "staged": not capped,
-                    "coarse_nodes": None if capped else (args.coarse_nodes or None),
-                    "processes": processes, "multibody": args.multibody,
-                    **(bands if name in band_problems else {}),
-                }  # fmt: skip
-                if not capped and args.stage_wall_limit is not None:
-                    spec["stage_wall_limit_s"] = args.stage_wall_limit
-                if solver == "ipopt-mumps" and args.mumps_blas is not None:
-                    spec["mumps_blas"] = args.mumps_blas
-                if chain and name == "straight":
-                    spec["save_to"] = saved
-                specs.append(spec)
-            timeout = args.timeout if capped else None
-            jobs = 1 if capped else args.jobs
-            if jobs > 1:
-                new_rows, wall = run_concurrently(specs, jobs, timeout)
-                concurrent[solver] = {
-                    "jobs": jobs,
-                    "wall_s": wall,
-                    "blas_threads": int(os.environ.get("OPENBLAS_NUM_THREADS", _threads(jobs))),
-                }
-            else:
-                new_rows = []
-                for spec in specs:
-                    new_rows.append(run_subprocess(spec, timeout_s=timeout))
+            for seed_arg in seeds[:1] if capped else seeds:
+                saved = os.path.join(tmp, f"straight_{solver}_{seed_arg}.npz")
+                specs = []
+                for name in problems:
+                    seed = SEEDS.get(name, 0) if seed_arg is None else seed_arg
+                    if args.seeds is not None and name == "standing":
+                        seed = SEEDS["standing"]
+                    max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
+                    spec = {
+                        "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
+                        "max_iter": max_iter, "staged": not capped,
+                        "coarse_nodes": None if capped else (args.coarse_nodes or None),
+                        "processes": processes, "multibody": args.multibody,
+                        **(bands if name in band_problems else {}),
+                    }  # fmt: skip
+                    if not capped and args.stage_wall_limit is not None:
+                        spec["stage_wall_limit_s"] = args.stage_wall_limit
+                    if solver == "ipopt-mumps" and args.mumps_blas is not None:
+                        spec["mumps_blas"] = args.mumps_blas
+                    if chain and name == "straight":
+                        spec["save_to"] = saved
+                    specs.append(spec)
+                timeout = args.timeout if capped else None
+                jobs = 1 if capped else args.jobs
+                t0 = time.perf_counter()
+                if jobs > 1:
+                    new_rows, wall = run_concurrently(specs, jobs, timeout)
+                else:
+                    new_rows = []
+                    for spec in specs:
+                        new_rows.append(run_subprocess(spec, timeout_s=timeout))
+                        print(json.dumps(new_rows[-1]), flush=True)
+                    wall = time.perf_counter() - t0
+                if chain:
+                    warm = {**specs[problems.index("curved")], "warm_start": saved,
+                            "start_label": "the straight solution above"}  # fmt: skip
+                    new_rows.append(run_subprocess(warm))
                     print(json.dumps(new_rows[-1]), flush=True)
-            rows.extend(new_rows)
-            if chain:
-                warm = {**specs[problems.index("curved")], "warm_start": saved,
-                        "start_label": "the straight solution above"}  # fmt: skip
-                rows.append(run_subprocess(warm))
-                print(json.dumps(rows[-1]), flush=True)
-    tag = args.tag or "solve_times"
-    title = f"Solve times from random initial guesses, N = {args.nodes}"
+                for row in new_rows:
+                    row["group_seed"] = seed_arg
+                rows.extend(new_rows)
+                groups.append({
+                    "solver": solver, "seed": seed_arg, "jobs": jobs, "wall_s": wall,
+                    "blas_threads": int(os.environ.get("OPENBLAS_NUM_THREADS", _threads(jobs))),
+                    "capped": capped,
+                })  # fmt: skip
+                if args.seeds is not None:  # keep what has run if a later group is stopped
+                    _write(tag, title + " (partial)", rows, seeds_markdown(rows, groups),
+                           {"groups": groups})  # fmt: skip
+    if args.seeds is not None:
+        _write(tag, title, rows, seeds_markdown(rows, groups), {"groups": groups})
+        return 0
+    concurrent = {g["solver"]: g for g in groups if g["jobs"] > 1}
     _write(tag, title, rows, markdown(rows, concurrent), {"concurrent": concurrent})
     return 0
 
