@@ -691,7 +691,7 @@ def main(argv: list[str] | None = None) -> int:
         "--mumps-blas",
         choices=list(MUMPS_BLAS),
         default=None,
-        help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, casadi)",
+        help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, scipy-openblas)",
     )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

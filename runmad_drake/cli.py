@@ -123,9 +123,10 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument(
         "--mumps-blas",
         choices=list(MUMPS_BLAS),
-        default="casadi",
-        help="ipopt-mumps: the BLAS of casadi's MUMPS (default casadi; scipy-openblas: "
-        "OpenBLAS with this CPU's kernels: 24-46%% less linear-solver time, other iterates)",
+        default=None,
+        help="ipopt-mumps: the BLAS of casadi's MUMPS (default scipy-openblas: OpenBLAS "
+        "with this CPU's kernels, 24-46%% less linear-solver time than casadi's own Core 2 "
+        "build; casadi: that build, other iterates)",
     )
 
 
@@ -282,7 +283,7 @@ def _job(args):
 
 def _solver_options(args) -> dict:
     """SolverOptions fields set on the command line (``--mumps-blas``)."""
-    return {"mumps_blas": args.mumps_blas} if args.mumps_blas != "casadi" else {}
+    return {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
 
 
 def _load_result(path: Path):

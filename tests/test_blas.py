@@ -162,9 +162,9 @@ prog.AddQuadraticCost(A.T @ A + np.eye(n), rng.standard_normal(n), x)
 prog.AddLinearEqualityConstraint(rng.standard_normal((m, n)), rng.standard_normal(m), x)
 prog.AddConstraint(lambda v: np.array([v @ v]), [0.0], [50.0], x)
 prog.AddBoundingBoxConstraint(-3.0, 3.0, x)
-opts = SolverOptions(tol=1e-10, constr_viol_tol=1e-10)  # default: casadi's BLAS
-if mode != "casadi":
-    opts = opts.replace(mumps_blas="scipy-openblas")
+opts = SolverOptions(tol=1e-10, constr_viol_tol=1e-10)  # default: scipy-openblas
+if mode == "casadi":
+    opts = opts.replace(mumps_blas="casadi")
 r = solve(prog, "ipopt-mumps", options=opts)
 print(json.dumps({"x": r.x.tolist(), "success": r.success, "blas": r.details["blas"]}))
 """
@@ -221,7 +221,7 @@ def test_no_swap_once_casadi_ipopt_is_loaded(tmp_path):
     ],
 )
 def test_blas_options_validation(kwargs, match):
-    assert SolverOptions().mumps_blas == "casadi"  # opt-in: it changes the iterates
+    assert SolverOptions().mumps_blas == "scipy-openblas"
     with pytest.raises(ValueError, match=match):
         SolverOptions(**kwargs)
 

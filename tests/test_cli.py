@@ -133,8 +133,9 @@ def test_random_attempts_reach_the_job(monkeypatch, tmp_path):
 
 
 def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
-    """``--mumps-blas scipy-openblas`` becomes the job's ``SolverOptions`` field; without
-    it the job sets nothing (the package default, casadi's BLAS); a bad value is refused."""
+    """``--mumps-blas casadi|scipy-openblas`` becomes the job's ``SolverOptions`` field;
+    without it the job sets nothing (the package default, scipy-openblas); a bad value is
+    refused."""
     import runmad_drake.pipeline as pipeline
 
     seen = []
@@ -147,6 +148,7 @@ def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
     for extra, expected in (
         ([], {}),
         (["--mumps-blas", "scipy-openblas"], {"mumps_blas": "scipy-openblas"}),
+        (["--mumps-blas", "casadi"], {"mumps_blas": "casadi"}),
     ):
         with pytest.raises(SystemExit):
             main(["standing", "--out", str(tmp_path / "o"), "--quiet", *extra])

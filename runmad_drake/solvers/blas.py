@@ -33,7 +33,9 @@ straight running at N = 50: on the same KKT systems (``benchmarks/bench_mumps_bl
 24-46 % less time in the linear solver; 300 iterations from the data guess, both side by
 side, 29-34 % less. Random starts take other paths: seeds 1-5 of straight running and
 0, 1 and 3 of curved running reached running gaits, seed 0 of straight running and seed 2
-of curved running did not.
+of curved running did not; with casadi's BLAS, seeds 0, 1 and 4 of straight running and
+seed 0 of curved running did (``seeds_session16.md``). It is the default
+(``SolverOptions.mumps_blas``) since session 16.
 """
 
 from __future__ import annotations
@@ -137,10 +139,11 @@ def blas_in_use() -> dict[str, Any]:
         "reason"}`` (``threads`` None for casadi's BLAS: it takes them from
         ``OPENBLAS_NUM_THREADS``), plus ``"version"`` and ``"core"`` (the kernel family
         OpenBLAS chose) for scipy-openblas32. Before any call of
-        :func:`use_scipy_openblas`, casadi's own BLAS (reason: not asked).
+        :func:`use_scipy_openblas`, casadi's own BLAS (reason: no swap was asked for, i.e.
+        ``SolverOptions.mumps_blas = "casadi"``).
     """
     if _state is None:
-        return _casadi_blas("not asked (SolverOptions.mumps_blas)")
+        return _casadi_blas('no swap asked for (SolverOptions.mumps_blas = "casadi")')
     return dict(_state)
 
 

@@ -156,17 +156,19 @@ class SolverOptions:
             retain_freed_memory`), so that MUMPS's per-iteration workspace is not faulted
             in anew; process-wide, iterates unchanged. False leaves the allocator alone.
         mumps_blas: ``ipopt-mumps`` only: the BLAS that casadi's MUMPS and IPOPT call.
-            ``"casadi"`` (default): the casadi wheel's own OpenBLAS (Core 2 kernels).
-            ``"scipy-openblas"``: before the process's first IPOPT solve, swap in
-            scipy-openblas32, OpenBLAS with kernels for this CPU
+            ``"scipy-openblas"`` (default): before the process's first IPOPT solve, swap
+            in scipy-openblas32, OpenBLAS with kernels for this CPU
             (:func:`runmad_drake.solvers.blas.use_scipy_openblas`; process-wide and
-            permanent; where it cannot swap it keeps casadi's BLAS and says why in
-            ``SolveResult.details["blas"]``). Measured on straight running at N = 50:
-            24-46 % less time in the linear solver on the same KKT systems, 29-34 % less
-            over 300 iterations from the data guess. Not the default because the kernels
-            round differently: a random start then takes another path, and straight
-            running's seed 0, the default, converged to a gait that fails the checks
-            (seeds 1-5 passed; ``benchmarks/results/random_starts.md``, session 14).
+            permanent; where it cannot swap, e.g. without the compiled forwarding library
+            or once casadi's IPOPT is loaded, it keeps casadi's BLAS and says why in
+            ``SolveResult.details["blas"]``). ``"casadi"``: the casadi wheel's own
+            OpenBLAS (Core 2 kernels), the default before session 16. Measured on
+            straight running at N = 50: 24-46 % less time in the linear solver on the same
+            KKT systems, 29-34 % less over 300 iterations from the data guess. The kernels
+            round differently, so a random start takes another path: from the same seeds
+            with the current recipes, straight running reached a running gait from 5 of
+            seeds 0-5 with it and 3 with casadi's, curved running from 3 of seeds 0-3 with
+            it and 1 with casadi's (``benchmarks/results/seeds_session16.md``).
         mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
             default 1, as the benchmark's ``OPENBLAS_NUM_THREADS=1`` for casadi's BLAS).
         extra: further IPOPT options passed through verbatim (override the above).
@@ -211,7 +213,7 @@ class SolverOptions:
     mumps_pivtol: float = 1e-6
     print_timing_statistics: bool = False
     retain_freed_memory: bool = True
-    mumps_blas: str = "casadi"
+    mumps_blas: str = "scipy-openblas"
     mumps_blas_threads: int = 1
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT
