@@ -6,6 +6,8 @@ Usage::
     python benchmarks/solve_times.py [--nodes 50] [--solvers ipopt-mumps,ipopt,snopt] \
         [--problems standing,straight,curved] [--max-iter 5000] \
         [--iteration-cap ipopt=30,snopt=30] [--jobs 2] [--tag solve_times]
+    # the same, once per seed of the running problems' random starts, with a summary
+    python benchmarks/solve_times.py ... --seeds 0,1,2,3
     # s/iteration of straight running versus N (first iterations from the data guess)
     python benchmarks/solve_times.py --scaling 25,50,100 [--scaling-iterations 40]
 
@@ -178,7 +180,10 @@ def run_one(
         restart_when_stalled=staged,
         coarse_nodes=coarse_nodes if staged else None,
         soft_start_weight=JobSettings.soft_start_weight if staged else None,
-        random_attempts=JobSettings.random_attempts if staged else 1,
+        # one random start per seed for the running problems (their multi-start tries
+        # the next seed, which --seeds measures as a group of its own); standing keeps
+        # its multi-start
+        random_attempts=JobSettings.random_attempts if staged and name == "standing" else 1,
         processes=processes,
         options=opts,
     )
@@ -724,6 +729,8 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--seeds: expected comma-separated integers >= 0 (got {args.seeds!r})")
         if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
             ap.error(f"--seeds: expected distinct integers >= 0 (got {args.seeds!r})")
+        if args.scaling:
+            ap.error("--seeds does not apply to --scaling (from the data guess)")
     processes = args.processes or None
     band_problems = [p for p in args.band_problems.split(",") if p]
     for p in band_problems:
@@ -797,8 +804,9 @@ def main(argv: list[str] | None = None) -> int:
                             "start_label": "the straight solution above"}  # fmt: skip
                     new_rows.append(run_subprocess(warm))
                     print(json.dumps(new_rows[-1]), flush=True)
-                for row in new_rows:
-                    row["group_seed"] = seed_arg
+                if args.seeds is not None:  # which group a row belongs to
+                    for row in new_rows:
+                        row["group_seed"] = seed_arg
                 rows.extend(new_rows)
                 groups.append({
                     "solver": solver, "seed": seed_arg, "jobs": jobs, "wall_s": wall,
@@ -811,7 +819,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds is not None:
         _write(tag, title, rows, seeds_markdown(rows, groups), {"groups": groups})
         return 0
-    concurrent = {g["solver"]: g for g in groups if g["jobs"] > 1}
+    concurrent = {
+        g["solver"]: {k: g[k] for k in ("jobs", "wall_s", "blas_threads")}
+        for g in groups
+        if g["jobs"] > 1
+    }
     _write(tag, title, rows, markdown(rows, concurrent), {"concurrent": concurrent})
     return 0
 

@@ -108,7 +108,8 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         type=_positive_int("--random-attempts", 1),
         default=None,
         help="random starts to try, seed after seed, until one converges and is accepted "
-        "(default: per problem; standing 8, running 1)",
+        "(default: per problem; standing 8, running 2: the next seed when the first is not "
+        "a running gait)",
     )
     p.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")

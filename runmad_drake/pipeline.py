@@ -127,8 +127,9 @@ class JobSettings:
             next seed replaces the restart); the reported iterations and times are those
             of all attempts together, the seeds and outcomes are in
             ``details["random_attempts"]``. An integer >= 1 or ``"auto"`` (default): the
-            problem's ``random_attempts`` (standing 8, running problems 1, where one
-            attempt takes minutes).
+            problem's ``random_attempts`` (standing 8; straight and curved running 2,
+            accepted when the cycle passes the running-gait checks,
+            :func:`~runmad_drake.problems.base.is_running_gait`).
         processes: processes evaluating the dynamics' node passes (this one and
             ``processes - 1`` workers, see
             :meth:`~runmad_drake.dynamics.residual.RunmadDynamics.set_processes`); same

@@ -15,6 +15,7 @@ from runmad_drake.dynamics import layout
 from runmad_drake.io.export import ground_reactions
 from runmad_drake.io.results import Result
 from runmad_drake.pipeline import JobSettings, physical_checks, solve_problem
+from runmad_drake.problems.base import is_running_gait
 from runmad_drake.problems.running import RunningSettings, build_running, tracking_weights
 
 WARM_START = Path(__file__).parent / "data" / "straight_N10.npz"
@@ -92,6 +93,23 @@ def test_reduced_running_with_impulse_bands(model, dyn):
     for col in (1, 4):  # each foot's mean vertical GRF, and a stance phase each
         assert 0.4 - 1e-3 <= gr[:, col].mean() <= 0.6 + 1e-3
         assert 0.1 <= checks["stance_fraction"]["r" if col == 1 else "l"] <= 0.6
+    # a random start ending here would be accepted by the running multi-start
+    assert is_running_gait(problem, result)
+
+
+def test_running_multi_start_accepts_only_running_gaits(model, dyn):
+    """Straight running tries a second seed (``Problem.random_attempts``) when the first
+    random start is not a running gait. The checked-in N = 10 warm start is not one by
+    the checks (its mean vertical GRF is 1.044 BW, the bands' test above), nor is the
+    same cycle lifted 0.3 m off the ground (below 1 % BW of smooth contact force)."""
+    problem = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=10))
+    assert problem.random_attempts == 2 and problem.accept_random_start is is_running_gait
+    warm = Result.load(WARM_START)
+    assert not is_running_gait(problem, warm)
+    lifted = Result.load(WARM_START)
+    lifted.x[:, layout.Q.start + model.dof_names.index("pelvis_ty")] += 0.3
+    assert physical_checks(lifted, model, dyn)["mean_vertical_grf_bw"] < 0.01  # smooth contact
+    assert not is_running_gait(problem, lifted)
 
 
 def test_tracking_quality_of_the_data_itself(model, dyn):

@@ -65,16 +65,22 @@ def test_seed_summary_counts_passing_groups_and_takes_medians_of_their_wall_cloc
         (["--seeds", "0,-1"], "--seeds: expected distinct integers >= 0"),
         (["--seeds", "1,1"], "--seeds: expected distinct integers >= 0"),
         (["--seeds", "0,1", "--seed", "2"], "--seed and --seeds exclude each other"),
+        (["--seeds", "0,1", "--scaling", "25"], "--seeds does not apply to --scaling"),
     ],
 )
-def test_bad_seeds_are_rejected_by_name(argv, message, capsys):
+def test_bad_seeds_are_rejected_by_name(argv, message, capsys, monkeypatch):
+    def no_solve(*args, **kwargs):
+        raise AssertionError("rejected arguments must not start a solve")
+
+    for name in ("run_subprocess", "run_concurrently", "_write"):
+        monkeypatch.setattr(solve_times, name, no_solve)
     with pytest.raises(SystemExit):
         solve_times.main(argv)
     assert message in capsys.readouterr().err
 
 
 def test_capped_backends_are_extrapolated_at_the_first_seeds_iteration_counts():
-    rows = [_row("straight", 0, 0, wall=500.0), _row("straight", 1, 1, wall=700.0)]
+    rows = [_row("straight", 0, 0, wall=500.0), {**_row("straight", 1, 1), "iterations": 2000}]
     capped = {**_row("straight", 0, 0, success=False, wall=30.0), "solver": "ipopt",
               "iterations": 3, "max_iter": 3, "s_per_iteration": 10.0}  # fmt: skip
     groups = [_group(0, 500.0), _group(1, 700.0),
@@ -86,3 +92,42 @@ def test_capped_backends_are_extrapolated_at_the_first_seeds_iteration_counts():
         "iteration counts: ~167 min for straight)" in text
     )
     assert "**ipopt**" not in text  # no per-seed summary for a capped backend
+
+
+def test_seeds_run_one_group_per_seed_and_keep_each_finished_group(monkeypatch):
+    """main() with --seeds: one group per seed (standing keeps its own seed), a capped
+    backend runs the first seed only, and the results are written after every group."""
+    groups, writes = [], []
+
+    def fake_concurrently(specs, jobs, timeout_s=None):
+        groups.append([(s["solver"], s["name"], s["seed"]) for s in specs])
+        rows = [_row(s["name"], s["seed"], 0) for s in specs]
+        return [{k: v for k, v in r.items() if k != "group_seed"} for r in rows], 60.0
+
+    def fake_subprocess(spec, timeout_s=None, env=None):
+        groups.append([(spec["solver"], spec["name"], spec["seed"])])
+        row = {**_row(spec["name"], spec["seed"], 0, success=False), "solver": spec["solver"]}
+        return {k: v for k, v in row.items() if k != "group_seed"}
+
+    monkeypatch.setattr(solve_times, "run_concurrently", fake_concurrently)
+    monkeypatch.setattr(solve_times, "run_subprocess", fake_subprocess)
+    monkeypatch.setattr(
+        solve_times, "_write", lambda tag, title, rows, table, extra=None: writes.append(
+            (title, [dict(r) for r in rows], table))
+    )  # fmt: skip
+    solve_times.main(
+        ["--solvers", "ipopt-mumps,ipopt", "--iteration-cap", "ipopt=3", "--jobs", "2",
+         "--problems", "standing,straight", "--seeds", "3,5"]
+    )  # fmt: skip
+    standing = solve_times.SEEDS["standing"]
+    assert groups == [
+        [("ipopt-mumps", "standing", standing), ("ipopt-mumps", "straight", 3)],
+        [("ipopt-mumps", "standing", standing), ("ipopt-mumps", "straight", 5)],
+        [("ipopt", "standing", standing)],  # capped, run one at a time: seed 3 only
+        [("ipopt", "straight", 3)],
+    ]
+    assert [w[0].endswith("(partial)") for w in writes] == [True, True, True, False]
+    assert [len(w[1]) for w in writes] == [2, 4, 6, 6]
+    final_rows, table = writes[-1][1], writes[-1][2]
+    assert [r["group_seed"] for r in final_rows] == [3, 3, 5, 5, 3, 3]
+    assert "2 of 2 groups pass" in table

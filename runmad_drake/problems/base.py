@@ -15,6 +15,12 @@ DEFAULT_SOFT_START_MAX_ITER = 1500
 #: IPOPT barrier update of a soft first stage for a problem that does not set its own
 #: (``Problem.soft_start_mu_strategy``): IPOPT's default.
 DEFAULT_SOFT_START_MU_STRATEGY = "monotone"
+#: Random starts a running problem's random-start job tries (``Problem.random_attempts``):
+#: the next seed when the first does not converge to a running gait. Measured from seeds
+#: 0-5 / 0-3 (``benchmarks/results/seeds_session16.md``): 5 of 6 straight-running and 3 of
+#: 4 curved-running starts pass the gait checks, and straight running's seed 0, the CLI's
+#: default, hops on one leg; each attempt takes minutes at N = 50.
+RUNNING_RANDOM_ATTEMPTS = 2
 
 
 @dataclass
@@ -91,6 +97,19 @@ class Problem:
                 total += float(b.evaluator().Eval(z[idx])[0])
             out[name] = total
         return out
+
+
+def is_running_gait(problem: Problem, result) -> bool:
+    """``Problem.accept_random_start`` of the running problems: True when the cycle
+    ``result`` (a :class:`~runmad_drake.io.results.Result` of ``problem``) passes the
+    running-gait checks of ``runmad run`` and the benchmark
+    (:func:`runmad_drake.pipeline.running_check_failures` of its
+    :func:`~runmad_drake.pipeline.physical_checks`: mean vertical GRF 1 BW ± 2 %, each
+    foot on the ground 20-45 % of the cycle)."""
+    from runmad_drake.pipeline import physical_checks, running_check_failures  # imports us
+
+    dynamics = problem.dynamics
+    return not running_check_failures(physical_checks(result, dynamics.model, dynamics))
 
 
 def muscle_effort_coefficients(model) -> np.ndarray:

@@ -57,7 +57,7 @@ import numpy as np
 
 from runmad_drake import constants
 from runmad_drake.dynamics import layout
-from runmad_drake.problems.base import Problem
+from runmad_drake.problems.base import RUNNING_RANDOM_ATTEMPTS, Problem, is_running_gait
 from runmad_drake.problems.running import (
     MIN_ANGLE_VARIANCE,
     MIN_GRF_VARIANCE,
@@ -474,6 +474,8 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         soft_start_max_iter=SOFT_START_MAX_ITER,
         soft_start_node_fraction=SOFT_START_NODE_FRACTION,
         soft_start_solver_options=dict(SOFT_START_SOLVER_OPTIONS),
+        random_attempts=RUNNING_RANDOM_ATTEMPTS,
+        accept_random_start=is_running_gait,
     )
 
 

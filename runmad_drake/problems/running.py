@@ -24,7 +24,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from runmad_drake.dynamics import layout
-from runmad_drake.problems.base import Problem, muscle_effort_coefficients
+from runmad_drake.problems.base import (
+    RUNNING_RANDOM_ATTEMPTS,
+    Problem,
+    is_running_gait,
+    muscle_effort_coefficients,
+)
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import PIN_FIXED_DURATION, build_trajectory
 from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
@@ -206,6 +211,8 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
         soft_start_rows=SOFT_START_ROWS,
         soft_start_max_iter=SOFT_START_MAX_ITER,
         soft_start_mu_strategy=SOFT_START_MU_STRATEGY,
+        random_attempts=RUNNING_RANDOM_ATTEMPTS,
+        accept_random_start=is_running_gait,
     )
 
 
