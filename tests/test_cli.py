@@ -249,7 +249,8 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
     from runmad_drake.io.results import Result
 
     out = tmp_path / "out"
-    argv = ["run", "--nodes", "4", "--max-iter", "3", "--quiet", "--no-figures"]
+    argv = ["run", "--nodes", "4", "--max-iter", "3", "--random-attempts", "1"]
+    argv += ["--quiet", "--no-figures"]  # one random start: this test is about the bands
     main([*argv, "--no-animation", "--out", str(out), *extra])
     saved = out / "result.npz" if (out / "result.npz").is_file() else out / "result.failed.npz"
     settings = Result.load(saved).problem["settings"]
