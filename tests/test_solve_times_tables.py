@@ -38,6 +38,8 @@ def test_a_group_passes_only_if_every_solve_converged_and_every_gait_passes():
     assert not solve_times.group_passes([*good[:2], _row("curved", 0, 0, gait="stance 82 %")])
     assert not solve_times.group_passes([*good[1:], _row("standing", 10, 0, success=False)])
     assert not solve_times.group_passes([])
+    # a running row without a gait check (a stopped run) does not pass either
+    assert not solve_times.group_passes([*good[:2], _row("curved", 0, 0, gait=None)])
 
 
 def test_seed_summary_counts_passing_groups_and_takes_medians_of_their_wall_clocks():
