@@ -149,7 +149,9 @@ def test_solve_with_two_processes_takes_the_same_iterates(model, dynamics):
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     out = {}
     for processes in (1, 2):
-        job = JobSettings(seed=1, max_iter=5, progress=False, processes=processes)
+        job = JobSettings(
+            seed=1, max_iter=5, progress=False, processes=processes, random_attempts=1
+        )
         out[processes] = solve_problem(problem, job)[1]
         assert dynamics.processes == 1
     np.testing.assert_array_equal(out[1].x, out[2].x)

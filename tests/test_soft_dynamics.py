@@ -171,7 +171,7 @@ def test_random_start_solves_the_soft_problem_first(model, dynamics):
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
     job = JobSettings(
         seed=2, max_iter=4, soft_start_max_iter=3, progress=False, restart_when_stalled=False,
-        options={"print_timing_statistics": True},
+        random_attempts=1, options={"print_timing_statistics": True},
     )  # fmt: skip
     result, sr = solve_problem(problem, job)
     first = sr.details["soft_start"]
@@ -182,7 +182,12 @@ def test_random_start_solves_the_soft_problem_first(model, dynamics):
     _, sr_off = solve_problem(
         problem,
         JobSettings(
-            seed=2, max_iter=4, soft_start_weight=None, progress=False, restart_when_stalled=False
+            seed=2,
+            max_iter=4,
+            soft_start_weight=None,
+            progress=False,
+            restart_when_stalled=False,
+            random_attempts=1,
         ),
     )
     assert "soft_start" not in (sr_off.details or {}) and sr_off.iterations == 4
@@ -271,7 +276,7 @@ def test_soft_start_recipe_is_the_problems_own_unless_given(model, dynamics):
     _, sr = solve_problem(
         curved,
         JobSettings(seed=1, max_iter=3, soft_start_max_iter=2, progress=False,
-                    restart_when_stalled=False),
+                    restart_when_stalled=False, random_attempts=1),
     )  # fmt: skip
     assert sr.details["soft_start"]["weight"] == 10.0
     assert sr.details["soft_start"]["rows"] == "all"
@@ -285,7 +290,7 @@ def test_soft_stage_at_another_n(model, dynamics):
     N starts from it (resampled); bad values name the field."""
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
     job = JobSettings(seed=1, max_iter=3, soft_start_max_iter=2, soft_start_nodes=2,
-                      progress=False, restart_when_stalled=False)  # fmt: skip
+                      progress=False, restart_when_stalled=False, random_attempts=1)  # fmt: skip
     result, sr = solve_problem(problem, job)
     assert sr.details["soft_start"]["n_intervals"] == 2
     assert sr.details["soft_start"]["iterations"] == 2 and sr.iterations == 2 + 3
@@ -309,7 +314,9 @@ def test_the_soft_stage_is_not_restarted_at_its_limit(model, dynamics, monkeypat
     monkeypatch.setattr(pipeline, "_two_stages", capture)
     problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(3))
     with pytest.raises(StopIteration):
-        solve_problem(problem, JobSettings(progress=False, restart_when_stalled=True))
+        solve_problem(
+            problem, JobSettings(progress=False, restart_when_stalled=True, random_attempts=1)
+        )
     assert seen["first"].restart_when_stalled is False
     assert seen["first"].max_iter == problem.soft_start_max_iter == 400
     assert seen["rest"].restart_when_stalled is True
