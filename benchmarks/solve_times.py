@@ -486,6 +486,10 @@ def seeds_markdown(rows: list[dict], groups: list[dict]) -> str:
     """``--seeds``: per uncapped backend a table of the groups (one per seed: each
     problem's outcome, the group's wall clock, whether it passes), how many groups pass
     and their wall clocks; then every solve's row and each group's totals."""
+
+    def of_group(g: dict) -> list[dict]:
+        return [r for r in rows if r["solver"] == g["solver"] and r.get("group_seed") == g["seed"]]
+
     out = []
     problems = list(dict.fromkeys(r["problem"] for r in rows))
     for solver in dict.fromkeys(g["solver"] for g in groups if not g["capped"]):
@@ -497,8 +501,7 @@ def seeds_markdown(rows: list[dict], groups: list[dict]) -> str:
         )
         walls, passing = [], []
         for g in mine:
-            gr = [r for r in rows if r["solver"] == solver and r.get("group_seed") == g["seed"]]
-            by_problem = {r["problem"]: r for r in gr if not _warm(r)}
+            by_problem = {r["problem"]: r for r in of_group(g) if not _warm(r)}
             ok = group_passes(list(by_problem.values()))
             walls.append(g["wall_s"] / 60)
             if ok:
@@ -509,18 +512,12 @@ def seeds_markdown(rows: list[dict], groups: list[dict]) -> str:
                 + f" | {g['wall_s'] / 60:.1f} | {'yes' if ok else 'no'} |"
             )  # fmt: skip
         text = f"\n* {len(passing)} of {len(mine)} groups pass (every solve converged, every "
-        text += "running gait passes its checks)"
-        if walls:
-            text += f"; group wall clock: median {median(walls):.1f} min, "
-            text += f"range {min(walls):.1f}–{max(walls):.1f} min"
+        text += "running gait passes its checks); group wall clock: "
+        text += f"median {median(walls):.1f} min, range {min(walls):.1f}–{max(walls):.1f} min"
         if passing:
             text += f"; passing groups: median {median(passing):.1f} min"
         out.append(text + "\n")
     out.append(rows_table(rows))
-
-    def of_group(g: dict) -> list[dict]:
-        return [r for r in rows if r["solver"] == g["solver"] and r.get("group_seed") == g["seed"]]
-
     for g in groups:
         lines = totals(of_group(g), {g["solver"]: g} if g["jobs"] > 1 else None, paper=False)
         reference = next((h for h in groups if not h["capped"] and h["seed"] == g["seed"]), None)
@@ -790,10 +787,10 @@ def main(argv: list[str] | None = None) -> int:
                     specs.append(spec)
                 timeout = args.timeout if capped else None
                 jobs = 1 if capped else args.jobs
-                t0 = time.perf_counter()
                 if jobs > 1:
                     new_rows, wall = run_concurrently(specs, jobs, timeout)
                 else:
+                    t0 = time.perf_counter()
                     new_rows = []
                     for spec in specs:
                         new_rows.append(run_subprocess(spec, timeout_s=timeout))

@@ -384,10 +384,14 @@ def _random_attempts(problem, settings: JobSettings, attempts: int, knee: str):
         if accepted or sr.status == "interrupted":  # Ctrl-C ends the multi-start too
             break
         if settings.progress and k + 1 < attempts:
-            why = "the problem's check rejected it" if ok else "it did not converge"
+            why = (
+                "the problem's check rejected it (Problem.accept_random_start)"
+                if ok
+                else "it did not converge"
+            )
             print(
-                f"{problem.name}: random start from seed {trial.seed}: {sr.status}, but {why} "
-                f"(Problem.accept_random_start); trying seed {trial.seed + 1}",
+                f"{problem.name}: random start from seed {trial.seed}: {sr.status}, but {why}; "
+                f"trying seed {trial.seed + 1}",
                 flush=True,
             )
     keep = choose_attempt(outcomes)
