@@ -132,6 +132,7 @@ def run_one(
     start_label: str | None = None,
     stage_wall_limit_s: float | None = None,
     mumps_blas: str | None = None,
+    eliminate_velocities: bool | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -150,7 +151,9 @@ def run_one(
     the solution there (for a later row's ``warm_start``). ``stage_wall_limit_s``: IPOPT's
     ``max_wall_time`` for each stage (a stage that reaches it ends with
     ``Maximum_WallTime_Exceeded`` and its last iterate). ``mumps_blas``:
-    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default)."""
+    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default).
+    ``eliminate_velocities``: ``SolverOptions.eliminate_velocities`` of an ipopt-mumps
+    solve (None: the package default)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import (
@@ -171,6 +174,8 @@ def run_one(
         opts["max_wall_time_s"] = float(stage_wall_limit_s)
     if mumps_blas is not None:
         opts["mumps_blas"] = mumps_blas
+    if eliminate_velocities is not None:
+        opts["eliminate_velocities"] = bool(eliminate_velocities)
     job = JobSettings(
         solver=solver,
         init=init,
@@ -229,6 +234,7 @@ def run_one(
         "constraint_violation": float(sr.constraint_violation),
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "blas": blas_text((sr.details or {}).get("blas")),
+        "substituted_variables": (sr.details or {}).get("substituted_variables"),
     }
     row.update(time_split(sr))
     return row
@@ -695,6 +701,12 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, scipy-openblas)",
     )
+    ap.add_argument(
+        "--eliminate-velocities",
+        choices=("on", "off"),
+        default=None,
+        help="ipopt-mumps: SolverOptions.eliminate_velocities (default: the package's)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -782,6 +794,8 @@ def main(argv: list[str] | None = None) -> int:
                         spec["stage_wall_limit_s"] = args.stage_wall_limit
                     if solver == "ipopt-mumps" and args.mumps_blas is not None:
                         spec["mumps_blas"] = args.mumps_blas
+                    if solver == "ipopt-mumps" and args.eliminate_velocities is not None:
+                        spec["eliminate_velocities"] = args.eliminate_velocities == "on"
                     if chain and name == "straight":
                         spec["save_to"] = saved
                     specs.append(spec)

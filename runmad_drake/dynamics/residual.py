@@ -1065,6 +1065,20 @@ class RunmadDynamics:
         """``(rows, cols)`` of the residual Jacobian in ``[x | xdot | u]`` columns."""
         return self._rows, self._cols
 
+    @property
+    def rate_definitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kinematic rows as definitions: ``(rows, rates, positions)``, each ``(33,)``.
+
+        Row ``rows[j]`` of the residual is exactly ``x[rates[j]] − xdot[positions[j]]``
+        (``qdot_j − dq_j/dt``, rows 0–32; ``rates`` index ``qdot`` and ``positions`` index
+        ``q`` in the state layout), with no other term. A transcription may use this to
+        substitute the rate variable by its difference quotient
+        (:meth:`~runmad_drake.transcription.collocation.IntervalDynamicsEvaluator.
+        input_definitions`).
+        """
+        j = np.arange(N_Q)
+        return ROW_KIN + j, layout.QDOT_OFFSET + j, layout.Q_OFFSET + j
+
     @cached_property
     def nnz(self) -> int:
         """Number of structural nonzeros of the residual Jacobian per node."""

@@ -911,6 +911,14 @@ def solve_ipopt_mumps(
     if options.mumps_blas == "scipy-openblas":
         use_scipy_openblas(options.mumps_blas_threads)
     nlp = AssembledNLP(prog)
+    # what IPOPT sees: the program, or the program with its defined velocities substituted
+    ipnlp: Any = nlp
+    if options.eliminate_velocities:
+        from .elimination import ReducedNLP
+
+        reduced = ReducedNLP(nlp)
+        if reduced.num_substituted:
+            ipnlp = reduced
     opts = options.ipopt_options("ipopt-mumps")
     tmpdir = None
     if "output_file" not in opts:
@@ -921,9 +929,9 @@ def solve_ipopt_mumps(
     logpath = str(opts["output_file"])
     if os.path.exists(logpath):
         os.remove(logpath)
-    fcb = _make_callbacks(ca, nlp)
-    icb = _make_iteration_callback(ca, nlp, monitor)
-    X = ca.MX.sym("x", nlp.n)
+    fcb = _make_callbacks(ca, ipnlp)
+    icb = _make_iteration_callback(ca, ipnlp, monitor)
+    X = ca.MX.sym("x", ipnlp.n)
     out = fcb(X)
     solver = ca.nlpsol(
         "runmad_ipopt",
@@ -940,7 +948,8 @@ def solve_ipopt_mumps(
     try:
         monitor.start()
         t0 = time.perf_counter()
-        sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.ipopt_lbg, ubg=nlp.ipopt_ubg)
+        z0 = x0 if ipnlp is nlp else ipnlp.reduce(x0)
+        sol = solver(x0=z0, lbx=ipnlp.lbx, ubx=ipnlp.ubx, lbg=ipnlp.ipopt_lbg, ubg=ipnlp.ipopt_ubg)
         wall = time.perf_counter() - t0
         try:
             with open(logpath, errors="replace") as fh:
@@ -952,12 +961,14 @@ def solve_ipopt_mumps(
             tmpdir.cleanup()
     st = solver.stats()
     x = np.asarray(sol["x"], dtype=float).ravel()
+    if ipnlp is not nlp:
+        x = ipnlp.expand(x)
     status = str(st.get("return_status", "unknown"))
     iterations = int(st.get("iter_count", max(icb.count - 1, 0)))
     if monitor.stop_requested:
         status, success = monitor.stop_reason, False
         if icb.last_x is not None:
-            x = icb.last_x
+            x = icb.last_x if ipnlp is nlp else ipnlp.expand(icb.last_x)
     else:
         success = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     hist: list[IterationRecord] = []
@@ -982,6 +993,8 @@ def solve_ipopt_mumps(
         "jacobian_time_s": nlp.jacobian_time_s,
         "batched_bindings": sum(len(grp.blocks) for grp in nlp.groups),
         "jacobian_nnz": nlp.nnz,
+        "substituted_variables": 0 if ipnlp is nlp else ipnlp.num_substituted,
+        "ipopt_jacobian_nnz": int(ipnlp.ipopt_jac_indices.size),
         "jacobian_coo_entries": nlp.coo_nnz,
         "casadi_t_wall": {k: v for k, v in st.items() if k.startswith("t_wall")},
         "casadi_n_call": {k: v for k, v in st.items() if k.startswith("n_call")},

@@ -171,6 +171,11 @@ class SolverOptions:
             it and 1 with casadi's (``benchmarks/results/seeds_session16.md``).
         mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
             default 1, as the benchmark's ``OPENBLAS_NUM_THREADS=1`` for casadi's BLAS).
+        eliminate_velocities: ``ipopt-mumps`` only: substitute every variable that a
+            constraint row defines (backward Euler's kinematic rows define the velocities
+            ``q̇_k = (q_k − q_{k−1}) / h`` of nodes 1..N) before IPOPT sees the program
+            (:class:`~runmad_drake.solvers.elimination.ReducedNLP`; same feasible set,
+            smaller KKT system). Ignored by the other backends.
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:
@@ -215,6 +220,7 @@ class SolverOptions:
     retain_freed_memory: bool = True
     mumps_blas: str = "scipy-openblas"
     mumps_blas_threads: int = 1
+    eliminate_velocities: bool = False
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT
     snopt_major_feasibility_tol: float | None = None
@@ -260,7 +266,7 @@ class SolverOptions:
             )
         _check_choice("mumps_blas", self.mumps_blas, MUMPS_BLAS)
         _check_int("mumps_blas_threads", self.mumps_blas_threads, 1)
-        for name in ("print_timing_statistics", "retain_freed_memory"):
+        for name in ("print_timing_statistics", "retain_freed_memory", "eliminate_velocities"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(
                     f"SolverOptions.{name} must be a bool (got {getattr(self, name)!r})"

@@ -49,6 +49,7 @@ call the per-binding ``value``/``value_and_jacobian``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -77,6 +78,24 @@ def _merge_pattern(rows: np.ndarray, cols: np.ndarray, n_cols: int):
     keys = rows.astype(np.int64) * n_cols + cols.astype(np.int64)
     unique, inverse = np.unique(keys, return_inverse=True)
     return (unique // n_cols).astype(np.int64), (unique % n_cols).astype(np.int64), inverse
+
+
+class InputDefinitions(NamedTuple):
+    """Rows of an evaluator that define inputs by a difference quotient (all positions are
+    the evaluator's own: output rows and input indices).
+
+    Row ``rows[j]`` equals ``z[defined[j]] − (z[plus[j]] − z[minus[j]]) / (T / N)`` exactly,
+    where ``T = z[duration_input]`` [s] (or the constant ``duration`` when
+    ``duration_input`` is None) and ``N = n_intervals``. Shapes: ``(k,)`` each.
+    """
+
+    rows: np.ndarray
+    defined: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+    duration_input: int | None
+    duration: float | None
+    n_intervals: int
 
 
 class IntervalDynamicsEvaluator:
@@ -187,6 +206,32 @@ class IntervalDynamicsEvaluator:
     def sparsity(self) -> tuple[np.ndarray, np.ndarray]:
         """``(rows, cols)`` of the nonzeros of ``d output / d z`` (fixed)."""
         return self.sparsity_rows, self.sparsity_cols
+
+    def input_definitions(self) -> InputDefinitions | None:
+        """The output rows that *define* one input each, or ``None`` (no such rows).
+
+        With ``backward_euler`` and a model that declares ``rate_definitions`` (rows
+        ``r_j = x[rate_j] − xdot[position_j]``), row ``r_j`` of an interval is
+        ``z[defined_j] − (z[plus_j] − z[minus_j]) / (T / N)``: the rate at the interval's
+        end node minus the difference quotient of the position between its nodes. Setting
+        ``z[defined_j] = (z[plus_j] − z[minus_j]) / (T / N)`` makes the row exactly zero,
+        so a solver may substitute those inputs (see
+        :class:`~runmad_drake.solvers.elimination.ReducedNLP`). The midpoint scheme's rows
+        average two nodes' rates, so they define nothing here (``None``).
+        """
+        defs = getattr(self.dynamics, "rate_definitions", None)
+        if self.scheme != "backward_euler" or defs is None:
+            return None
+        rows, rates, positions = (np.asarray(a, dtype=np.int64) for a in defs)
+        return InputDefinitions(
+            rows=rows,
+            defined=self.off_xn + rates,
+            plus=self.off_xn + positions,
+            minus=self.off_xp + positions,
+            duration_input=self.off_T,
+            duration=self.duration,
+            n_intervals=self.n_intervals,
+        )
 
     # --- evaluation ----------------------------------------------------------------------
     def split(self, z: np.ndarray):
@@ -303,6 +348,32 @@ class StaticDynamicsEvaluator:
     def sparsity(self) -> tuple[np.ndarray, np.ndarray]:
         """``(rows, cols)`` of the nonzeros of ``d output / d z`` (fixed)."""
         return self.sparsity_rows, self.sparsity_cols
+
+    def input_definitions(self) -> InputDefinitions | None:
+        """The output rows that *define* one input each, or ``None`` (no such rows).
+
+        With ``backward_euler`` and a model that declares ``rate_definitions`` (rows
+        ``r_j = x[rate_j] − xdot[position_j]``), row ``r_j`` of an interval is
+        ``z[defined_j] − (z[plus_j] − z[minus_j]) / (T / N)``: the rate at the interval's
+        end node minus the difference quotient of the position between its nodes. Setting
+        ``z[defined_j] = (z[plus_j] − z[minus_j]) / (T / N)`` makes the row exactly zero,
+        so a solver may substitute those inputs (see
+        :class:`~runmad_drake.solvers.elimination.ReducedNLP`). The midpoint scheme's rows
+        average two nodes' rates, so they define nothing here (``None``).
+        """
+        defs = getattr(self.dynamics, "rate_definitions", None)
+        if self.scheme != "backward_euler" or defs is None:
+            return None
+        rows, rates, positions = (np.asarray(a, dtype=np.int64) for a in defs)
+        return InputDefinitions(
+            rows=rows,
+            defined=self.off_xn + rates,
+            plus=self.off_xn + positions,
+            minus=self.off_xp + positions,
+            duration_input=self.off_T,
+            duration=self.duration,
+            n_intervals=self.n_intervals,
+        )
 
     def _split(self, z):
         z = np.atleast_2d(z)
