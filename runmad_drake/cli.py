@@ -129,6 +129,13 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         "with this CPU's kernels, 24-46%% less linear-solver time than casadi's own Core 2 "
         "build; casadi: that build, other iterates)",
     )
+    p.add_argument(
+        "--eliminate-velocities",
+        action="store_true",
+        help="ipopt-mumps: substitute the velocities that backward Euler's kinematic rows "
+        "define before IPOPT sees the problem (same problem, a KKT system with 16-21%% "
+        "fewer factor entries, other iterates; see README, Performance)",
+    )
 
 
 def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
@@ -283,8 +290,12 @@ def _job(args):
 
 
 def _solver_options(args) -> dict:
-    """SolverOptions fields set on the command line (``--mumps-blas``)."""
-    return {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
+    """SolverOptions fields set on the command line (``--mumps-blas``,
+    ``--eliminate-velocities``)."""
+    opts: dict = {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
+    if args.eliminate_velocities:
+        opts["eliminate_velocities"] = True
+    return opts
 
 
 def _load_result(path: Path):

@@ -133,7 +133,8 @@ def test_random_attempts_reach_the_job(monkeypatch, tmp_path):
 
 
 def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
-    """``--mumps-blas casadi|scipy-openblas`` becomes the job's ``SolverOptions`` field;
+    """``--mumps-blas casadi|scipy-openblas`` and ``--eliminate-velocities`` become the
+    job's ``SolverOptions`` fields;
     without it the job sets nothing (the package default, scipy-openblas); a bad value is
     refused."""
     import runmad_drake.pipeline as pipeline
@@ -149,6 +150,7 @@ def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
         ([], {}),
         (["--mumps-blas", "scipy-openblas"], {"mumps_blas": "scipy-openblas"}),
         (["--mumps-blas", "casadi"], {"mumps_blas": "casadi"}),
+        (["--eliminate-velocities"], {"eliminate_velocities": True}),
     ):
         with pytest.raises(SystemExit):
             main(["standing", "--out", str(tmp_path / "o"), "--quiet", *extra])

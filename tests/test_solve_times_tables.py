@@ -133,3 +133,25 @@ def test_seeds_run_one_group_per_seed_and_keep_each_finished_group(monkeypatch):
     final_rows, table = writes[-1][1], writes[-1][2]
     assert [r["group_seed"] for r in final_rows] == [3, 3, 5, 5, 3, 3]
     assert "2 of 2 groups pass" in table
+
+
+def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
+    """``--eliminate-velocities on|off`` sets ``run_one``'s argument of the ipopt-mumps
+    solves (not Drake's IPOPT's); without it the spec leaves the package default."""
+    seen = []
+
+    def fake_subprocess(spec, timeout_s=None, env=None):
+        seen.append(dict(spec))
+        return {**_row(spec["name"], spec["seed"], 0), "solver": spec["solver"]}
+
+    monkeypatch.setattr(solve_times, "run_subprocess", fake_subprocess)
+    monkeypatch.setattr(solve_times, "_write", lambda *a, **k: None)
+    for flag, expected in ((["--eliminate-velocities", "on"], True), ([], None)):
+        seen.clear()
+        solve_times.main(
+            ["--solvers", "ipopt-mumps,ipopt", "--iteration-cap", "ipopt=3",
+             "--problems", "standing", *flag]
+        )  # fmt: skip
+        by_solver = {s["solver"]: s for s in seen}
+        assert by_solver["ipopt-mumps"].get("eliminate_velocities") == expected
+        assert "eliminate_velocities" not in by_solver["ipopt"]

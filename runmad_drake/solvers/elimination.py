@@ -256,13 +256,11 @@ class ReducedNLP:
     ) -> float:
         """Max violation of IPOPT's row bounds (by ``g``, (ipopt_m,)) and of the bounds of
         ``z``."""
+        from .ipopt_mumps import bound_violation
+
         lbg = self.ipopt_lbg if lbg is None else lbg
         ubg = self.ipopt_ubg if ubg is None else ubg
-        vals = [0.0]
-        if g.size:
-            vals.append(float(np.max(np.maximum(lbg - g, g - ubg), initial=0.0)))
-        vals.append(float(np.max(np.maximum(self.lbx - z, z - self.ubx), initial=0.0)))
-        return max(vals)
+        return bound_violation(z, self.lbx, self.ubx, g, lbg, ubg)
 
     def jacobian(self, z: np.ndarray):
         """IPOPT's Jacobian at ``z`` as a scipy CSC matrix (ipopt_m, n)."""

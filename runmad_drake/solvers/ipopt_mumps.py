@@ -702,11 +702,24 @@ class AssembledNLP:
         (e.g. the rows passed to IPOPT)."""
         lbg = self.lbg if lbg is None else lbg
         ubg = self.ubg if ubg is None else ubg
-        vals = [0.0]
-        if g.size:
-            vals.append(float(np.max(np.maximum(lbg - g, g - ubg), initial=0.0)))
-        vals.append(float(np.max(np.maximum(self.lbx - x, x - self.ubx), initial=0.0)))
-        return max(vals)
+        return bound_violation(x, self.lbx, self.ubx, g, lbg, ubg)
+
+
+def bound_violation(
+    x: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+    g: np.ndarray,
+    lbg: np.ndarray,
+    ubg: np.ndarray,
+) -> float:
+    """Max violation of ``lbx <= x <= ubx`` (n,) and ``lbg <= g <= ubg`` (m,), in the
+    units of x and g (0 when both hold)."""
+    vals = [0.0]
+    if g.size:
+        vals.append(float(np.max(np.maximum(lbg - g, g - ubg), initial=0.0)))
+    vals.append(float(np.max(np.maximum(lbx - x, x - ubx), initial=0.0)))
+    return max(vals)
 
 
 def expected_ipopt_counts(prog: MathematicalProgram) -> dict[str, int]:

@@ -349,32 +349,6 @@ class StaticDynamicsEvaluator:
         """``(rows, cols)`` of the nonzeros of ``d output / d z`` (fixed)."""
         return self.sparsity_rows, self.sparsity_cols
 
-    def input_definitions(self) -> InputDefinitions | None:
-        """The output rows that *define* one input each, or ``None`` (no such rows).
-
-        With ``backward_euler`` and a model that declares ``rate_definitions`` (rows
-        ``r_j = x[rate_j] − xdot[position_j]``), row ``r_j`` of an interval is
-        ``z[defined_j] − (z[plus_j] − z[minus_j]) / (T / N)``: the rate at the interval's
-        end node minus the difference quotient of the position between its nodes. Setting
-        ``z[defined_j] = (z[plus_j] − z[minus_j]) / (T / N)`` makes the row exactly zero,
-        so a solver may substitute those inputs (see
-        :class:`~runmad_drake.solvers.elimination.ReducedNLP`). The midpoint scheme's rows
-        average two nodes' rates, so they define nothing here (``None``).
-        """
-        defs = getattr(self.dynamics, "rate_definitions", None)
-        if self.scheme != "backward_euler" or defs is None:
-            return None
-        rows, rates, positions = (np.asarray(a, dtype=np.int64) for a in defs)
-        return InputDefinitions(
-            rows=rows,
-            defined=self.off_xn + rates,
-            plus=self.off_xn + positions,
-            minus=self.off_xp + positions,
-            duration_input=self.off_T,
-            duration=self.duration,
-            n_intervals=self.n_intervals,
-        )
-
     def _split(self, z):
         z = np.atleast_2d(z)
         x = z[:, : self.nx]
