@@ -479,6 +479,13 @@ def _solve_stages(
         if own:  # the problem's own soft-stage options; the job's options win
             first = replace(first, options={**own, **first.options})
         info = {"weight": float(soft), "rows": rows, "n_intervals": int(n_soft)}
+        if first.options.get("eliminate_velocities"):
+            # The stage starts from the far guess: substituting its velocities would
+            # replace them by difference quotients of its coordinates (of a random guess:
+            # up to ~100 rad/s against bounds of 30). Only the warm-started stage after it
+            # substitutes (measured: random_starts.md, session 17).
+            first = replace(first, options={**first.options, "eliminate_velocities": False})
+            info["eliminate_velocities"] = False
         if settings.solver != "snopt":
             if own:  # the field values the stage runs with
                 info["solver_options"] = {key: first.options[key] for key in own}

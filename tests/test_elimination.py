@@ -247,3 +247,30 @@ def test_running_warm_start_converges_to_the_same_optimum(straight_n10):
     # 2.5°, a weakly determined foot coordinate)
     dq = r1.x[:, layout.Q] - r0.x[:, layout.Q]
     assert np.sqrt(np.mean(dq**2)) < 0.01 and np.abs(dq).max() < 0.1
+
+
+def test_random_start_substitutes_in_the_warm_started_stage_only(model, dyn, monkeypatch):
+    """A random start's soft stage keeps the velocities as variables (its guess's
+    velocities are not difference quotients of its coordinates); the exact stage, warm
+    started from it, substitutes them: read off the options each solve receives."""
+    from runmad_drake import pipeline
+
+    seen = []
+    real_solve = pipeline.solve
+
+    def spy(prog, solver, initial_guess=None, options=None, **kwargs):
+        seen.append(options.eliminate_velocities)
+        return real_solve(prog, solver, initial_guess, options.replace(max_iter=1), **kwargs)
+
+    monkeypatch.setattr(pipeline, "solve", spy)
+    problem = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=3))
+    job = JobSettings(
+        progress=False,
+        restart_when_stalled=False,
+        random_attempts=1,
+        options={"eliminate_velocities": True},
+    )
+    _, sr = solve_problem(problem, job)
+    assert seen == [False, True]
+    assert sr.details["soft_start"]["eliminate_velocities"] is False
+    assert sr.details["substituted_variables"] == 3 * layout.N_DOF
