@@ -482,8 +482,9 @@ def _solve_stages(
         if first.options.get("eliminate_velocities"):
             # The stage starts from the far guess: substituting its velocities would
             # replace them by difference quotients of its coordinates (of a random guess:
-            # up to ~100 rad/s against bounds of 30). Only the warm-started stage after it
-            # substitutes (measured: random_starts.md, session 17).
+            # up to ~100 rad/s against bounds of 30). A design choice, not a measured gain
+            # (random_starts.md, session 17): only the warm-started stage after it
+            # substitutes.
             first = replace(first, options={**first.options, "eliminate_velocities": False})
             info["eliminate_velocities"] = False
         if settings.solver != "snopt":

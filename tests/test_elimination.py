@@ -148,7 +148,10 @@ def test_pendulum_definitions_and_derivatives():
     assert red.num_substituted == N - 1
     assert red.num_bound_rows == N - 1
     assert red.n == nlp.n - (N - 1)
-    assert red.ipopt_m == nlp.ipopt_m - (N - 1) + (N - 1)
+    # N - 1 defining rows dropped, N - 1 bound rows added, in that order
+    assert red.ipopt_m == nlp.ipopt_m
+    np.testing.assert_array_equal(red.ipopt_lbg[-(N - 1) :], -2.5)
+    np.testing.assert_array_equal(red.ipopt_ubg[-(N - 1) :], 2.5)
     z = red.reduce(np.random.default_rng(1).uniform(-1, 1, nlp.n))
     x = red.expand(z)
     g = nlp.evaluate_values(x)[1]
@@ -156,20 +159,63 @@ def test_pendulum_definitions_and_derivatives():
     check_against_references(red, z)
 
 
-@pytest.mark.parametrize("backend", ["ipopt-mumps", "ipopt"])
-def test_pendulum_same_optimum_with_and_without(backend):
+@pytest.mark.parametrize("reference", ["ipopt-mumps", "ipopt"])
+def test_pendulum_same_optimum_with_and_without(reference):
+    """The substituted solve against the plain one of either IPOPT backend (Drake's
+    IPOPT, with SPRAL, is an independent reference)."""
     opts = SolverOptions(tol=1e-9, constr_viol_tol=1e-9)
-    ref = solve_program(pendulum(), solver="ipopt-mumps", options=opts)
-    sub = solve_program(pendulum(), solver=backend, options=opts.replace(eliminate_velocities=True))
+    ref = solve_program(pendulum(), solver=reference, options=opts)
+    sub = solve_program(
+        pendulum(), solver="ipopt-mumps", options=opts.replace(eliminate_velocities=True)
+    )
     assert ref.success and sub.success, (ref.status, sub.status)
     assert sub.objective == pytest.approx(ref.objective, rel=1e-6)
     np.testing.assert_allclose(sub.x, ref.x, atol=1e-5)
     assert sub.constraint_violation <= 1e-8
     # the velocity bound is active at the optimum, so the bound rows matter
     assert np.max(np.abs(ref.x[21:42])) == pytest.approx(2.5, abs=1e-6)
-    if backend == "ipopt-mumps":
-        assert sub.details["substituted_variables"] == 19
+    assert sub.details["substituted_variables"] == 19
+    if reference == "ipopt-mumps":
         assert ref.details["substituted_variables"] == 0
+
+
+class Defines(FunctionSparseEvaluator):
+    """``z = [a, b, c]``, one row ``a − (b − c) / (1 / 2)`` that defines ``a``
+    (``T = 1``, ``N = 2``)."""
+
+    def __init__(self) -> None:
+        def fun(z):
+            return np.array([z[0] - 2.0 * (z[1] - z[2])]), np.array([1.0, -2.0, 2.0])
+
+        super().__init__(fun, 3, 1, np.zeros(3, int), np.arange(3))
+
+    def input_definitions(self) -> InputDefinitions:
+        row, a, b, c = np.array([0]), np.array([0]), np.array([1]), np.array([2])
+        return InputDefinitions(row, a, b, c, duration_input=None, duration=1.0, n_intervals=2)
+
+
+def test_only_usable_definitions_are_substituted():
+    """A definition is used only if its row is an equality = 0, its variable is free,
+    defined once (the first definition wins, the second stays a row) and not an input of
+    another definition."""
+    prog = MathematicalProgram()
+    v = prog.NewContinuousVariables(9, "v")
+    ev = Defines()
+    add_sparse_constraint(prog, ev, 0.0, 0.0, v[[0, 1, 2]])  # defines v0
+    add_sparse_constraint(prog, ev, 0.0, 0.0, v[[0, 3, 4]])  # v0 again: stays a row
+    add_sparse_constraint(prog, ev, -1.0, 1.0, v[[5, 1, 2]])  # not an equality
+    add_sparse_constraint(prog, ev, 0.0, 0.0, v[[6, 7, 8]])  # would define v6, but ...
+    add_sparse_constraint(prog, ev, 0.0, 0.0, v[[3, 6, 1]])  # ... v6 is an input of v3's
+    nlp = AssembledNLP(prog)
+    defs = collect_definitions(nlp)
+    np.testing.assert_array_equal(defs["defined"], [0, 3])
+    np.testing.assert_array_equal(defs["rows"], [0, 4])
+    red = ReducedNLP(nlp)
+    assert red.n == 7 and red.ipopt_m == 3 and red.num_bound_rows == 0
+    z = red.reduce(np.random.default_rng(4).uniform(-1, 1, 9))
+    x = red.expand(z)
+    assert x[0] == (x[1] - x[2]) / 0.5 and x[3] == (x[6] - x[1]) / 0.5
+    check_against_references(red, z)
 
 
 def test_option_is_validated():

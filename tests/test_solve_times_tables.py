@@ -146,7 +146,11 @@ def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
 
     monkeypatch.setattr(solve_times, "run_subprocess", fake_subprocess)
     monkeypatch.setattr(solve_times, "_write", lambda *a, **k: None)
-    for flag, expected in ((["--eliminate-velocities", "on"], True), ([], None)):
+    for flag, expected in (
+        (["--eliminate-velocities", "on"], True),
+        (["--eliminate-velocities", "off"], False),
+        ([], None),
+    ):
         seen.clear()
         solve_times.main(
             ["--solvers", "ipopt-mumps,ipopt", "--iteration-cap", "ipopt=3",

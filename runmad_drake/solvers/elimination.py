@@ -13,21 +13,25 @@ defining rows are then exactly zero and are not passed to IPOPT. A substituted v
 bounds (``|q̇| ≤ 30`` rad/s or m/s, Table S2) become rows ``lbx ≤ x[q̇_k](z) ≤ ubx`` of
 IPOPT's problem, so the feasible set is the program's, unchanged.
 
-Why: the KKT matrix MUMPS factorises loses 66 rows and columns per node (the velocity
-columns and the kinematic rows; the bound rows bring 33 back, but as inequality rows
-that couple only two nodes' coordinates). Measured on straight running at N = 50 (the
-data guess, MUMPS's factor ``INFO(9)``; ``benchmarks/results/profile_N50.md``, session
-17): 3.96 million factor entries with the velocities, 3.15 million without them (−20 %).
+Why: per node, the matrix MUMPS factorises loses the 33 velocity columns and the 33
+kinematic rows and gains 33 bound rows with their 33 slack columns, so its dimension is
+unchanged; but the new rows couple only the coordinates of two nodes, and the factor
+fills in less. Measured at N = 50 (IPOPT's first factorisation at the data guess,
+MUMPS's ``INFO(9)``; ``benchmarks/results/profile_N50.md``, session 17): straight
+running 3.95 → 3.32 million factor entries (−16 %), curved running 4.63 → 3.64 million
+(−21 %).
 
 Which rows define which variables is declared by the evaluators, not guessed: a
 registered sparse constraint whose evaluator has ``input_definitions()`` (see
 :class:`~runmad_drake.transcription.collocation.InputDefinitions`) offers them; a
 definition is used when its row is an equality ``= 0``, its variable is not fixed, not
-defined twice and not itself an input of a definition.
+defined twice (the first definition is used) and not itself an input of a used
+definition.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -74,14 +78,17 @@ def collect_definitions(nlp: Any) -> dict[str, np.ndarray]:
     }
     if out["rows"].size == 0:
         return out
+    # in turn: an equality row = 0 defining a free variable; a variable defined twice keeps
+    # its first definition (the other row stays a row); a variable that is an input of a
+    # kept definition is not substituted (no chains; its own row stays a row)
     ok = (nlp.lbg[out["rows"]] == 0.0) & (nlp.ubg[out["rows"]] == 0.0)
     ok &= nlp.lbx[out["defined"]] < nlp.ubx[out["defined"]]
-    # a variable defined twice keeps its first definition (the other row stays a row)
+    out = {k: v[ok] for k, v in out.items()}
     first = np.zeros(out["defined"].size, dtype=bool)
     first[np.unique(out["defined"], return_index=True)[1]] = True
-    ok &= first
+    out = {k: v[first] for k, v in out.items()}
     inputs = np.concatenate([out["plus"], out["minus"], out["duration_index"]])
-    ok &= ~np.isin(out["defined"], inputs)
+    ok = ~np.isin(out["defined"], inputs)
     return {k: v[ok] for k, v in out.items()}
 
 
@@ -103,8 +110,10 @@ class ReducedNLP:
         ipopt_m, ipopt_lbg, ipopt_ubg, ipopt_jac_indptr, ipopt_jac_indices: IPOPT's rows,
         their bounds and the CSC structure of their Jacobian (ipopt_m, n);
         kept: program indices of the variables IPOPT keeps (n,);
+        nnz: nonzeros of IPOPT's Jacobian;
         num_substituted: number of substituted variables; num_bound_rows: of those, with
-        a bound row.
+        a bound row; chain_time_s: wall time [s] spent in the substitution and the chain
+        rule (on top of the program's own evaluations, ``nlp.eval_time_s``).
     """
 
     def __init__(self, nlp: Any, definitions: dict[str, np.ndarray] | None = None) -> None:
@@ -178,6 +187,7 @@ class ReducedNLP:
         ).astype(np.int8)
         self._cache_z: np.ndarray | None = None
         self._cache: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.chain_time_s = 0.0
 
     # ------------------------------------------------------------------ mapping
     def _durations(self, x: np.ndarray) -> np.ndarray:
@@ -215,7 +225,9 @@ class ReducedNLP:
     # ------------------------------------------------------------------ evaluation
     def evaluate_values(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """``(f, g (ipopt_m,))`` at ``z``."""
+        t0 = time.perf_counter()
         x = self.expand(z)
+        self.chain_time_s += time.perf_counter() - t0
         f, g = self.nlp.evaluate_values(x)
         return f, self._rows(x, self.nlp.for_ipopt(g))
 
@@ -225,8 +237,11 @@ class ReducedNLP:
         z = np.asarray(z, dtype=float).ravel()
         if self._cache_z is not None and np.array_equal(z, self._cache_z):
             return self._cache  # type: ignore[return-value]
+        t0 = time.perf_counter()
         x = self.expand(z)
+        t_eval = time.perf_counter()
         f, grad_x, g, jac = self.nlp.evaluate(x)
+        t0 -= time.perf_counter() - t_eval  # the program's own evaluation is not ours
         g_i, jac_i = self.nlp.for_ipopt(g, jac)
         source = np.append(jac_i, 1.0)[self._src]
         data = np.bincount(
@@ -238,6 +253,7 @@ class ReducedNLP:
         grad = grad_x[self.kept] + np.bincount(self._grad_cols, weights=chain, minlength=self.n)
         self._cache_z = z.copy()
         self._cache = (f, grad, self._rows(x, g_i), data)
+        self.chain_time_s += time.perf_counter() - t0
         return self._cache
 
     def _rows(self, x: np.ndarray, g_ipopt: np.ndarray) -> np.ndarray:

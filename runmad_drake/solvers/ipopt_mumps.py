@@ -915,7 +915,11 @@ def solve_ipopt_mumps(
         stamps, and ``details`` holding casadi's timing stats, evaluation counts and which
         allocator settings were applied (``retain_freed_memory``: None when not asked)
         and which BLAS MUMPS called (``blas``, :func:`~runmad_drake.solvers.blas.
-        blas_in_use`).
+        blas_in_use`). With ``options.eliminate_velocities`` IPOPT solves the
+        :class:`~runmad_drake.solvers.elimination.ReducedNLP` of the program (when it
+        substitutes anything) and the result's ``x`` is the program's full point;
+        ``details["substituted_variables"]`` counts the substituted variables (0
+        without) and ``details["ipopt_jacobian_nnz"]`` the nonzeros of IPOPT's Jacobian.
     """
     import casadi as ca  # only here: casadi and opensim cannot share a process
 
@@ -1002,7 +1006,8 @@ def solve_ipopt_mumps(
         "blas": blas_in_use(),
         "num_evaluations": nlp.num_evaluations,
         "num_jacobian_evaluations": nlp.num_jacobian_evaluations,
-        "eval_time_s": nlp.eval_time_s,
+        # the substitution's chain rule counts as evaluation
+        "eval_time_s": nlp.eval_time_s + getattr(ipnlp, "chain_time_s", 0.0),
         "jacobian_time_s": nlp.jacobian_time_s,
         "batched_bindings": sum(len(grp.blocks) for grp in nlp.groups),
         "jacobian_nnz": nlp.nnz,

@@ -175,13 +175,15 @@ class SolverOptions:
             constraint row defines (backward Euler's kinematic rows define the velocities
             ``q̇_k = (q_k − q_{k−1}) / h`` of nodes 1..N) before IPOPT sees the program
             (:class:`~runmad_drake.solvers.elimination.ReducedNLP`; same feasible set,
-            smaller KKT system). Ignored by the other backends. Measured at N = 50
+            a KKT system of the same dimension that fills in less). Ignored by the other
+            backends. Measured at N = 50
             (``benchmarks/results/profile_N50.md``, session 17): MUMPS's factor 16 %
             (straight running) and 21 % (curved) smaller, the linear solver ~20 % faster
             per iteration; other iterates, and on the random starts measured it converged
             less often than without (``random_starts.md``, session 17), so it is off by
-            default. A random start's soft stage never substitutes (its guess's
-            velocities are not difference quotients of its coordinates).
+            default. The pipeline's soft first stage of a random start does not
+            substitute (its guess's velocities are not difference quotients of its
+            coordinates); a solve from a random guess without that stage does.
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:
