@@ -35,6 +35,9 @@ import time
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
+
+from .ipopt_mumps import bound_violation, coo_to_csc
 
 __all__ = ["ReducedNLP", "collect_definitions"]
 
@@ -170,13 +173,8 @@ class ReducedNLP:
         self._src = np.concatenate([p[2] for p in parts])
         self._kind = np.concatenate([np.full(p[0].size, p[3], dtype=np.int8) for p in parts])
         self._def = np.concatenate([p[4] for p in parts])
-        key = t_cols * max(m, 1) + t_rows
-        ukey, self._slot = np.unique(key, return_inverse=True)
-        self.nnz = int(ukey.size)
-        self.ipopt_jac_indices = (ukey % max(m, 1)).astype(np.int64)
-        self.ipopt_jac_indptr = np.searchsorted(ukey // max(m, 1), np.arange(n + 1)).astype(
-            np.int64
-        )
+        self._slot, self.ipopt_jac_indices, self.ipopt_jac_indptr = coo_to_csc(t_rows, t_cols, m, n)
+        self.nnz = int(self.ipopt_jac_indices.size)
         # gradient: grad_z = grad_x[kept] + the substituted entries' chain rule
         e_all = np.arange(k)
         g_cols = [pos[self._plus], pos[self._minus], pos[self._t_index[self._t_var]]]
@@ -208,19 +206,15 @@ class ReducedNLP:
         """IPOPT's point ``z`` (n,) of a program point ``x`` (nlp.n,) (its kept entries)."""
         return np.asarray(x, dtype=float).ravel()[self.kept].copy()
 
-    def _factors(self, kind: np.ndarray, e: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """``∂x[d_e]/∂z`` entries for entries of ``kind`` and definition ``e``."""
+    def _factor_table(self, x: np.ndarray) -> np.ndarray:
+        """``(4, k)``: per definition, the factor of an entry of each kind at the program
+        point ``x`` (rows ``_COPY`` 1, ``_PLUS`` ``∂x[d]/∂z[p] = N/T``, ``_MINUS``
+        ``−N/T``, ``_DURATION`` ``∂x[d]/∂T = −x[d]/T``); index it ``[kind, e]``."""
+        if not self._defined.size:  # nothing substituted: every entry is a copy
+            return np.ones((4, 1))
         T = self._durations(x)
         inv_h = self._n_int / T
-        fac = np.ones(kind.size)
-        for kd, val in (
-            (_PLUS, inv_h),
-            (_MINUS, -inv_h),
-            (_DURATION, -x[self._defined] / T),
-        ):
-            sel = kind == kd
-            fac[sel] = val[e[sel]]
-        return fac
+        return np.stack([np.ones_like(T), inv_h, -inv_h, -x[self._defined] / T])
 
     # ------------------------------------------------------------------ evaluation
     def evaluate_values(self, z: np.ndarray) -> tuple[float, np.ndarray]:
@@ -243,13 +237,13 @@ class ReducedNLP:
         f, grad_x, g, jac = self.nlp.evaluate(x)
         t0 -= time.perf_counter() - t_eval  # the program's own evaluation is not ours
         g_i, jac_i = self.nlp.for_ipopt(g, jac)
+        table = self._factor_table(x)
         source = np.append(jac_i, 1.0)[self._src]
         data = np.bincount(
-            self._slot, weights=source * self._factors(self._kind, self._def, x),
-            minlength=self.nnz,
-        )  # fmt: skip
+            self._slot, weights=source * table[self._kind, self._def], minlength=self.nnz
+        )
         gd = grad_x[self._defined][self._grad_def]
-        chain = gd * self._factors(self._grad_kind, self._grad_def, x)
+        chain = gd * table[self._grad_kind, self._grad_def]
         grad = grad_x[self.kept] + np.bincount(self._grad_cols, weights=chain, minlength=self.n)
         self._cache_z = z.copy()
         self._cache = (f, grad, self._rows(x, g_i), data)
@@ -272,16 +266,12 @@ class ReducedNLP:
     ) -> float:
         """Max violation of IPOPT's row bounds (by ``g``, (ipopt_m,)) and of the bounds of
         ``z``."""
-        from .ipopt_mumps import bound_violation
-
         lbg = self.ipopt_lbg if lbg is None else lbg
         ubg = self.ipopt_ubg if ubg is None else ubg
         return bound_violation(z, self.lbx, self.ubx, g, lbg, ubg)
 
     def jacobian(self, z: np.ndarray):
         """IPOPT's Jacobian at ``z`` as a scipy CSC matrix (ipopt_m, n)."""
-        import scipy.sparse as sp
-
         data = self.evaluate(z)[3]
         return sp.csc_matrix(
             (data, self.ipopt_jac_indices, self.ipopt_jac_indptr), shape=(self.ipopt_m, self.n)

@@ -96,6 +96,25 @@ def column_coloring(rows: np.ndarray, cols: np.ndarray, num_cols: int) -> np.nda
     return colour
 
 
+def coo_to_csc(
+    rows: np.ndarray, cols: np.ndarray, m: int, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The CSC structure of an ``(m, n)`` matrix given by COO entries ``(rows, cols)``
+    (``(k,)`` each), duplicates merged.
+
+    Returns:
+        ``(slot, indices, indptr)``: the CSC data slot of each COO entry ``(k,)`` (sum the
+        entries into it, e.g. ``np.bincount(slot, weights=values, minlength=nnz)``), the
+        row of each slot ``(nnz,)`` (sorted within each column) and the column pointers
+        ``(n + 1,)``.
+    """
+    key = np.asarray(cols, dtype=np.int64) * max(m, 1) + np.asarray(rows, dtype=np.int64)
+    ukey, slot = np.unique(key, return_inverse=True)
+    indices = (ukey % max(m, 1)).astype(np.int64)
+    indptr = np.searchsorted(ukey // max(m, 1), np.arange(n + 1)).astype(np.int64)
+    return slot.astype(np.int64), indices, indptr
+
+
 class _Block:
     """One constraint binding: rows [offset, offset+m) of g, nonzeros (rows, cols) local."""
 
@@ -521,15 +540,10 @@ class AssembledNLP:
         r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
         c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
         self.coo_nnz = r.size
-        # CSC with duplicates merged; pos maps each COO entry to its CSC data slot
-        key = c * max(self.m, 1) + r
-        ukey, pos = np.unique(key, return_inverse=True)
-        self.jac_pos = pos.astype(np.int64)
-        self.nnz = int(ukey.size)
-        self.jac_rows = (ukey % max(self.m, 1)).astype(np.int64)
-        jcols = (ukey // max(self.m, 1)).astype(np.int64)
+        # CSC with duplicates merged; jac_pos maps each COO entry to its CSC data slot
+        self.jac_pos, self.jac_rows, self.jac_indptr = coo_to_csc(r, c, self.m, self.n)
+        self.nnz = int(self.jac_rows.size)
         self.jac_indices = self.jac_rows
-        self.jac_indptr = np.searchsorted(jcols, np.arange(self.n + 1)).astype(np.int64)
 
     def _select_ipopt_rows(self) -> None:
         """Rows IPOPT sees: all but the *free* ones (both bounds infinite, e.g. the joint
