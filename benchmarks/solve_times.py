@@ -44,7 +44,7 @@ import time
 from pathlib import Path
 from statistics import median
 
-from runmad_drake.cli import band_argument
+from runmad_drake.cli import band_argument, stance_band_argument
 from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
 from runmad_drake.solvers.options import MUMPS_BLAS
 
@@ -64,11 +64,16 @@ def build(
     nodes: int,
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
+    stance_band: tuple[float, float] | None = None,
 ):
     """The problem ``name`` at ``nodes`` intervals (running problems: with the vertical
     impulse bands [BW] ``impulse_band`` (both feet) and ``foot_impulse_band`` (each
-    foot), if given)."""
-    bands = {"vertical_impulse_band": impulse_band, "foot_impulse_band": foot_impulse_band}
+    foot), and each foot's stance band ``stance_band`` (fractions), if given)."""
+    bands = {
+        "vertical_impulse_band": impulse_band,
+        "foot_impulse_band": foot_impulse_band,
+        "stance_band": stance_band,
+    }
     from runmad_drake.data.tracking import load_bundled
 
     if name == "standing":
@@ -133,6 +138,7 @@ def run_one(
     stage_wall_limit_s: float | None = None,
     mumps_blas: str | None = None,
     eliminate_velocities: bool | None = None,
+    stance_band: tuple[float, float] | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -153,7 +159,8 @@ def run_one(
     ``Maximum_WallTime_Exceeded`` and its last iterate). ``mumps_blas``:
     ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default).
     ``eliminate_velocities``: ``SolverOptions.eliminate_velocities`` of an ipopt-mumps
-    solve (None: the package default)."""
+    solve (None: the package default). ``stance_band``: each foot's stance band of a running
+    problem (:func:`build`)."""
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import (
@@ -167,7 +174,7 @@ def run_one(
     model = load_runmad()
     dyn = RunmadDynamics(model, multibody)
     t0 = time.perf_counter()
-    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band)
+    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band, stance_band)
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     if stage_wall_limit_s is not None:
@@ -224,6 +231,7 @@ def run_one(
         "coarse_nodes": coarse_nodes if staged else None,
         "impulse_band": None if impulse_band is None else list(impulse_band),
         "foot_impulse_band": None if foot_impulse_band is None else list(foot_impulse_band),
+        "stance_band": None if stance_band is None else list(stance_band),
         "stages": {
             k: v for k, v in (sr.details or {}).items() if k in ("soft_start", "coarse", "restarts")
         },
@@ -265,7 +273,8 @@ def timeout_row(spec: dict, timeout_s: float) -> dict:
         "success": False, "iterations": None, "max_iter": spec["max_iter"],
         "staged": spec.get("staged", True), "coarse_nodes": spec.get("coarse_nodes"),
         "impulse_band": spec.get("impulse_band"),
-        "foot_impulse_band": spec.get("foot_impulse_band"), "stages": {}, "build_s": None,
+        "foot_impulse_band": spec.get("foot_impulse_band"),
+        "stance_band": spec.get("stance_band"), "stages": {}, "build_s": None,
         "processes": spec.get("processes"), "multibody": spec.get("multibody"),
         "gait_check": None,
         "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
@@ -346,11 +355,13 @@ def stages_text(row: dict) -> str:
 
 
 def _bands_text(row: dict) -> str:
-    """`` (impulse band 0.98–1.02 BW, per foot 0.4–0.6 BW)`` of a row, or ``""``."""
+    """`` (impulse band 0.98–1.02 BW, per foot 0.4–0.6 BW, stance 0.2–0.45)`` of a row, or
+    ``""``."""
     bands = [
-        f"{label} {b[0]:g}–{b[1]:g} BW"
-        for label, b in (("impulse band", row.get("impulse_band")),
-                         ("per foot", row.get("foot_impulse_band")))
+        f"{label} {b[0]:g}–{b[1]:g}{unit}"
+        for label, b, unit in (("impulse band", row.get("impulse_band"), " BW"),
+                               ("per foot", row.get("foot_impulse_band"), " BW"),
+                               ("stance", row.get("stance_band"), ""))
         if b
     ]  # fmt: skip
     return f" ({', '.join(bands)})" if bands else ""
@@ -707,12 +718,19 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="ipopt-mumps: SolverOptions.eliminate_velocities (default: the package's)",
     )
+    ap.add_argument(
+        "--stance-band",
+        default=None,
+        metavar="LO,HI",
+        help="running problems: each foot's stance band (fractions of the cycle), as "
+        "`runmad run --stance-band`",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.one is not None:  # child process: one solve (run_one's arguments), one JSON line
         spec = json.loads(args.one)
-        for key in ("impulse_band", "foot_impulse_band"):
+        for key in ("impulse_band", "foot_impulse_band", "stance_band"):
             if spec.get(key) is not None:
                 spec[key] = tuple(spec[key])
         print(json.dumps(run_one(**spec)), flush=True)
@@ -726,6 +744,12 @@ def main(argv: list[str] | None = None) -> int:
         except argparse.ArgumentTypeError as exc:
             ap.error(str(exc))
         bands[key] = None if band is None else list(band)
+    try:  # the CLI's parser: "LO,HI" with 0 <= LO <= HI <= 1, or "none"
+        band = None if args.stance_band is None else stance_band_argument(args.stance_band)
+    except argparse.ArgumentTypeError as exc:
+        ap.error(str(exc))
+    if band is not None:
+        bands["stance_band"] = list(band)
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1 (got {args.jobs})")
     seeds = [args.seed]

@@ -55,6 +55,19 @@ def band_argument(flag: str):
     return parse
 
 
+def stance_band_argument(text: str) -> tuple[float, float] | None:
+    """argparse type of ``--stance-band``: ``"LO,HI"`` -> ``(LO, HI)`` with
+    ``0 <= LO <= HI <= 1`` (fractions of the cycle); ``"none"`` -> ``None``."""
+    if text.strip().lower() == "none":
+        return None
+    from runmad_drake.transcription.tracking import check_stance_band
+
+    try:
+        return check_stance_band(text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--stance-band: {exc} (got {text!r})") from None
+
+
 def _positive_int(name: str, lo: int):
     def parse(text: str) -> int:
         try:
@@ -161,6 +174,15 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
             help=f"keep {what} within [LO, HI] body weights; 'none' for the paper's problem "
             "(default: %(default)s)",
         )
+    p.add_argument(
+        "--stance-band",
+        type=stance_band_argument,
+        default=None,
+        metavar="LO,HI",
+        help="keep each foot's stance (its smooth fraction of the cycle with more than "
+        "0.05 BW on it) within [LO, HI], e.g. 0.2,0.45 (the gait checks' range); 'none' "
+        "(default) for no such constraint",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -391,6 +413,7 @@ def cmd_run(args) -> int:
         duration=args.duration,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
+        stance_band=args.stance_band,
     )
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
@@ -414,6 +437,7 @@ def cmd_curve(args) -> int:
         pin_duration=args.pin_duration,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
+        stance_band=args.stance_band,
     )
     data = None
     if args.track_data is not None or args.track_grf is not None:

@@ -21,6 +21,9 @@ BODY_MASS = 74.9646
 BODY_WEIGHT = BODY_MASS * GRAVITY
 
 # --- Contact model (paper S16-S19) -------------------------------------------------------
+#: Vertical GRF of one foot above which the foot is in stance [BW] (gait metrics, the
+#: running-gait checks, the stance bands' indicator).
+STANCE_THRESHOLD_BW = 0.05
 #: Ground stiffness [BW/m].
 CONTACT_STIFFNESS_BW_PER_M = 100.0
 #: Ground damping [s/m].

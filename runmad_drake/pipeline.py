@@ -31,6 +31,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from runmad_drake import __version__
+from runmad_drake.constants import STANCE_THRESHOLD_BW
 from runmad_drake.dynamics import layout
 from runmad_drake.dynamics.analysis import contact_body_loads
 from runmad_drake.io.atomic import atomic_write_text
@@ -792,7 +793,7 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     i_tz = model.dof_names.index("pelvis_tz")
     dist = np.hypot(q[-1, i_tx] - q[0, i_tx], q[-1, i_tz] - q[0, i_tz])
     out["mean_pelvis_speed_m_s"] = float(dist / result.duration)
-    stance = fy[:N] > 0.05  # 5 % BW threshold
+    stance = fy[:N] > STANCE_THRESHOLD_BW
     out["stance_fraction"] = {"r": float(stance[:, 0].mean()), "l": float(stance[:, 1].mean())}
     out["duration_s"] = float(result.duration)
     return out

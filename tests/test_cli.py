@@ -168,6 +168,9 @@ def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
         ("run", "--impulse-band", "abc", "two numbers LO,HI"),
         ("run", "--foot-impulse-band", "0.6,0.4", "0 <= LO <= HI"),
         ("curve", "--foot-impulse-band", "0.4", "two numbers LO,HI"),
+        ("run", "--stance-band", "0.5,0.2", "0 <= lower <= upper <= 1"),
+        ("run", "--stance-band", "0.2,1.5", "0 <= lower <= upper <= 1"),
+        ("curve", "--stance-band", "0.3", "pair (lower, upper)"),
     ],
 )
 def test_bad_impulse_band(command, flag, band, fragment):
@@ -258,3 +261,20 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
     settings = Result.load(saved).problem["settings"]
     got = (settings["vertical_impulse_band"], settings["foot_impulse_band"])
     assert tuple(None if b is None else tuple(b) for b in got) == expected
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [((), None), (("--stance-band", "0.2,0.45"), (0.2, 0.45)), (("--stance-band", "none"), None)],
+)
+def test_run_passes_the_stance_band_to_the_problem(tmp_path, extra, expected):
+    """``--stance-band`` reaches the solved problem's settings (read back from the saved
+    result; a 4-node problem, 3 iterations: only the wiring is under test)."""
+    from runmad_drake.io.results import Result
+
+    out = tmp_path / "out"
+    argv = ["run", "--nodes", "4", "--max-iter", "3", "--random-attempts", "1"]
+    main([*argv, "--quiet", "--no-figures", "--no-animation", "--out", str(out), *extra])
+    saved = out / "result.npz" if (out / "result.npz").is_file() else out / "result.failed.npz"
+    band = Result.load(saved).problem["settings"]["stance_band"]
+    assert (None if band is None else tuple(band)) == expected

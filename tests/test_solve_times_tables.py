@@ -159,3 +159,26 @@ def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
         by_solver = {s["solver"]: s for s in seen}
         assert by_solver["ipopt-mumps"].get("eliminate_velocities") == expected
         assert "eliminate_velocities" not in by_solver["ipopt"]
+
+
+def test_stance_band_reaches_the_band_problems_only(monkeypatch, capsys):
+    """``--stance-band LO,HI`` sets ``run_one``'s ``stance_band`` of the problems the bands
+    apply to (``--band-problems``); a bad band is rejected by name."""
+    seen = []
+
+    def fake_subprocess(spec, timeout_s=None, env=None):
+        seen.append(dict(spec))
+        return {**_row(spec["name"], spec["seed"], 0), "solver": spec["solver"]}
+
+    monkeypatch.setattr(solve_times, "run_subprocess", fake_subprocess)
+    monkeypatch.setattr(solve_times, "_write", lambda *a, **k: None)
+    solve_times.main(
+        ["--solvers", "ipopt-mumps", "--problems", "standing,straight,curved",
+         "--stance-band", "0.2,0.45"]
+    )  # fmt: skip
+    by_name = {s["name"]: s for s in seen}
+    assert by_name["straight"]["stance_band"] == [0.2, 0.45]
+    assert "stance_band" not in by_name["curved"] and "stance_band" not in by_name["standing"]
+    with pytest.raises(SystemExit):
+        solve_times.main(["--problems", "straight", "--stance-band", "0.6,0.2"])
+    assert "--stance-band" in capsys.readouterr().err

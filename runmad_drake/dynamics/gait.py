@@ -63,9 +63,10 @@ __all__ = [
     "stance_phases",
 ]
 
-#: Vertical GRF of one foot above which the foot is in stance [BW] (as in
-#: :func:`runmad_drake.pipeline.physical_checks`).
-STANCE_THRESHOLD_BW = 0.05
+#: Vertical GRF of one foot above which the foot is in stance [BW] (defined in
+#: :mod:`runmad_drake.constants`; used by :func:`runmad_drake.pipeline.physical_checks` and
+#: the stance bands too).
+STANCE_THRESHOLD_BW = constants.STANCE_THRESHOLD_BW
 
 _SIDES = ("r", "l")
 _I_ROT, _I_TX, _I_TZ = 0, 3, 5

@@ -73,7 +73,12 @@ from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import PIN_FIXED_DURATION, build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
-from runmad_drake.transcription.tracking import add_impulse_bands, check_band
+from runmad_drake.transcription.tracking import (
+    add_impulse_bands,
+    add_stance_bands,
+    check_band,
+    check_stance_band,
+)
 
 MODES = ("predict", "track")
 #: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
@@ -163,6 +168,8 @@ class CurvedSettings:
             ``None`` (no such constraint, as in the paper).
         foot_impulse_band: ``(lower, upper)`` [BW] for each foot's mean vertical GRF, or
             ``None``.
+        stance_band: ``(lower, upper)`` for each foot's smooth stance fraction
+            (:func:`~runmad_drake.transcription.tracking.add_stance_band`), or ``None``.
     """
 
     mode: str = "predict"
@@ -187,6 +194,7 @@ class CurvedSettings:
     position_margin: float = 1.0
     vertical_impulse_band: tuple[float, float] | None = None
     foot_impulse_band: tuple[float, float] | None = None
+    stance_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {
             "tol": 5e-4,
@@ -251,6 +259,7 @@ class CurvedSettings:
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
         check_band("vertical_impulse_band", self.vertical_impulse_band)
         check_band("foot_impulse_band", self.foot_impulse_band)
+        check_stance_band(self.stance_band)
 
 
 @dataclass
@@ -442,6 +451,7 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
 
     cc = curve_mod.add_curve_constraint(traj, radius, speed, turn)
     add_impulse_bands(traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band)
+    add_stance_bands(traj, dynamics, settings.stance_band)
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(
         _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, radius, turn)

@@ -39,7 +39,9 @@ from runmad_drake.transcription.tracking import (
     add_grf_tracking,
     add_impulse_bands,
     add_periodicity,
+    add_stance_bands,
     check_band,
+    check_stance_band,
 )
 
 #: Variance floors of the toolbox's TrackingData.correctVariance.
@@ -104,6 +106,10 @@ class RunningSettings:
             ``None`` (default, the paper's problem) for no such constraint.
         foot_impulse_band: ``(lower, upper)`` [BW] for each foot's mean vertical GRF over
             the cycle (e.g. ``(0.4, 0.6)``: no one-legged hopping), or ``None`` (default).
+        stance_band: ``(lower, upper)`` for each foot's smooth stance fraction (e.g.
+            ``(0.2, 0.45)``, the gait checks' range;
+            :func:`~runmad_drake.transcription.tracking.add_stance_band`), or ``None``
+            (default).
     """
 
     n_intervals: int = 50
@@ -121,6 +127,7 @@ class RunningSettings:
     track_grf: bool = True
     vertical_impulse_band: tuple[float, float] | None = None
     foot_impulse_band: tuple[float, float] | None = None
+    stance_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
     )
@@ -138,6 +145,7 @@ class RunningSettings:
             raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {(lo, hi)}")
         check_band("vertical_impulse_band", self.vertical_impulse_band)
         check_band("foot_impulse_band", self.foot_impulse_band)
+        check_stance_band(self.stance_band)
         for name in (
             "muscle_effort_weight",
             "torque_effort_weight",
@@ -192,6 +200,7 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
         raise ValueError(f"speed must be nonzero, got {speed}")
     add_periodicity(traj, {i_tx: speed[0], i_tz: speed[1]})
     add_impulse_bands(traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band)
+    add_stance_bands(traj, dynamics, settings.stance_band)
 
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(add_running_tracking(model, dynamics, traj, data, settings))

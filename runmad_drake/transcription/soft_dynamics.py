@@ -27,7 +27,7 @@ import numpy as np
 from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
 from runmad_drake.solvers import add_sparse_cost
 from runmad_drake.solvers.sparse import registered_evaluator
-from runmad_drake.transcription.tracking import IMPULSE_BAND
+from runmad_drake.transcription.tracking import IMPULSE_BAND, STANCE_BAND
 
 #: Number of pelvis (root) DOFs, the first coordinates of ``q``: their rows stay exact.
 N_ROOT_DOFS = 6
@@ -50,7 +50,15 @@ ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 #: band held IPOPT back (violation 24 after 940 iterations); left out of it, the exact
 #: stage started from a floating soft solution and climbed out slowly (violation 0.6
 #: after 500–1000 iterations); as this penalty, random and standing starts converged.
-EXACT_STAGE_CONSTRAINTS = (IMPULSE_BAND, f"{IMPULSE_BAND}_r", f"{IMPULSE_BAND}_l")
+#: The stance bands (:func:`~runmad_drake.transcription.tracking.add_stance_band`) are
+#: treated the same way, for the same reason.
+EXACT_STAGE_CONSTRAINTS = (
+    IMPULSE_BAND,
+    f"{IMPULSE_BAND}_r",
+    f"{IMPULSE_BAND}_l",
+    f"{STANCE_BAND}_r",
+    f"{STANCE_BAND}_l",
+)
 #: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a floating solution
 #: (mean vertical GRF 0.2 BW) costs 100 · 0.78² ≈ 61 for the total band alone, more than a
 #: whole running gait's objective.

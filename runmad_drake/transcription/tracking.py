@@ -8,6 +8,8 @@
   with the pelvis translations shifted by ``speed · T`` (``T`` free or fixed).
 * :func:`add_vertical_impulse_band` — the cycle's mean vertical ground force within a
   band around body weight (a property of every periodic motion, see there).
+* :func:`add_stance_band` — a foot's smooth stance fraction (:func:`stance_indicator`)
+  within a band (rules out a foot that stays on the ground for most of the cycle).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from runmad_drake.constants import STANCE_THRESHOLD_BW
 from runmad_drake.dynamics import layout
 from runmad_drake.solvers import FunctionSparseEvaluator, add_sparse_constraint, add_sparse_cost
 from runmad_drake.transcription.costs import IDENTITY, TrackingTerm
@@ -271,3 +274,119 @@ def add_impulse_bands(traj, dynamics, total, per_foot) -> None:
         lower, upper = per_foot
         for foot in ("r", "l"):
             add_vertical_impulse_band(traj, dynamics, lower, upper, foot=foot)
+
+
+#: Description of the stance-band constraints (``STANCE_BAND + "_r"`` / ``"_l"``).
+STANCE_BAND = "stance_band"
+
+
+def stance_indicator(
+    force_bw: np.ndarray, threshold_bw: float = STANCE_THRESHOLD_BW
+) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth stance indicator ``s = F² / (F² + F₀²)`` of a foot's vertical GRF ``F`` [BW]
+    and its derivative ``ds/dF = 2 F F₀² / (F² + F₀²)²`` [1/BW], elementwise.
+
+    ``s`` is 0 at ``F = 0``, ½ at the threshold ``F₀`` (the gait checks' stance threshold
+    :data:`~runmad_drake.constants.STANCE_THRESHOLD_BW`, 0.05 BW, by default: ``s > ½``
+    exactly where the checks count a node as stance), 0.998 at 1 BW; it is smooth for any
+    sign of ``F`` (the contact model's ``F`` turns slightly negative when a point leaves
+    the ground fast) and bounded in ``[0, 1)``. Unlike a steep logistic it keeps a usable
+    slope across the low forces of a foot that skims the ground (0.55 /BW at 0.2 BW).
+
+    Args:
+        force_bw: vertical GRF [BW], any shape.
+        threshold_bw: ``F₀`` [BW], > 0.
+
+    Returns:
+        ``(s, ds/dF)``, each of ``force_bw``'s shape.
+    """
+    if not threshold_bw > 0:
+        raise ValueError(f"stance threshold must be > 0 BW, got {threshold_bw}")
+    f = np.asarray(force_bw, dtype=float)
+    f0sq = threshold_bw * threshold_bw
+    den = f * f + f0sq
+    return f * f / den, 2.0 * f * f0sq / (den * den)
+
+
+def add_stance_band(
+    traj,
+    dynamics,
+    lower: float,
+    upper: float,
+    foot: str,
+    nodes: Sequence[int] | None = None,
+    threshold_bw: float = STANCE_THRESHOLD_BW,
+):
+    """``lower <= mean_k s(F_y,foot(q_k, q̇_k)) <= upper``: a foot's smooth stance fraction
+    over the cycle's nodes (:func:`stance_indicator`; dimensionless).
+
+    Why: converged random starts of straight running have kept one foot on the ground,
+    loaded with a few tenths of BW, for 80–88 % of the cycle (``random_starts.md``) while
+    both impulse bands held: the foot's mean force was normal, its stance three times too
+    long. The gait checks reject such cycles (stance outside 20–45 %); this band keeps
+    IPOPT away from them. A running gait with stance inside the band costs nothing.
+
+    Args:
+        traj: the trajectory.
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (``grf_batch``).
+        lower, upper: band, ``0 <= lower <= upper <= 1``.
+        foot: ``"r"`` or ``"l"`` (description ``STANCE_BAND + "_r"`` / ``"_l"``).
+        nodes: nodes in the mean (default: the ``N`` distinct nodes ``0 .. N-1``).
+        threshold_bw: the indicator's ``F₀`` [BW].
+
+    Returns:
+        The constraint binding (one row, dense in the nodes' ``q, q̇``).
+    """
+    if not 0 <= lower <= upper <= 1:
+        raise ValueError(f"stance band must satisfy 0 <= lower <= upper <= 1, got {lower}, {upper}")
+    if foot not in ("r", "l"):
+        raise ValueError(f"foot must be 'r' or 'l', got {foot!r}")
+    if not threshold_bw > 0:
+        raise ValueError(f"stance threshold must be > 0 BW, got {threshold_bw}")
+    nodes = _cycle_nodes(traj, nodes)
+    nq, n = layout.N_DOF, len(nodes)
+    (vertical,) = _VERTICAL_GRF_ROWS[foot]
+
+    def value(z):
+        zs = z.reshape(n, 2 * nq)
+        grf, _ = dynamics.grf_batch(zs[:, :nq], zs[:, nq:], False)
+        s, _ = stance_indicator(grf[:, vertical], threshold_bw)
+        return np.array([s.sum() / n])
+
+    def value_and_jacobian(z):
+        zs = z.reshape(n, 2 * nq)
+        grf, dgrf = dynamics.grf_batch(zs[:, :nq], zs[:, nq:], True)
+        s, ds = stance_indicator(grf[:, vertical], threshold_bw)
+        jac = ds[:, None] * dgrf[:, vertical, :]  # (n, 66)
+        return np.array([s.sum() / n]), jac.reshape(-1) / n
+
+    ev = FunctionSparseEvaluator(
+        value_and_jacobian, n * 2 * nq, 1, np.zeros(n * 2 * nq), np.arange(n * 2 * nq), value
+    )
+    zvars = np.concatenate([_node_state(traj, i) for i in nodes])
+    return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, f"{STANCE_BAND}_{foot}")
+
+
+def check_stance_band(band) -> tuple[float, float] | None:
+    """``band`` as a ``(lower, upper)`` pair of stance fractions (or ``None``); raises
+    ``ValueError`` naming ``stance_band`` unless ``0 <= lower <= upper <= 1``."""
+    if band is None:
+        return None
+    try:
+        lower, upper = (float(v) for v in band)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"stance_band must be a pair (lower, upper) of fractions, got {band!r}"
+        ) from None
+    if not (0.0 <= lower <= upper <= 1.0):
+        raise ValueError(f"stance_band must satisfy 0 <= lower <= upper <= 1, got {band!r}")
+    return lower, upper
+
+
+def add_stance_bands(traj, dynamics, band) -> None:
+    """:func:`add_stance_band` for each foot with the same ``band`` (or nothing for
+    ``None``)."""
+    band = check_stance_band(band)
+    if band is not None:
+        for foot in ("r", "l"):
+            add_stance_band(traj, dynamics, band[0], band[1], foot)
