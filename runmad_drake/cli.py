@@ -24,10 +24,13 @@ import os
 import sys
 from pathlib import Path
 
+from runmad_drake.constants import STANCE_THRESHOLD_BW
+
 EXIT_USAGE = 2
 #: Whether ``runmad curve`` adds the impulse bands by default (``run`` does). Off: from a
 #: random guess with the bands, curved running converged to a poor optimum (objective 272.5
-#: against 53–64; benchmarks/results/curved_random_bands.md).
+#: against 53–64; benchmarks/results/curved_random_bands.md); with the total band alone, 1 of
+#: 4 seeds passed against 3 of 4 without (random_starts.md, session 18).
 CURVE_BANDS_BY_DEFAULT = False
 
 
@@ -180,8 +183,9 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
         default=None,
         metavar="LO,HI",
         help="keep each foot's stance (its smooth fraction of the cycle with more than "
-        "0.05 BW on it) within [LO, HI], e.g. 0.2,0.45 (the gait checks' range); 'none' "
-        "(default) for no such constraint",
+        f"{STANCE_THRESHOLD_BW:g} BW on it) within [LO, HI], e.g. 0.2,0.45 (the gait checks' "
+        "range); 'none' (default) for no such constraint (from random starts it led to poor "
+        "optima; README, Performance, session 18)",
     )
 
 

@@ -323,8 +323,12 @@ def add_stance_band(
     Why: converged random starts of straight running have kept one foot on the ground,
     loaded with a few tenths of BW, for 80–88 % of the cycle (``random_starts.md``) while
     both impulse bands held: the foot's mean force was normal, its stance three times too
-    long. The gait checks reject such cycles (stance outside 20–45 %); this band keeps
-    IPOPT away from them. A running gait with stance inside the band costs nothing.
+    long. The gait checks reject such cycles (stance outside 20–45 %); this band rules
+    them out. A running gait with stance inside the band costs nothing. It is no
+    robustness lever, though: measured from random starts of straight running at N = 50
+    with the band 0.2–0.45 (``random_starts.md``, session 18), 3 of 4 seeds passed the
+    checks, but all at poor optima (objectives 150–220 against 6–46 without it), so no
+    problem adds it by default.
 
     Args:
         traj: the trajectory.
