@@ -8,7 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fd_check import assert_gradient_matches_central_differences
+from fd_check import (
+    assert_gradient_matches_central_differences,
+    assert_row_gradient_matches_central_differences,
+)
 
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics import layout
@@ -229,15 +232,7 @@ def test_foot_impulse_bands_split_the_total(model, dynamics):
             continue
         assert tuple(b.evaluator().lower_bound()) == (0.4,)
         _, jac = ev.value_and_jacobian(zb)
-        live = np.flatnonzero(np.abs(jac) > 1e-3)  # columns with a real derivative
-        assert live.size >= 8
-        assert_gradient_matches_central_differences(
-            ev.value, jac, zb, rng.choice(live, 8, replace=False)
-        )
-        # and one random direction through all columns (relative tolerance 1e-5)
-        d = rng.standard_normal(zb.size)
-        fd = (ev.value(zb + 1e-6 * d)[0] - ev.value(zb - 1e-6 * d)[0]) / 2e-6
-        assert abs(jac @ d - fd) <= 1e-5 * max(1.0, abs(fd)), name
+        assert_row_gradient_matches_central_differences(ev.value, jac, zb, rng)
     total = values["vertical_impulse_band"]
     right, left = values["vertical_impulse_band_r"], values["vertical_impulse_band_l"]
     np.testing.assert_allclose(right + left, total, rtol=1e-12)

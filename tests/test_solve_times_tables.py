@@ -135,10 +135,10 @@ def test_seeds_run_one_group_per_seed_and_keep_each_finished_group(monkeypatch):
     assert "2 of 2 groups pass" in table
 
 
-def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
-    """``--eliminate-velocities on|off`` sets ``run_one``'s argument of the ipopt-mumps
-    solves (not Drake's IPOPT's); without it the spec leaves the package default."""
-    seen = []
+def _capture_specs(monkeypatch) -> list[dict]:
+    """Make ``solve_times.main`` record each solve's ``run_one`` arguments in the returned
+    list (answering with a passing row) instead of solving, and write nothing."""
+    seen: list[dict] = []
 
     def fake_subprocess(spec, timeout_s=None, env=None):
         seen.append(dict(spec))
@@ -146,6 +146,13 @@ def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
 
     monkeypatch.setattr(solve_times, "run_subprocess", fake_subprocess)
     monkeypatch.setattr(solve_times, "_write", lambda *a, **k: None)
+    return seen
+
+
+def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
+    """``--eliminate-velocities on|off`` sets ``run_one``'s argument of the ipopt-mumps
+    solves (not Drake's IPOPT's); without it the spec leaves the package default."""
+    seen = _capture_specs(monkeypatch)
     for flag, expected in (
         (["--eliminate-velocities", "on"], True),
         (["--eliminate-velocities", "off"], False),
@@ -164,14 +171,7 @@ def test_eliminate_velocities_reaches_the_ipopt_mumps_solves_only(monkeypatch):
 def test_stance_band_reaches_the_band_problems_only(monkeypatch, capsys):
     """``--stance-band LO,HI`` sets ``run_one``'s ``stance_band`` of the problems the bands
     apply to (``--band-problems``); a bad band is rejected by name."""
-    seen = []
-
-    def fake_subprocess(spec, timeout_s=None, env=None):
-        seen.append(dict(spec))
-        return {**_row(spec["name"], spec["seed"], 0), "solver": spec["solver"]}
-
-    monkeypatch.setattr(solve_times, "run_subprocess", fake_subprocess)
-    monkeypatch.setattr(solve_times, "_write", lambda *a, **k: None)
+    seen = _capture_specs(monkeypatch)
     solve_times.main(
         ["--solvers", "ipopt-mumps", "--problems", "standing,straight,curved",
          "--stance-band", "0.2,0.45"]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fd_check import assert_gradient_matches_central_differences
+from fd_check import assert_row_gradient_matches_central_differences
 
 from runmad_drake.constants import STANCE_THRESHOLD_BW
 from runmad_drake.data.tracking import load_bundled
@@ -84,14 +84,7 @@ def test_stance_band_is_the_smooth_stance_fraction_with_exact_derivatives(model,
         expected = np.mean(f**2 / (f**2 + STANCE_THRESHOLD_BW**2))
         np.testing.assert_allclose(value[0], expected, rtol=1e-9)
         assert abs(value[0] - hard[foot]) <= 1.0 / N
-        live = np.flatnonzero(np.abs(jac) > 1e-3)
-        assert live.size >= 8
-        assert_gradient_matches_central_differences(
-            ev.value, jac, zb, rng.choice(live, 8, replace=False)
-        )
-        d = rng.standard_normal(zb.size)
-        fd = (ev.value(zb + 1e-6 * d)[0] - ev.value(zb - 1e-6 * d)[0]) / 2e-6
-        assert abs(jac @ d - fd) <= 1e-5 * max(1.0, abs(fd)), foot
+        assert_row_gradient_matches_central_differences(ev.value, jac, zb, rng)
 
 
 def test_stance_band_settings_are_validated(model, dynamics, banded):
