@@ -722,8 +722,9 @@ def main(argv: list[str] | None = None) -> int:
         "--stance-band",
         default=None,
         metavar="LO,HI",
-        help="running problems: each foot's stance band (fractions of the cycle), as "
-        "`runmad run --stance-band`",
+        help="each foot's stance band (fractions of the cycle), as `runmad run --stance-band`, "
+        "on the problems of --band-problems (default: straight running only); not used by "
+        "--scaling",
     )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -65,10 +65,14 @@ def stance_band_argument(text: str) -> tuple[float, float] | None:
         return None
     from runmad_drake.transcription.tracking import check_stance_band
 
+    parts = text.split(",")
     try:
-        return check_stance_band(text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--stance-band: {exc} (got {text!r})") from None
+        return check_stance_band(parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--stance-band must be two fractions LO,HI with 0 <= LO <= HI <= 1, or 'none'; "
+            f"got {text!r}"
+        ) from None
 
 
 def _positive_int(name: str, lo: int):
@@ -182,10 +186,10 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
         type=stance_band_argument,
         default=None,
         metavar="LO,HI",
-        help="keep each foot's stance (its smooth fraction of the cycle with more than "
-        f"{STANCE_THRESHOLD_BW:g} BW on it) within [LO, HI], e.g. 0.2,0.45 (the gait checks' "
-        "range); 'none' (default) for no such constraint (from random starts it led to poor "
-        "optima; README, Performance, session 18)",
+        help="keep each foot's stance (a smooth approximation of its fraction of the cycle "
+        f"with more than {STANCE_THRESHOLD_BW:g} BW on it) within [LO, HI], e.g. 0.2,0.45 "
+        "(about the gait checks' range); 'none' (default) for no such constraint (from random "
+        "starts it led to poor optima; README, Performance, session 18)",
     )
 
 

@@ -168,9 +168,9 @@ def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
         ("run", "--impulse-band", "abc", "two numbers LO,HI"),
         ("run", "--foot-impulse-band", "0.6,0.4", "0 <= LO <= HI"),
         ("curve", "--foot-impulse-band", "0.4", "two numbers LO,HI"),
-        ("run", "--stance-band", "0.5,0.2", "0 <= lower <= upper <= 1"),
-        ("run", "--stance-band", "0.2,1.5", "0 <= lower <= upper <= 1"),
-        ("curve", "--stance-band", "0.3", "pair (lower, upper)"),
+        ("run", "--stance-band", "0.5,0.2", "0 <= LO <= HI <= 1"),
+        ("run", "--stance-band", "0.2,1.5", "0 <= LO <= HI <= 1"),
+        ("curve", "--stance-band", "0.3", "two fractions LO,HI"),
     ],
 )
 def test_bad_impulse_band(command, flag, band, fragment):
@@ -278,3 +278,24 @@ def test_run_passes_the_stance_band_to_the_problem(tmp_path, extra, expected):
     saved = out / "result.npz" if (out / "result.npz").is_file() else out / "result.failed.npz"
     band = Result.load(saved).problem["settings"]["stance_band"]
     assert (None if band is None else tuple(band)) == expected
+
+
+def test_curve_passes_the_stance_band_to_its_settings(monkeypatch):
+    """``runmad curve --stance-band`` reaches ``CurvedSettings`` (the build is intercepted:
+    only the wiring is under test)."""
+    import runmad_drake.problems.curved as curved
+
+    seen = []
+
+    class Built(Exception):
+        pass
+
+    def fake_build(model, dyn, data, settings):
+        seen.append(settings)
+        raise Built
+
+    monkeypatch.setattr(curved, "build_curved", fake_build)
+    for extra, expected in (((), None), (("--stance-band", "0.2,0.45"), (0.2, 0.45))):
+        with pytest.raises(Built):
+            main(["curve", "--radius", "5", "--speed", "3", "--nodes", "4", *extra])
+        assert seen[-1].stance_band == expected

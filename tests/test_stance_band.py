@@ -31,10 +31,11 @@ def test_stance_indicator_is_half_at_the_threshold_with_its_derivative():
     """``s = F²/(F²+F₀²)``: 0 at F = 0, ½ at the checks' threshold, > ½ exactly above it,
     → 1 for large F; its derivative against central differences (step 1e-6, absolute
     tolerance 1e-6 on values of order 10)."""
-    f = np.array([-0.02, 0.0, 0.01, STANCE_THRESHOLD_BW, 0.2, 1.0, 2.5])
+    f = np.array([-0.1, -0.02, 0.0, 0.01, STANCE_THRESHOLD_BW, 0.2, 1.0, 2.5])
     s, ds = stance_indicator(f)
-    assert s[1] == 0.0 and s[3] == pytest.approx(0.5, abs=1e-15)
-    np.testing.assert_array_equal(s > 0.5, f > STANCE_THRESHOLD_BW)
+    assert s[2] == 0.0 and s[4] == pytest.approx(0.5, abs=1e-15)
+    np.testing.assert_array_equal(s > 0.5, np.abs(f) > STANCE_THRESHOLD_BW)  # even in F
+    np.testing.assert_allclose(s, f**2 / (f**2 + STANCE_THRESHOLD_BW**2), rtol=1e-15)
     assert s[-1] > 0.999 and np.all((s >= 0) & (s < 1))
     h = 1e-6
     fd = (stance_indicator(f + h)[0] - stance_indicator(f - h)[0]) / (2 * h)
@@ -91,7 +92,7 @@ def test_stance_band_settings_are_validated(model, dynamics, banded):
     problem, _ = banded
     assert check_stance_band(None) is None
     assert check_stance_band(("0.2", 0.45)) == (0.2, 0.45)
-    for band in ((0.5, 0.4), (-0.1, 0.4), (0.2, 1.5), (0.2,), "x"):
+    for band in ((0.5, 0.4), (-0.1, 0.4), (0.2, 1.5), (0.2,), "x", "01"):
         with pytest.raises(ValueError, match="stance_band"):
             RunningSettings(n_intervals=4, stance_band=band).validate()
     with pytest.raises(ValueError, match="foot"):
@@ -117,3 +118,9 @@ def test_soft_stage_penalises_the_stance_bands(model, dynamics):
         (cost,) = problem.costs[n]
         ev = registered_evaluator(problem.prog, cost)
         assert ev.lower == 0.2 and ev.upper == 0.45
+        # zero inside the band, the weighted squared distance outside (the stance row's
+        # own value read from the constraint it replaced)
+        g = float(ev.constraint.value(np.zeros(ev.num_inputs))[0])  # all feet at y = 0
+        expected = ev.weight * (g - min(max(g, 0.2), 0.45)) ** 2
+        assert g > 0.45 and expected > 0  # the feet are in the ground: outside the band
+        np.testing.assert_allclose(ev.value(np.zeros(ev.num_inputs))[0], expected, rtol=1e-12)

@@ -51,7 +51,7 @@ ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 #: stage started from a floating soft solution and climbed out slowly (violation 0.6
 #: after 500–1000 iterations); as this penalty, random and standing starts converged.
 #: The stance bands (:func:`~runmad_drake.transcription.tracking.add_stance_band`) are
-#: treated the same way, for the same reason.
+#: treated the same way, by analogy (not measured as a hard constraint in the soft stage).
 EXACT_STAGE_CONSTRAINTS = (
     IMPULSE_BAND,
     f"{IMPULSE_BAND}_r",
@@ -59,9 +59,11 @@ EXACT_STAGE_CONSTRAINTS = (
     f"{STANCE_BAND}_r",
     f"{STANCE_BAND}_l",
 )
-#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a floating solution
-#: (mean vertical GRF 0.2 BW) costs 100 · 0.78² ≈ 61 for the total band alone, more than a
-#: whole running gait's objective.
+#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²] for the impulse bands,
+#: [1] for the stance bands (a fraction): a floating solution (mean vertical GRF 0.2 BW)
+#: costs 100 · 0.78² ≈ 61 for the total band alone, more than a whole running gait's
+#: objective. Measured at 1000 (session 18, random_starts.md): as many seeds passed, with
+#: other optima.
 BAND_PENALTY_WEIGHT = 100.0
 
 

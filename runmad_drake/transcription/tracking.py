@@ -253,6 +253,8 @@ def check_band(name: str, band) -> tuple[float, float] | None:
     ``ValueError`` naming the setting ``name`` unless ``0 <= lower <= upper < inf``."""
     if band is None:
         return None
+    if isinstance(band, str):
+        raise ValueError(f"{name} must be a pair (lower, upper) in BW, got {band!r}")
     try:
         lower, upper = (float(v) for v in band)
     except (TypeError, ValueError):
@@ -288,9 +290,11 @@ def stance_indicator(
 
     ``s`` is 0 at ``F = 0``, ½ at the threshold ``F₀`` (the gait checks' stance threshold
     :data:`~runmad_drake.constants.STANCE_THRESHOLD_BW`, 0.05 BW, by default: ``s > ½``
-    exactly where the checks count a node as stance), 0.998 at 1 BW; it is smooth for any
-    sign of ``F`` (the contact model's ``F`` turns slightly negative when a point leaves
-    the ground fast) and bounded in ``[0, 1)``. Unlike a steep logistic it keeps a usable
+    exactly where ``|F| > F₀``, so for ``F ≥ 0`` exactly where the checks count a node as
+    stance), 0.998 at 1 BW. It is even in ``F``: a pull (the contact model's ``F`` turns
+    negative when a point leaves the ground faster than 1/b) counts like a push of the same
+    size; measured pulls are small. It is smooth for any sign of ``F`` and bounded in
+    ``[0, 1)``. Unlike a steep logistic it keeps a usable
     slope across the low forces of a foot that skims the ground (0.55 /BW at 0.2 BW).
 
     Args:
@@ -376,6 +380,8 @@ def check_stance_band(band) -> tuple[float, float] | None:
     ``ValueError`` naming ``stance_band`` unless ``0 <= lower <= upper <= 1``."""
     if band is None:
         return None
+    if isinstance(band, str):
+        raise ValueError(f"stance_band must be a pair (lower, upper) of fractions, got {band!r}")
     try:
         lower, upper = (float(v) for v in band)
     except (TypeError, ValueError):
