@@ -12,6 +12,7 @@ from fd_check import assert_row_gradient_matches_central_differences
 
 from runmad_drake.constants import STANCE_THRESHOLD_BW
 from runmad_drake.data.tracking import load_bundled
+from runmad_drake.dynamics import layout
 from runmad_drake.io.export import ground_reactions
 from runmad_drake.io.results import Result
 from runmad_drake.pipeline import JobSettings, initial_guess, physical_checks
@@ -69,8 +70,6 @@ def test_stance_band_is_the_smooth_stance_fraction_with_exact_derivatives(model,
     z = initial_guess(problem, JobSettings(), result)
     x = z[problem.traj.var_index(problem.traj.x)]
     N = problem.traj.n_intervals
-    from runmad_drake.dynamics import layout
-
     grf = ground_reactions(dynamics, x[:N, layout.Q], x[:N, layout.QDOT])["grf_bw"]
     hard = physical_checks(result, model, dynamics)["stance_fraction"]
     rng = np.random.default_rng(5)

@@ -248,17 +248,29 @@ def add_vertical_impulse_band(
     return add_sparse_constraint(traj.prog, ev, lower, upper, zvars, name)
 
 
-def check_band(name: str, band) -> tuple[float, float] | None:
-    """``band`` as a ``(lower, upper)`` pair of floats [BW] (or ``None``); raises
-    ``ValueError`` naming the setting ``name`` unless ``0 <= lower <= upper < inf``."""
+def _band_pair(name: str, band, what: str) -> tuple[float, float] | None:
+    """``band`` as two floats ``(lower, upper)`` (or ``None``); raises ``ValueError``
+    "``name`` must be a pair (lower, upper) ``what``" unless it is a pair of numbers (a
+    string is not, even one of two digits)."""
     if band is None:
         return None
+    message = f"{name} must be a pair (lower, upper) {what}, got {band!r}"
     if isinstance(band, str):
-        raise ValueError(f"{name} must be a pair (lower, upper) in BW, got {band!r}")
+        raise ValueError(message)
     try:
         lower, upper = (float(v) for v in band)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (lower, upper) in BW, got {band!r}") from None
+        raise ValueError(message) from None
+    return lower, upper
+
+
+def check_band(name: str, band) -> tuple[float, float] | None:
+    """``band`` as a ``(lower, upper)`` pair of floats [BW] (or ``None``); raises
+    ``ValueError`` naming the setting ``name`` unless ``0 <= lower <= upper < inf``."""
+    pair = _band_pair(name, band, "in BW")
+    if pair is None:
+        return None
+    lower, upper = pair
     if not (0.0 <= lower <= upper < np.inf):
         raise ValueError(f"{name} must satisfy 0 <= lower <= upper < inf BW, got {band!r}")
     return lower, upper
@@ -378,16 +390,10 @@ def add_stance_band(
 def check_stance_band(band) -> tuple[float, float] | None:
     """``band`` as a ``(lower, upper)`` pair of stance fractions (or ``None``); raises
     ``ValueError`` naming ``stance_band`` unless ``0 <= lower <= upper <= 1``."""
-    if band is None:
+    pair = _band_pair("stance_band", band, "of fractions")
+    if pair is None:
         return None
-    if isinstance(band, str):
-        raise ValueError(f"stance_band must be a pair (lower, upper) of fractions, got {band!r}")
-    try:
-        lower, upper = (float(v) for v in band)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"stance_band must be a pair (lower, upper) of fractions, got {band!r}"
-        ) from None
+    lower, upper = pair
     if not (0.0 <= lower <= upper <= 1.0):
         raise ValueError(f"stance_band must satisfy 0 <= lower <= upper <= 1, got {band!r}")
     return lower, upper
