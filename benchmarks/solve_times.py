@@ -45,6 +45,7 @@ from pathlib import Path
 from statistics import median
 
 from runmad_drake.cli import band_argument, stance_band_argument
+from runmad_drake.pipeline import RANDOM_INITS
 from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
 from runmad_drake.solvers.options import MUMPS_BLAS
 
@@ -382,9 +383,9 @@ def final_stage_s_per_iteration(row: dict) -> float | None:
 
 
 def _start_text(r: dict) -> str:
-    """``random (seed 0)`` or ``warm: <result>``."""
+    """``random (seed 0)``, ``random-smooth (seed 0)`` or ``warm: <result>``."""
     init = str(r.get("init", "random"))
-    return f"random (seed {r['seed']})" if init == "random" else init
+    return f"{init} (seed {r['seed']})" if init in RANDOM_INITS else init
 
 
 def _capped(r: dict) -> bool:
@@ -726,6 +727,14 @@ def main(argv: list[str] | None = None) -> int:
         "on the problems of --band-problems (default: straight running only); not used by "
         "--scaling",
     )
+    ap.add_argument(
+        "--init",
+        choices=RANDOM_INITS,
+        default="random",
+        help="the random starts' kind, as `runmad run --init` (default random: uniform within "
+        "the bounds; random-smooth: smooth periodic states with consistent kinematics); not "
+        "used by --scaling",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -810,7 +819,7 @@ def main(argv: list[str] | None = None) -> int:
                     max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
                     spec = {
                         "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
-                        "max_iter": max_iter, "staged": not capped,
+                        "max_iter": max_iter, "staged": not capped, "init": args.init,
                         "coarse_nodes": None if capped else (args.coarse_nodes or None),
                         "processes": processes, "multibody": args.multibody,
                         **(bands if name in band_problems else {}),

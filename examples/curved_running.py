@@ -29,7 +29,7 @@ import numpy as np
 from runmad_drake.dynamics.residual import RunmadDynamics
 from runmad_drake.io.results import Result
 from runmad_drake.model.runmad import load_runmad
-from runmad_drake.pipeline import JobSettings, solve_problem, write_outputs
+from runmad_drake.pipeline import NAMED_INITS, JobSettings, solve_problem, write_outputs
 from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_report
 
 
@@ -67,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-clearance", dest="clearance", action="store_false")
     ap.add_argument("--clearance-m", type=float, default=0.01, help="sphere clearance [m]")
     ap.add_argument(
-        "--init", default="data", help="'data', 'random' or a result .npz to warm-start from"
+        "--init",
+        default="data",
+        help="'data', 'random', 'random-smooth' or a result .npz to warm-start from",
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
@@ -104,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         f"built {problem.name} in {time.perf_counter() - t0:.1f} s: "
         f"{problem.prog.num_vars()} variables, theta = {problem.theta():.4f} rad"
     )
-    initial = None if args.init in ("data", "random") else Result.load(args.init)
+    initial = None if args.init in NAMED_INITS else Result.load(args.init)
     job = JobSettings(
         init=args.init if initial is None else "random",
         seed=args.seed,

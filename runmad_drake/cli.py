@@ -3,7 +3,8 @@
 Subcommands::
 
     runmad standing [--seed S] [--out DIR]            static standing from a random guess
-    runmad run      [--nodes N] [--init random|standing|FILE] [--track-data F] [--track-grf F]
+    runmad run      [--nodes N] [--init random|random-smooth|data|standing|FILE]
+                    [--track-data F] [--track-grf F]
     runmad curve    --radius R --speed V [--turn left|right] [--mode predict|track]
     runmad show     RESULT                            play in meshcat (browser)
     runmad export   RESULT --to DIR                   OpenSim files
@@ -217,8 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--init",
         default="random",
-        help="initial guess: random, data (the tracked data), standing (solve standing "
-        "first) or a result .npz",
+        help="initial guess: random (uniform within the bounds, the paper's), random-smooth "
+        "(random smooth periodic states with consistent kinematics), data (the tracked data), "
+        "standing (solve standing first) or a result .npz",
     )
     p.add_argument(
         "--duration",
@@ -258,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="solve at this N first, then warm-start --nodes from it",
     )
-    p.add_argument("--init", default="random", help="random, data or a result .npz")
+    p.add_argument("--init", default="random", help="random, random-smooth, data or a result .npz")
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
@@ -303,12 +305,12 @@ def _model_and_dynamics():
 
 
 def _job(args):
-    from runmad_drake.pipeline import JobSettings
+    from runmad_drake.pipeline import NAMED_INITS, JobSettings
 
     init = getattr(args, "init", "random")
     return JobSettings(
         solver=args.solver,
-        init=init if init in ("random", "data") else "random",
+        init=init if init in NAMED_INITS else "random",
         seed=0 if args.seed is None else args.seed,
         max_iter=args.max_iter,
         progress=not args.quiet,
@@ -386,9 +388,9 @@ def _tracking_data(args):
 
 
 def _initial_result(args, model, dyn):
-    from runmad_drake.pipeline import solve_problem
+    from runmad_drake.pipeline import NAMED_INITS, solve_problem
 
-    if args.init in ("random", "data"):
+    if args.init in NAMED_INITS:
         return None
     if args.init == "standing":
         from runmad_drake.pipeline import JobSettings
@@ -406,7 +408,10 @@ def _initial_result(args, model, dyn):
         return standing
     path = Path(args.init)
     if not path.is_file():
-        raise UserError(f"--init must be random, data, standing or an existing result file: {path}")
+        raise UserError(
+            f"--init must be one of {', '.join(NAMED_INITS)}, standing or an existing result "
+            f"file: {path}"
+        )
     return _load_result(path)
 
 

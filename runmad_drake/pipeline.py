@@ -67,8 +67,12 @@ class JobSettings:
 
     Attributes:
         solver: ``"ipopt-mumps"`` (default), ``"ipopt"`` or ``"snopt"``.
-        init: ``"random"``, ``"data"`` (the problem's ``data_guess``: tracked data on the
-            nodes) or a path to a saved result (``.npz``) to start from.
+        init: ``"random"`` (every variable uniform within its bounds, independently per
+            node: the paper's random initial guess), ``"random-smooth"`` (a random start
+            with consistent kinematics, :func:`smooth_random_guess`; the same as
+            ``"random"`` for a one-node problem), ``"data"`` (the problem's ``data_guess``:
+            tracked data on the nodes) or a path to a saved result (``.npz``) to start
+            from. Both random kinds are cold starts (soft first stage, multi-start).
         seed: random initial-guess seed.
         ground_feet: in a random guess, set each node's pelvis height so that its lowest
             contact point touches the ground (all other variables stay random). Without it,
@@ -119,7 +123,8 @@ class JobSettings:
             ``soft_start_mu_strategy`` (straight running adaptive, curved running
             monotone), for random and static starts alike. The exact stage uses
             ``options``' (IPOPT's default: monotone). Not used by SNOPT.
-        random_attempts: a random start (``init = "random"``, no initial result) tries
+        random_attempts: a random start (``init`` in :data:`RANDOM_INITS`, no initial
+            result) tries
             the seeds ``seed, seed + 1, …`` up to this many times: it stops at the first
             solve that converges and that the problem accepts
             (``Problem.accept_random_start``, standing: both feet flat), else keeps the
@@ -182,6 +187,11 @@ FIRST_STAGE_IPOPT_OPTIONS: dict[str, Any] = {
     "extra": {"acceptable_obj_change_tol": 1e-5},
 }
 
+#: ``JobSettings.init`` values of a random (cold) start.
+RANDOM_INITS = ("random", "random-smooth")
+#: ``JobSettings.init`` values that name a kind of start (anything else is a saved result).
+NAMED_INITS = RANDOM_INITS + ("data",)
+
 #: IPOPT options for a warm start from a previous result (see ``JobSettings.warm_barrier``).
 WARM_START_IPOPT_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
 #: IPOPT options for a start from the tracking data (``init="data"``): measured at N = 10
@@ -202,9 +212,16 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
             raise ValueError(f"init 'data' is not available for the {problem.name} problem")
         return problem.data_guess(problem)
     if initial_result is None:
+        if settings.init not in RANDOM_INITS:
+            raise ValueError(
+                f"JobSettings.init must be one of {NAMED_INITS} or a saved "
+                f"result (got {settings.init!r})"
+            )
         # neutral controls, as the toolbox does for its random initial guesses
         z0[traj.var_index(traj.u)] = 0.0
-        if settings.ground_feet:
+        if settings.init == "random-smooth":
+            smooth_random_guess(problem, z0, settings.seed, ground_feet=settings.ground_feet)
+        elif settings.ground_feet:
             ground_random_guess(problem, z0)
         return z0
     if getattr(problem, "curve", None) is not None:
@@ -263,6 +280,89 @@ def guess_from_static_pose(problem, initial_result: Result, base: np.ndarray) ->
     return guess_from_trajectory(traj, x, u, duration=T, base=base)
 
 
+def smooth_random_guess(
+    problem, z: np.ndarray, seed: int, ground_feet: bool = True, harmonics: int | None = None
+) -> None:
+    """Make the states of a random guess ``z`` (in place) a random start with consistent
+    kinematics (``JobSettings.init = "random-smooth"``).
+
+    Every state but the pelvis translations and rotation is a random smooth periodic
+    signal within its bounds
+    (:func:`~runmad_drake.transcription.initial_guess.smooth_periodic_signals`, generator
+    seeded by ``(seed, 1)``); the pelvis follows the problem's path at its speed over the
+    duration in ``z`` (straight running: ``(tx, tz) = v t``, heading 0; curved running: on
+    its circle, :func:`~runmad_drake.problems.curved.place_on_path`), its rotation the
+    path's heading plus a smooth signal within what the bounds leave; with
+    ``ground_feet`` each node's pelvis height puts its lowest contact point 1 mm into the
+    ground (:func:`ground_random_guess`). The velocities are then the backward-Euler
+    differences of the coordinates, node 0's from the periodicity (clipped to their
+    bounds), so the kinematic rows and the periodicity (or the curve constraint) hold.
+    Controls and the duration keep their values in ``z``. A one-node problem is left
+    unchanged.
+
+    Args:
+        problem: a running problem (``speed`` set) or any trajectory problem.
+        z: ``(num_vars,)`` decision vector, edited in place.
+        seed: the random start's seed.
+        ground_feet: ground each node as :func:`ground_random_guess` does.
+        harmonics: harmonics per signal (None: ``SMOOTH_HARMONICS``).
+    """
+    from runmad_drake.transcription.initial_guess import (
+        SMOOTH_HARMONICS,
+        smooth_periodic_signals,
+        variable_bounds,
+    )
+
+    traj, dyn = problem.traj, problem.dynamics
+    n = traj.n_nodes
+    if n < 2:
+        return
+    lo, hi = variable_bounds(problem.prog)
+    xi = traj.var_index(traj.x)
+    x_lo, x_hi = lo[xi].max(axis=0), hi[xi].min(axis=0)
+    rng = np.random.default_rng([seed, 1])
+    x = smooth_periodic_signals(rng, x_lo, x_hi, n, harmonics or SMOOTH_HARMONICS)
+    T = traj.duration_value(z)
+    names = dyn.dof_names
+    i_rot, i_tx, i_tz = (names.index(c) for c in ("pelvis_rotation", "pelvis_tx", "pelvis_tz"))
+    q = x[:, layout.Q]
+    curved = getattr(problem, "curve", None) is not None
+    if curved:
+        from runmad_drake.problems.curved import path_rates, place_on_path
+
+        place_on_path(problem, q, np.zeros(n), problem.theta(T), T)
+        heading = q[:, i_rot].copy()
+    else:
+        phase = np.arange(n) / (n - 1)
+        speed = problem.speed or (0.0, 0.0)
+        q[:, i_tx] = speed[0] * T * phase
+        q[:, i_tz] = speed[1] * T * phase
+        heading = np.zeros(n)
+    rot_lo = float(np.max(x_lo[layout.Q_OFFSET + i_rot] - heading))
+    rot_hi = float(np.min(x_hi[layout.Q_OFFSET + i_rot] - heading))
+    if rot_lo > rot_hi:  # bounds narrower than the heading's sweep: keep the heading
+        rot_lo = rot_hi = 0.0
+    relative = smooth_periodic_signals(
+        rng, np.array([rot_lo]), np.array([rot_hi]), n, harmonics or SMOOTH_HARMONICS
+    )[:, 0]
+    q[:, i_rot] = heading + relative
+    xz = traj.var_index(traj.x[:, layout.Q])
+    z[xz] = q
+    if ground_feet:
+        ground_random_guess(problem, z)
+        q = z[xz]
+    h = T / traj.n_intervals
+    if curved:
+        qd = path_rates(problem, q, T)
+    else:
+        qd = np.empty_like(q)
+        qd[1:] = np.diff(q, axis=0) / h
+        qd[0] = qd[-1]
+    x[:, layout.Q] = q
+    x[:, layout.QDOT] = np.clip(qd, x_lo[layout.QDOT], x_hi[layout.QDOT])
+    z[xi] = x
+
+
 def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> None:
     """Set each node's pelvis height in ``z`` (in place) so that the lowest contact point is
     ``penetration`` [m] below the ground, clipped to the pelvis-height bounds."""
@@ -318,7 +418,7 @@ def solve_problem(
     dynamics.set_processes(processes)
     try:
         settings = replace(settings, processes=processes)
-        if attempts > 1 and initial_result is None and settings.init == "random":
+        if attempts > 1 and initial_result is None and settings.init in RANDOM_INITS:
             return _random_attempts(problem, settings, attempts, knee)
         return _solve_stages(problem, settings, initial_result, knee)
     finally:
@@ -452,7 +552,7 @@ def _solve_stages(
         )  # fmt: skip
     recipe = soft_start_recipe(problem, settings)
     soft, rows = recipe.weight, recipe.rows
-    far_start = (initial_result is None and settings.init == "random") or is_static_start(
+    far_start = (initial_result is None and settings.init in RANDOM_INITS) or is_static_start(
         problem, initial_result
     )
     if soft is not None and far_start and problem.rebuild is not None:

@@ -299,3 +299,25 @@ def test_curve_passes_the_stance_band_to_its_settings(monkeypatch):
         with pytest.raises(Built):
             main(["curve", "--radius", "5", "--speed", "3", "--nodes", "4", *extra])
         assert seen[-1].stance_band == expected
+
+
+@pytest.mark.parametrize("command", ["run", "curve"])
+def test_init_random_smooth_reaches_the_job(monkeypatch, tmp_path, command):
+    """``--init random-smooth`` becomes ``JobSettings.init`` with no initial result (a cold
+    start); ``--init random`` stays the default."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append((job.init, initial_result))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    argv = [command, "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
+    if command == "curve":
+        argv += ["--radius", "5", "--speed", "3"]
+    for extra, expected in (([], "random"), (["--init", "random-smooth"], "random-smooth")):
+        with pytest.raises(SystemExit):
+            main([*argv, *extra])
+        assert seen[-1] == (expected, None)

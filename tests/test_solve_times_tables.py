@@ -182,3 +182,16 @@ def test_stance_band_reaches_the_band_problems_only(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         solve_times.main(["--problems", "straight", "--stance-band", "0.6,0.2"])
     assert "--stance-band" in capsys.readouterr().err
+
+
+def test_init_reaches_every_solve(monkeypatch, capsys):
+    """``--init random-smooth`` sets ``run_one``'s ``init`` of every solve (default
+    ``random``); another value is refused by name."""
+    seen = _capture_specs(monkeypatch)
+    for flag, expected in ((["--init", "random-smooth"], "random-smooth"), ([], "random")):
+        seen.clear()
+        solve_times.main(["--solvers", "ipopt-mumps", "--problems", "standing,straight", *flag])
+        assert [s["init"] for s in seen] == [expected, expected]
+    with pytest.raises(SystemExit):
+        solve_times.main(["--problems", "straight", "--init", "smooth"])
+    assert "--init" in capsys.readouterr().err

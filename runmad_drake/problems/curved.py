@@ -573,11 +573,11 @@ def data_guess(problem: CurvedProblem, excitation: float = 0.05) -> np.ndarray:
         data_heading(data, N),
         data_heading(data, N)[0] + float(data.cycle_shifts.get("pelvis_rotation", 0.0)),
     )
-    _place_on_path(problem, q, q[:, I_ROT] - psi_d, th, T)
+    place_on_path(problem, q, q[:, I_ROT] - psi_d, th, T)
     return guess_from_coordinates(traj, q, T, excitation)
 
 
-def _place_on_path(
+def place_on_path(
     problem: CurvedProblem, q: np.ndarray, relative_rotation: np.ndarray, theta: float, T: float
 ) -> None:
     """Put the pelvis of ``q`` ``(N + 1, 33)`` (in place) on the problem's path: ``(tx,
@@ -685,16 +685,25 @@ def guess_from_result(problem: CurvedProblem, result, base: np.ndarray | None = 
     psi = problem.heading(q[:, I_TX], q[:, I_TZ])[0]
     q[:, I_ROT] = psi + rel
     x[:, layout.Q] = q
-    # backward-Euler rates: qdot_k = (q_k − q_{k−1}) / h; node 0 from node N
+    x[:, layout.QDOT] = path_rates(problem, q, T)
+    return guess_from_trajectory(traj, x, u, duration=T, base=base)
+
+
+def path_rates(problem: CurvedProblem, q: np.ndarray, T: float) -> np.ndarray:
+    """Backward-Euler rates of the coordinates ``q`` ``(N + 1, 33)`` [rad, m] at the
+    duration ``T`` [s]: ``q̇_k = (q_k − q_{k−1}) / (T / N)`` for ``k ≥ 1``, so that the
+    kinematic rows hold, and node 0's from the periodicity / curve constraint (node ``N``'s
+    rates, the pelvis's ``(ṫx, ṫz)`` rotated back by the cycle angle ``θ(T)`` on a
+    circle). Returns ``(N + 1, 33)`` [rad/s, m/s]."""
+    N = q.shape[0] - 1
     qd = np.empty_like(q)
     qd[1:] = np.diff(q, axis=0) / (T / N)
     qd[0] = qd[-1]
     pd = qd[-1, [I_TX, I_TZ]]
     if not math.isinf(problem.radius):
-        pd = curve_mod.rotation_xz(th).T @ pd
+        pd = curve_mod.rotation_xz(problem.theta(T)).T @ pd
     qd[0, [I_TX, I_TZ]] = pd
-    x[:, layout.QDOT] = qd
-    return guess_from_trajectory(traj, x, u, duration=T, base=base)
+    return qd
 
 
 # ------------------------------------------------------------------------ evaluation

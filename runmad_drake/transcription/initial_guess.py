@@ -2,6 +2,9 @@
 
 * :func:`random_guess` — uniform within each variable's bounds, from a seeded
   generator (the paper's "random initial guess"; reproducible for a given seed).
+* :func:`smooth_periodic_signals` — random smooth periodic signals within bounds, the
+  pieces of a random start with consistent kinematics
+  (:func:`runmad_drake.pipeline.smooth_random_guess`).
 * :func:`guess_from_trajectory` — a known trajectory (e.g. a saved result) resampled
   periodically or linearly onto this problem's nodes.
 """
@@ -44,6 +47,73 @@ def random_guess(prog, seed: int = 0, unbounded_range: float = 1.0) -> np.ndarra
     a = np.where(np.isfinite(lo), lo, np.minimum(-unbounded_range, hi))
     b = np.where(np.isfinite(hi), hi, np.maximum(unbounded_range, a))
     return a + (b - a) * rng.random(lo.size)
+
+
+#: Harmonics of :func:`smooth_periodic_signals` (a running cycle's joint angles are mostly
+#: in their first three).
+SMOOTH_HARMONICS = 3
+#: Samples per period on which :func:`smooth_periodic_signals` finds each signal's peak.
+_PEAK_SAMPLES = 512
+
+
+def smooth_periodic_signals(
+    rng: np.random.Generator,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    n_nodes: int,
+    harmonics: int = SMOOTH_HARMONICS,
+    unbounded_range: float = 1.0,
+) -> np.ndarray:
+    """Random smooth periodic signals within bounds, sampled on ``n_nodes`` nodes that span
+    one period (node ``n_nodes − 1`` is one period after node 0 and equals it).
+
+    Column ``j`` is ``m_j + A_j g_j(φ)`` at the phases ``φ = k / (n_nodes − 1)``: ``g_j`` a
+    Fourier series of ``harmonics`` harmonics with standard-normal coefficients divided by
+    the harmonic's number, scaled to a peak of 1 over the period; the mean ``m_j`` uniform
+    in ``[lower_j, upper_j]`` and the amplitude ``A_j`` uniform in ``[0, min(m_j − lower_j,
+    upper_j − m_j)]``, so every value lies within the bounds.
+
+    Args:
+        rng: the generator (``numpy.random.default_rng``).
+        lower, upper: ``(m,)`` bounds (an infinite side is replaced as in
+            :func:`random_guess`, by ``∓unbounded_range``).
+        n_nodes: nodes (≥ 1; one node gets the means).
+        harmonics: harmonics per signal (≥ 1).
+
+    Returns:
+        ``(n_nodes, m)``.
+
+    Raises:
+        ValueError: naming the argument, for ``n_nodes < 1``, ``harmonics < 1`` or
+            ``lower > upper``.
+    """
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    if n_nodes < 1:
+        raise ValueError(f"n_nodes must be >= 1, got {n_nodes}")
+    if harmonics < 1:
+        raise ValueError(f"harmonics must be >= 1, got {harmonics}")
+    if lower.shape != upper.shape or np.any(lower > upper):
+        raise ValueError("lower and upper must have one shape with lower <= upper")
+    lo = np.where(np.isfinite(lower), lower, np.minimum(-unbounded_range, upper))
+    hi = np.where(np.isfinite(upper), upper, np.maximum(unbounded_range, lo))
+    m = lo.size
+    k = np.arange(1, harmonics + 1)
+    cos_coef, sin_coef = rng.standard_normal((2, m, harmonics)) / k
+
+    def series(phase: np.ndarray) -> np.ndarray:  # (p,) -> (p, m)
+        angle = 2.0 * np.pi * np.outer(phase, k)
+        return np.cos(angle) @ cos_coef.T + np.sin(angle) @ sin_coef.T
+
+    peak = np.abs(series(np.arange(_PEAK_SAMPLES) / _PEAK_SAMPLES)).max(axis=0)
+    mean = lo + (hi - lo) * rng.random(m)
+    amplitude = rng.random(m) * np.minimum(mean - lo, hi - mean)
+    if n_nodes == 1:
+        return mean[None, :].copy()
+    out = mean + amplitude * series(np.arange(n_nodes) / (n_nodes - 1)) / peak
+    out[-1] = out[0]
+    # a node between the peak samples may overshoot the sampled peak by a hair
+    return np.clip(out, lo, hi)
 
 
 def resample_nodes(values: np.ndarray, n_out: int) -> np.ndarray:
