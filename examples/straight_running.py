@@ -1,7 +1,8 @@
 """Straight running at the data's 4.0 m/s tracking the bundled data, end to end.
 
-    python examples/straight_running.py [--nodes 50] [--init data|random|standing|RESULT]
-                                        [--seed 0] [--out out/running] [--paper-problem]
+    python examples/straight_running.py [--nodes 50]
+        [--init data|random|random-smooth|standing|RESULT] [--seed 0] [--out out/running]
+        [--paper-problem]
 
 ``--init data`` (default) starts from the tracked data on the nodes; ``random`` from a
 seeded random guess within the bounds (the paper's claim; a soft-dynamics first stage
@@ -23,7 +24,13 @@ from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics.residual import RunmadDynamics
 from runmad_drake.io.results import Result
 from runmad_drake.model import load_runmad
-from runmad_drake.pipeline import JobSettings, solve_problem, tracking_quality, write_outputs
+from runmad_drake.pipeline import (
+    NAMED_INITS,
+    JobSettings,
+    solve_problem,
+    tracking_quality,
+    write_outputs,
+)
 from runmad_drake.problems.running import RunningSettings, build_running
 from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 from runmad_drake.transcription.tracking import (
@@ -53,7 +60,7 @@ def main() -> None:
     if init == "standing":
         initial, _ = solve_problem(build_standing(model, dyn), JobSettings(seed=DEFAULT_SEED))
         init = "random"
-    elif init not in ("data", "random"):
+    elif init not in NAMED_INITS:
         initial, init = Result.load(init), "random"
     result, sr = solve_problem(
         problem, JobSettings(init=init, seed=args.seed), initial_result=initial

@@ -219,7 +219,7 @@ def initial_guess(problem, settings: JobSettings, initial_result: Result | None 
             )
         # neutral controls, as the toolbox does for its random initial guesses
         z0[traj.var_index(traj.u)] = 0.0
-        if settings.init == "random-smooth":
+        if settings.init == "random-smooth" and traj.n_nodes > 1:
             smooth_random_guess(problem, z0, settings.seed, ground_feet=settings.ground_feet)
         elif settings.ground_feet:
             ground_random_guess(problem, z0)
@@ -284,21 +284,28 @@ def smooth_random_guess(
     problem, z: np.ndarray, seed: int, ground_feet: bool = True, harmonics: int | None = None
 ) -> None:
     """Make the states of a random guess ``z`` (in place) a random start with consistent
-    kinematics (``JobSettings.init = "random-smooth"``).
+    kinematics (``JobSettings.init = "random-smooth"``; backward Euler only).
 
-    Every state but the pelvis translations and rotation is a random smooth periodic
-    signal within its bounds
-    (:func:`~runmad_drake.transcription.initial_guess.smooth_periodic_signals`, generator
-    seeded by ``(seed, 1)``); the pelvis follows the problem's path at its speed over the
-    duration in ``z`` (straight running: ``(tx, tz) = v t``, heading 0; curved running: on
-    its circle, :func:`~runmad_drake.problems.curved.place_on_path`), its rotation the
-    path's heading plus a smooth signal within what the bounds leave; with
-    ``ground_feet`` each node's pelvis height puts its lowest contact point 1 mm into the
-    ground (:func:`ground_random_guess`). The velocities are then the backward-Euler
-    differences of the coordinates, node 0's from the periodicity (clipped to their
-    bounds), so the kinematic rows and the periodicity (or the curve constraint) hold.
-    Controls and the duration keep their values in ``z``. A one-node problem is left
-    unchanged.
+    * A free duration (not pinned) is drawn anew, uniform within its bounds and, for
+      straight running, short enough that the pelvis stays within its position bounds
+      (``v T`` ≤ the end node's bound); a fixed or pinned duration is kept.
+    * Every state but the pelvis translations and rotation is a random smooth periodic
+      signal within its bounds
+      (:func:`~runmad_drake.transcription.initial_guess.smooth_periodic_signals`, generator
+      seeded by ``(seed, 1)``), the coordinates' amplitudes capped so that their
+      difference quotients stay within the velocity bounds.
+    * The pelvis follows the problem's path at its speed (straight running: ``(tx, tz) =
+      v t``, heading 0; curved running: on its circle,
+      :func:`~runmad_drake.problems.curved.place_on_path`); its rotation is the path's
+      heading plus such a signal within what the bounds leave.
+    * With ``ground_feet`` each node's pelvis height puts its lowest contact point 1 mm
+      into the ground (:func:`ground_random_guess`).
+    * The velocities are the backward-Euler differences of the coordinates, node 0's from
+      the periodicity. So the periodicity (or the curve constraint) and the kinematic rows
+      hold, except where a rate had to be clipped to its bounds: the pelvis height's, set
+      by the grounding, can be steeper than the signals.
+
+    Controls keep their values in ``z``. A one-node problem is left unchanged.
 
     Args:
         problem: a running problem (``speed`` set) or any trajectory problem.
@@ -306,6 +313,9 @@ def smooth_random_guess(
         seed: the random start's seed.
         ground_feet: ground each node as :func:`ground_random_guess` does.
         harmonics: harmonics per signal (None: ``SMOOTH_HARMONICS``).
+
+    Raises:
+        ValueError: for a trajectory whose scheme is not ``"backward_euler"``.
     """
     from runmad_drake.transcription.initial_guess import (
         SMOOTH_HARMONICS,
@@ -317,16 +327,37 @@ def smooth_random_guess(
     n = traj.n_nodes
     if n < 2:
         return
+    if traj.scheme != "backward_euler":
+        raise ValueError(
+            f"init 'random-smooth' needs the backward_euler scheme (got {traj.scheme!r})"
+        )
+    harmonics = SMOOTH_HARMONICS if harmonics is None else harmonics
     lo, hi = variable_bounds(problem.prog)
     xi = traj.var_index(traj.x)
     x_lo, x_hi = lo[xi].max(axis=0), hi[xi].min(axis=0)
     rng = np.random.default_rng([seed, 1])
-    x = smooth_periodic_signals(rng, x_lo, x_hi, n, harmonics or SMOOTH_HARMONICS)
-    T = traj.duration_value(z)
     names = dyn.dof_names
     i_rot, i_tx, i_tz = (names.index(c) for c in ("pelvis_rotation", "pelvis_tx", "pelvis_tz"))
-    q = x[:, layout.Q]
     curved = getattr(problem, "curve", None) is not None
+    speed = problem.speed or (0.0, 0.0)
+    if traj.duration is not None and traj.duration_pin is None:
+        i_T = problem.prog.FindDecisionVariableIndex(traj.duration)
+        t_lo, t_hi = float(lo[i_T]), float(hi[i_T])
+        if not curved:  # tx, tz start at 0 and end at v T
+            for i, v in ((i_tx, speed[0]), (i_tz, speed[1])):
+                end = xi[-1, layout.Q_OFFSET + i]
+                if v > 0:
+                    t_hi = min(t_hi, hi[end] / v)
+                elif v < 0:
+                    t_hi = min(t_hi, lo[end] / v)
+        z[i_T] = t_lo + max(t_hi - t_lo, 0.0) * rng.random()
+    T = traj.duration_value(z)
+    h = T / traj.n_intervals
+    rate_lo, rate_hi = x_lo[layout.QDOT], x_hi[layout.QDOT]
+    max_step = np.full(layout.N_STATES, np.inf)
+    max_step[layout.Q] = np.minimum(-rate_lo, rate_hi) * h
+    x = smooth_periodic_signals(rng, x_lo, x_hi, n, harmonics, max_step=max_step)
+    q = x[:, layout.Q]
     if curved:
         from runmad_drake.problems.curved import path_rates, place_on_path
 
@@ -334,24 +365,24 @@ def smooth_random_guess(
         heading = q[:, i_rot].copy()
     else:
         phase = np.arange(n) / (n - 1)
-        speed = problem.speed or (0.0, 0.0)
         q[:, i_tx] = speed[0] * T * phase
         q[:, i_tz] = speed[1] * T * phase
         heading = np.zeros(n)
-    rot_lo = float(np.max(x_lo[layout.Q_OFFSET + i_rot] - heading))
-    rot_hi = float(np.min(x_hi[layout.Q_OFFSET + i_rot] - heading))
-    if rot_lo > rot_hi:  # bounds narrower than the heading's sweep: keep the heading
+    j_rot = layout.Q_OFFSET + i_rot
+    rot_lo = float(np.max(x_lo[j_rot] - heading))
+    rot_hi = float(np.min(x_hi[j_rot] - heading))
+    if rot_lo > rot_hi:  # bounds narrower than the heading's sweep: the heading, clipped
         rot_lo = rot_hi = 0.0
+    rot_step = max(max_step[j_rot] - float(np.abs(np.diff(heading)).max()), 0.0)
     relative = smooth_periodic_signals(
-        rng, np.array([rot_lo]), np.array([rot_hi]), n, harmonics or SMOOTH_HARMONICS
+        rng, np.array([rot_lo]), np.array([rot_hi]), n, harmonics, max_step=rot_step
     )[:, 0]
-    q[:, i_rot] = heading + relative
+    q[:, i_rot] = np.clip(heading + relative, x_lo[j_rot], x_hi[j_rot])
     xz = traj.var_index(traj.x[:, layout.Q])
     z[xz] = q
     if ground_feet:
         ground_random_guess(problem, z)
         q = z[xz]
-    h = T / traj.n_intervals
     if curved:
         qd = path_rates(problem, q, T)
     else:
@@ -359,7 +390,7 @@ def smooth_random_guess(
         qd[1:] = np.diff(q, axis=0) / h
         qd[0] = qd[-1]
     x[:, layout.Q] = q
-    x[:, layout.QDOT] = np.clip(qd, x_lo[layout.QDOT], x_hi[layout.QDOT])
+    x[:, layout.QDOT] = np.clip(qd, rate_lo, rate_hi)
     z[xi] = x
 
 

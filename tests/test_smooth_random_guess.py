@@ -93,15 +93,18 @@ def _kinematic_rows(problem, z) -> np.ndarray:
     return np.concatenate(values)
 
 
+@pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("name", ["straight", "curved"])
-def test_smooth_guess_keeps_kinematics_and_periodicity(name, request, dyn):
+def test_smooth_guess_keeps_kinematics_and_periodicity(name, seed, request, dyn):
     """The smooth guess satisfies the bounds, the periodicity (straight) or the curve
     constraint (curved), and the rows that define the velocities, to rounding; the uniform
     guess of the same seed violates them (so the checks can fail). The pelvis moves at the
-    running speed (straight) and every node's lowest contact point is 1 mm below ground."""
+    running speed (straight) and every node's lowest contact point is 1 mm below ground.
+    Seeds 0-5 draw straight running's free duration from 0.35 to 1.23 s (pelvis and
+    velocity bounds both matter there)."""
     problem = request.getfixturevalue(name)
-    smooth = initial_guess(problem, JobSettings(init="random-smooth", seed=3))
-    uniform = initial_guess(problem, JobSettings(init="random", seed=3))
+    smooth = initial_guess(problem, JobSettings(init="random-smooth", seed=seed))
+    uniform = initial_guess(problem, JobSettings(init="random", seed=seed))
     lo, hi = variable_bounds(problem.prog)
     assert np.all(smooth >= lo) and np.all(smooth <= hi)
     periodic = "curve" if name == "curved" else "LinearEqualityConstraint"
@@ -131,7 +134,9 @@ def test_smooth_guess_keeps_kinematics_and_periodicity(name, request, dyn):
     assert step < 0.5 * np.abs(np.diff(xu[:, layout.S], axis=0)).mean()
 
 
-def test_smooth_guess_is_reproducible_and_leaves_one_node_alone(straight, dyn):
+def test_smooth_guess_is_reproducible_and_a_one_node_start_is_the_uniform_one(straight, dyn):
+    """One seed, one guess; for a one-node problem (standing) ``random-smooth`` is the
+    uniform, grounded start."""
     a = initial_guess(straight, JobSettings(init="random-smooth", seed=1))
     b = initial_guess(straight, JobSettings(init="random-smooth", seed=1))
     c = initial_guess(straight, JobSettings(init="random-smooth", seed=2))
@@ -145,11 +150,36 @@ def test_smooth_guess_is_reproducible_and_leaves_one_node_alone(straight, dyn):
     before = z.copy()
     smooth_random_guess(standing, z, seed=4)
     np.testing.assert_array_equal(z, before)
+    smooth = initial_guess(standing, JobSettings(init="random-smooth", seed=4))
+    np.testing.assert_array_equal(smooth, initial_guess(standing, JobSettings(seed=4)))
+    q = smooth[standing.traj.var_index(standing.traj.x)][0, layout.Q]
+    assert dyn.contact_kinematics(q, np.zeros_like(q)).p[:, 1].min() == pytest.approx(-1e-3)
 
 
-def test_init_names_and_validation(straight):
-    assert RANDOM_INITS == ("random", "random-smooth")
-    assert NAMED_INITS == ("random", "random-smooth", "data")
+def test_smooth_guess_needs_backward_euler(model, dyn):
+    problem = build_running(
+        model, dyn, load_bundled("straight"), RunningSettings(4, scheme="midpoint")
+    )
+    with pytest.raises(ValueError, match="backward_euler"):
+        initial_guess(problem, JobSettings(init="random-smooth"))
+
+
+def test_signals_respect_max_step():
+    """``max_step`` caps the change between neighbouring nodes (here well below what the
+    bounds alone allow), per column."""
+    lower, upper = np.full(3, -2.0), np.full(3, 2.0)
+    step = np.array([0.05, 0.1, np.inf])
+    free = smooth_periodic_signals(np.random.default_rng(1), lower, upper, 21)
+    capped = smooth_periodic_signals(np.random.default_rng(1), lower, upper, 21, max_step=step)
+    assert np.all(np.abs(np.diff(free, axis=0)).max(axis=0)[:2] > step[:2])  # cap binds
+    assert np.all(np.abs(np.diff(capped, axis=0)).max(axis=0) <= step * (1 + 1e-12))
+    np.testing.assert_array_equal(capped[:, 2], free[:, 2])
+    with pytest.raises(ValueError, match="max_step"):
+        smooth_periodic_signals(np.random.default_rng(1), lower, upper, 21, max_step=-1.0)
+
+
+def test_unknown_init_is_refused_by_name(straight):
+    assert set(RANDOM_INITS) < set(NAMED_INITS)
     with pytest.raises(ValueError, match="JobSettings.init"):
         initial_guess(straight, JobSettings(init="smooth"))
 

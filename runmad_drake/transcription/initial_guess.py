@@ -63,6 +63,7 @@ def smooth_periodic_signals(
     n_nodes: int,
     harmonics: int = SMOOTH_HARMONICS,
     unbounded_range: float = 1.0,
+    max_step: np.ndarray | float = np.inf,
 ) -> np.ndarray:
     """Random smooth periodic signals within bounds, sampled on ``n_nodes`` nodes that span
     one period (node ``n_nodes − 1`` is one period after node 0 and equals it).
@@ -71,7 +72,9 @@ def smooth_periodic_signals(
     Fourier series of ``harmonics`` harmonics with standard-normal coefficients divided by
     the harmonic's number, scaled to a peak of 1 over the period; the mean ``m_j`` uniform
     in ``[lower_j, upper_j]`` and the amplitude ``A_j`` uniform in ``[0, min(m_j − lower_j,
-    upper_j − m_j)]``, so every value lies within the bounds.
+    upper_j − m_j)]``, so every value lies within the bounds; the amplitude is then
+    lowered where needed so that no two neighbouring nodes differ by more than
+    ``max_step_j``.
 
     Args:
         rng: the generator (``numpy.random.default_rng``).
@@ -79,13 +82,17 @@ def smooth_periodic_signals(
             :func:`random_guess`, by ``∓unbounded_range``).
         n_nodes: nodes (≥ 1; one node gets the means).
         harmonics: harmonics per signal (≥ 1).
+        unbounded_range: half-width of the range drawn for an unbounded side.
+        max_step: ``(m,)`` or a scalar (≥ 0): the largest change between neighbouring
+            nodes (e.g. a rate bound times the step, so that difference quotients stay
+            within their bounds); default unlimited.
 
     Returns:
         ``(n_nodes, m)``.
 
     Raises:
-        ValueError: naming the argument, for ``n_nodes < 1``, ``harmonics < 1`` or
-            ``lower > upper``.
+        ValueError: naming the argument, for ``n_nodes < 1``, ``harmonics < 1``,
+            ``lower > upper`` or ``max_step < 0``.
     """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
@@ -95,6 +102,9 @@ def smooth_periodic_signals(
         raise ValueError(f"harmonics must be >= 1, got {harmonics}")
     if lower.shape != upper.shape or np.any(lower > upper):
         raise ValueError("lower and upper must have one shape with lower <= upper")
+    max_step = np.broadcast_to(np.asarray(max_step, dtype=float), lower.shape)
+    if np.any(~(max_step >= 0)):
+        raise ValueError("max_step must be >= 0")
     lo = np.where(np.isfinite(lower), lower, np.minimum(-unbounded_range, upper))
     hi = np.where(np.isfinite(upper), upper, np.maximum(unbounded_range, lo))
     m = lo.size
@@ -110,7 +120,11 @@ def smooth_periodic_signals(
     amplitude = rng.random(m) * np.minimum(mean - lo, hi - mean)
     if n_nodes == 1:
         return mean[None, :].copy()
-    out = mean + amplitude * series(np.arange(n_nodes) / (n_nodes - 1)) / peak
+    shape = series(np.arange(n_nodes) / (n_nodes - 1)) / peak
+    steepest = np.abs(np.diff(shape, axis=0)).max(axis=0)
+    with np.errstate(divide="ignore"):
+        amplitude = np.minimum(amplitude, max_step / steepest)
+    out = mean + amplitude * shape
     out[-1] = out[0]
     # a node between the peak samples may overshoot the sampled peak by a hair
     return np.clip(out, lo, hi)
