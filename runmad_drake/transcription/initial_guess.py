@@ -120,11 +120,11 @@ def smooth_periodic_signals(
     amplitude = rng.random(m) * np.minimum(mean - lo, hi - mean)
     if n_nodes == 1:
         return mean[None, :].copy()
-    shape = series(np.arange(n_nodes) / (n_nodes - 1)) / peak
-    steepest = np.abs(np.diff(shape, axis=0)).max(axis=0)
+    raw = series(np.arange(n_nodes) / (n_nodes - 1))
+    steepest = np.abs(np.diff(raw / peak, axis=0)).max(axis=0)
     with np.errstate(divide="ignore"):
         amplitude = np.minimum(amplitude, max_step / steepest)
-    out = mean + amplitude * shape
+    out = mean + amplitude * raw / peak
     out[-1] = out[0]
     # a node between the peak samples may overshoot the sampled peak by a hair
     return np.clip(out, lo, hi)
