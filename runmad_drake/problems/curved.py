@@ -580,9 +580,10 @@ def data_guess(problem: CurvedProblem, excitation: float = 0.05) -> np.ndarray:
 def place_on_path(
     problem: CurvedProblem, q: np.ndarray, relative_rotation: np.ndarray, theta: float, T: float
 ) -> None:
-    """Put the pelvis of ``q`` ``(N + 1, 33)`` (in place) on the problem's path: ``(tx,
-    tz)`` on the circle at the polar angle ``θ k / N`` (straight: ``v t``) and
-    pelvis_rotation = the path's heading + ``relative_rotation`` ``(N + 1,)`` [rad]."""
+    """Put the pelvis of ``q`` ``(N + 1, 33)`` [rad, m] (in place) on the problem's path:
+    ``(tx, tz)`` [m] on the circle at the polar angle ``θ k / N`` (straight: ``v t`` with
+    ``t = T k / N``) and pelvis_rotation = the path's heading + ``relative_rotation``
+    ``(N + 1,)`` [rad]. ``theta``: the cycle angle θ [rad]; ``T``: the duration [s]."""
     n = q.shape[0]
     phase = np.arange(n) / (n - 1)
     if math.isinf(problem.radius):
