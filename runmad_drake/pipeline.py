@@ -319,6 +319,7 @@ def smooth_random_guess(
     """
     from runmad_drake.transcription.initial_guess import (
         SMOOTH_HARMONICS,
+        periodic_backward_euler_rates,
         smooth_periodic_signals,
         variable_bounds,
     )
@@ -383,12 +384,7 @@ def smooth_random_guess(
     if ground_feet:
         ground_random_guess(problem, z)
         q = z[xz]
-    if curved:
-        qd = path_rates(problem, q, T)
-    else:
-        qd = np.empty_like(q)
-        qd[1:] = np.diff(q, axis=0) / h
-        qd[0] = qd[-1]
+    qd = path_rates(problem, q, T) if curved else periodic_backward_euler_rates(q, T)
     x[:, layout.Q] = q
     x[:, layout.QDOT] = np.clip(qd, rate_lo, rate_hi)
     z[xi] = x

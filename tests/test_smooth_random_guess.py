@@ -197,3 +197,15 @@ def test_smooth_start_is_a_cold_start(straight):
     assert sr.details["soft_start"]["iterations"] == 2
     assert sr.iterations == 4
     assert math.isfinite(sr.objective)
+
+
+def test_periodic_backward_euler_rates_analytic():
+    """A ramp at 2 units/s over T = 0.5 s (4 intervals) has the rate 2 on every node; a
+    column that comes back to its start gets node N's rate at node 0."""
+    from runmad_drake.transcription.initial_guess import periodic_backward_euler_rates
+
+    t = np.linspace(0.0, 0.5, 5)
+    q = np.column_stack([2.0 * t, [0.0, 1.0, 1.0, 0.5, 0.0]])
+    qd = periodic_backward_euler_rates(q, 0.5)
+    np.testing.assert_allclose(qd[:, 0], 2.0, rtol=1e-12)
+    np.testing.assert_allclose(qd[:, 1], [-4.0, 8.0, 0.0, -4.0, -4.0], rtol=1e-12)

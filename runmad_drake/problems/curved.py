@@ -72,7 +72,10 @@ from runmad_drake.transcription import clearance as clearance_mod
 from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import PIN_FIXED_DURATION, build_trajectory
 from runmad_drake.transcription.costs import TrackingCost
-from runmad_drake.transcription.initial_guess import guess_from_coordinates
+from runmad_drake.transcription.initial_guess import (
+    guess_from_coordinates,
+    periodic_backward_euler_rates,
+)
 from runmad_drake.transcription.tracking import (
     add_impulse_bands,
     add_stance_bands,
@@ -696,10 +699,7 @@ def path_rates(problem: CurvedProblem, q: np.ndarray, T: float) -> np.ndarray:
     kinematic rows hold, and node 0's from the periodicity / curve constraint (node ``N``'s
     rates, the pelvis's ``(ṫx, ṫz)`` rotated back by the cycle angle ``θ(T)`` on a
     circle). Returns ``(N + 1, 33)`` [rad/s, m/s]."""
-    N = q.shape[0] - 1
-    qd = np.empty_like(q)
-    qd[1:] = np.diff(q, axis=0) / (T / N)
-    qd[0] = qd[-1]
+    qd = periodic_backward_euler_rates(q, T)
     pd = qd[-1, [I_TX, I_TZ]]
     if not math.isinf(problem.radius):
         pd = curve_mod.rotation_xz(problem.theta(T)).T @ pd

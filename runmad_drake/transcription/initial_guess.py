@@ -130,6 +130,18 @@ def smooth_periodic_signals(
     return np.clip(out, lo, hi)
 
 
+def periodic_backward_euler_rates(q: np.ndarray, duration: float) -> np.ndarray:
+    """Rates of the coordinates ``q`` ``(N + 1, m)`` on the nodes of one cycle of
+    ``duration`` ``T`` [s] that make backward Euler's kinematic rows hold: ``q̇_k = (q_k −
+    q_{k−1}) / (T / N)`` for ``k ≥ 1``, and node 0's equal to node ``N``'s (periodic
+    rates). Returns ``(N + 1, m)`` [unit of ``q`` per s]."""
+    N = q.shape[0] - 1
+    qd = np.empty_like(q)
+    qd[1:] = np.diff(q, axis=0) / (duration / N)
+    qd[0] = qd[-1]
+    return qd
+
+
 def resample_nodes(values: np.ndarray, n_out: int) -> np.ndarray:
     """Resample node values ``(n_in, m)`` to ``(n_out, m)`` on the normalised time [0, 1].
 
