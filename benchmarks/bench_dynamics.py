@@ -3,8 +3,8 @@
 Run: ``python benchmarks/bench_dynamics.py [--repeats N]``. Prints a table (median wall
 time of N runs after one warm-up) and writes it atomically to
 ``benchmarks/results/dynamics.txt``. The pieces (force elements and Drake calls) are timed
-separately per node to show what dominates. Goal (issue 3): ≤ 2 ms per node for
-residual + Jacobian.
+separately per node to show what dominates. Goal: ≤ 2 ms per node for residual +
+Jacobian.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from pydrake.multibody.tree import MultibodyForces, MultibodyForces_
 
-from runmad_drake.dynamics import contact, layout, muscles
-from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake import layout
+from runmad_drake.dynamics import RunmadDynamics, contact, muscles
 from runmad_drake.io.atomic import atomic_write_text
 from runmad_drake.model import load_runmad
 

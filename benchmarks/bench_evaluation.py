@@ -52,12 +52,15 @@ def _worker(problem: str, nodes: int, points: int, repeats: int) -> dict:
 
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
-    from runmad_drake.solvers.ipopt_mumps import AssembledNLP
 
+    try:
+        from runmad_drake.solvers.nlp import AssembledNLP
+    except ImportError:  # a baseline commit from before the solvers.nlp module
+        from runmad_drake.solvers.ipopt_mumps import AssembledNLP
     try:
         from runmad_drake.solvers.allocator import retain_freed_memory
 
-        retain_freed_memory()  # as the solves do (absent before session 12)
+        retain_freed_memory()  # as the solves do (absent in older baseline commits)
     except ImportError:
         pass
     model = load_runmad()

@@ -1,10 +1,10 @@
-"""Would IPOPT's exact-Hessian mode need fewer iterations than L-BFGS here? (issue 7)
+"""Would IPOPT's exact-Hessian mode need fewer iterations than L-BFGS here?
 
 An experiment, not a product feature. The package gives IPOPT first derivatives only, and
 IPOPT approximates the Hessian of the Lagrangian by L-BFGS; a running solve from a random
 guess then takes 1200-2000 iterations. Analytic second derivatives of every force element
-would be several sessions of work, so this script first measures what they would buy: it
-hands IPOPT an *exact* Hessian, computed here by finite differences, and counts
+would be a large piece of work, so this script measures what they would buy: it hands
+IPOPT an *exact* Hessian, computed here by finite differences, and counts
 iterations. Its cost per iteration is not the point (seconds instead of milliseconds).
 
 The Hessian of the Lagrangian ``H = ∇²(σ f + λᵀ g)`` [units of f per unit of x_i x_j]:
@@ -153,9 +153,9 @@ class FiniteDifferenceHessian:
         return ((total + total.T) != 0).tocsc()
 
     def _colour(self, columns: np.ndarray, row_ok: np.ndarray) -> list[list[int]]:
-        """Greedy colouring (``ipopt_mumps.column_coloring``): no two of ``columns`` in a
+        """Greedy colouring (``solvers.nlp.column_coloring``): no two of ``columns`` in a
         colour share a row with ``row_ok``."""
-        from runmad_drake.solvers.ipopt_mumps import column_coloring
+        from runmad_drake.solvers.nlp import column_coloring
 
         coo = self.pattern.tocoo()
         mine = np.zeros(self.n, bool)
@@ -309,11 +309,11 @@ def run(
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import solve_times
 
-    import runmad_drake.solvers.ipopt_mumps as ipopt_mumps
+    from runmad_drake.solvers.nlp import AssembledNLP
 
     assembled: list[Any] = []
     stages: list[dict] = []
-    original_init = ipopt_mumps.AssembledNLP.__init__
+    original_init = AssembledNLP.__init__
 
     def recording_init(self, *args, **kwargs):
         original_init(self, *args, **kwargs)
@@ -340,7 +340,7 @@ def run(
             print("stage", json.dumps({k: v for k, v in stage.items() if k[0] != "_"}), flush=True)
         return original_nlpsol(name, plugin, nlp_dict, opts)
 
-    ipopt_mumps.AssembledNLP.__init__ = recording_init
+    AssembledNLP.__init__ = recording_init
     casadi.nlpsol = nlpsol
     bands = {"straight": ((0.98, 1.02), (0.4, 0.6))}.get(problem, (None, None))
     try:
@@ -350,7 +350,7 @@ def run(
         )  # fmt: skip
     finally:
         casadi.nlpsol = original_nlpsol
-        ipopt_mumps.AssembledNLP.__init__ = original_init
+        AssembledNLP.__init__ = original_init
     for stage in stages:
         hessian = stage.pop("_hessian", None)
         if hessian is not None:
@@ -361,7 +361,7 @@ def run(
                 gradient_evaluations=hessian.gradient_evaluations,
             )
     keys = ("problem", "nodes", "init", "seed", "status", "iterations", "wall_time_s",
-            "objective", "max_violation", "gait_check", "stages")  # fmt: skip
+            "objective", "constraint_violation", "gait_check", "stages")  # fmt: skip
     out = {k: row.get(k) for k in keys}
     out.update(hessian=mode, ipopt_stages=stages)
     return out

@@ -3,11 +3,12 @@ AutoDiffXd with 99 derivatives = ∂/∂(q, q̇, q̈) of the 33 minimal coordina
 maps and the 92 muscle lengths + moment arms.
 
 Run ``python benchmarks/bench_model.py``; prints a table and writes
-``benchmarks/results/model.txt``.
+``benchmarks/results/model.txt`` (atomically).
 """
 
 from __future__ import annotations
 
+import argparse
 import platform
 import sys
 import time
@@ -20,6 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pydrake.autodiffutils import InitializeAutoDiff  # noqa: E402
 from pydrake.multibody.tree import MultibodyForces_  # noqa: E402
 
+from runmad_drake.dynamics.muscles import MusclePaths  # noqa: E402
+from runmad_drake.io.atomic import atomic_write_text  # noqa: E402
 from runmad_drake.model.runmad import RunmadModel  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "model.txt"
@@ -47,8 +50,9 @@ def timeit(fn, min_time: float = 0.3, max_reps: int = 20000) -> float:
     return float(np.median(samples))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     """Run all benchmarks and write the table."""
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     rows: list[tuple[str, float]] = []
     t0 = time.perf_counter()
     model = RunmadModel("spline")
@@ -122,29 +126,20 @@ def main() -> None:
         pad.CalcInverseDynamics(ctx_ad, a_ad, forces_ad)
 
     rows.append(("CalcInverseDynamics AutoDiffXd, 99 derivatives", timeit(id_ad, 0.5, 50)))
-    try:
-        from runmad_drake.dynamics.muscles import MusclePaths
-    except ImportError:
-        MusclePaths = None
-    if MusclePaths is not None:
-        mp = MusclePaths(model.dof_names, model.muscle_records, model.sidecar["fit_range_rad"])
-        rows.append(
-            (
-                "92 muscle lengths + dL/dq (one pose)",
-                timeit(lambda: mp.lengths_and_jacobian(q, dense=False)),
-            )
+    mp = MusclePaths(model.dof_names, model.muscle_records, model.sidecar["fit_range_rad"])
+    rows.append(
+        (
+            "92 muscle lengths + dL/dq (one pose)",
+            timeit(lambda: mp.lengths_and_jacobian(q, dense=False)),
         )
-        Q = rng.uniform(lo, hi, size=(100, 33))
-        rows.append(
-            (
-                "92 muscle lengths + dL/dq, 100 poses (per pose)",
-                timeit(lambda: mp.lengths_and_jacobian(Q, dense=False)) / 100,
-            )
+    )
+    Q = rng.uniform(lo, hi, size=(100, 33))
+    rows.append(
+        (
+            "92 muscle lengths + dL/dq, 100 poses (per pose)",
+            timeit(lambda: mp.lengths_and_jacobian(Q, dense=False)) / 100,
         )
-    else:
-        rows.append(
-            ("92 muscle lengths + moment arms: runmad_drake.dynamics.muscles missing", float("nan"))
-        )
+    )
     lines = [
         f"runMaD model benchmark  (python {platform.python_version()}, {platform.machine()}, "
         f"{time.strftime('%Y-%m-%d %H:%M')})",
@@ -156,7 +151,7 @@ def main() -> None:
     text = "\n".join(lines) + "\n"
     print(text, end="")
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(text)
+    atomic_write_text(RESULTS, text)
 
 
 if __name__ == "__main__":

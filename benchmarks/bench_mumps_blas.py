@@ -60,8 +60,8 @@ def _child(variant: str, iterations: int, nodes: int, result: str | None) -> dic
 
     from runmad_drake.dynamics.residual import RunmadDynamics
     from runmad_drake.model import load_runmad
-    from runmad_drake.solvers.ipopt_mumps import AssembledNLP
-    from runmad_drake.transcription.tracking import (
+    from runmad_drake.solvers.nlp import AssembledNLP
+    from runmad_drake.transcription.constraints import (
         RECOMMENDED_FOOT_IMPULSE_BAND,
         RECOMMENDED_IMPULSE_BAND,
     )

@@ -30,21 +30,24 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runmad_drake.dynamics import layout  # noqa: E402
+from runmad_drake import layout  # noqa: E402
 from runmad_drake.dynamics.residual import RunmadDynamics  # noqa: E402
 from runmad_drake.io.atomic import atomic_open  # noqa: E402
 from runmad_drake.model import load_runmad  # noqa: E402
-from runmad_drake.solvers.ipopt_mumps import AssembledNLP  # noqa: E402
+from runmad_drake.solvers.nlp import AssembledNLP  # noqa: E402
 from runmad_drake.transcription.collocation import build_trajectory  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "residual.txt"
 #: Commit with the implementation before the speed-up (residual 4.9 ms/node).
 BASELINE_REF = "d6c0217"
+#: Modules moved since ``BASELINE_REF``: the name the baseline imports -> today's module.
+MOVED_MODULES = {"runmad_drake.dynamics.layout": layout}
 N_NODES = 50
 
 
 def load_baseline(relpath: str, module_name: str, package: str):
-    """The module ``relpath`` as of ``BASELINE_REF`` (``None`` if git is unavailable)."""
+    """The module ``relpath`` as of ``BASELINE_REF`` (``None`` if git is unavailable or
+    it no longer imports)."""
     try:
         src = subprocess.run(
             ["git", "-C", str(ROOT), "show", f"{BASELINE_REF}:{relpath}"],
@@ -58,7 +61,13 @@ def load_baseline(relpath: str, module_name: str, package: str):
     mod = importlib.util.module_from_spec(spec)
     mod.__package__ = package
     sys.modules[spec.name] = mod
-    exec(compile(src, f"{BASELINE_REF}:{relpath}", "exec"), mod.__dict__)
+    for name, module in MOVED_MODULES.items():
+        sys.modules.setdefault(name, module)
+    try:
+        exec(compile(src, f"{BASELINE_REF}:{relpath}", "exec"), mod.__dict__)
+    except ImportError as exc:
+        print(f"baseline {BASELINE_REF}:{relpath} not loaded ({exc}); timing 'after' only")
+        return None
     return mod
 
 

@@ -44,7 +44,7 @@ import time
 from pathlib import Path
 from statistics import median
 
-from runmad_drake.cli import band_argument, stance_band_argument
+from runmad_drake.cli import band_argument
 from runmad_drake.pipeline import RANDOM_INITS
 from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
 from runmad_drake.solvers.options import MUMPS_BLAS
@@ -65,16 +65,11 @@ def build(
     nodes: int,
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
-    stance_band: tuple[float, float] | None = None,
 ):
     """The problem ``name`` at ``nodes`` intervals (running problems: with the vertical
     impulse bands [BW] ``impulse_band`` (both feet) and ``foot_impulse_band`` (each
-    foot), and each foot's stance band ``stance_band`` (fractions), if given)."""
-    bands = {
-        "vertical_impulse_band": impulse_band,
-        "foot_impulse_band": foot_impulse_band,
-        "stance_band": stance_band,
-    }
+    foot), if given)."""
+    bands = {"vertical_impulse_band": impulse_band, "foot_impulse_band": foot_impulse_band}
     from runmad_drake.data.tracking import load_bundled
 
     if name == "standing":
@@ -129,7 +124,6 @@ def run_one(
     init: str = "random",
     coarse_nodes: int | None = None,
     staged: bool = True,
-    processes: int | None = None,
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
     multibody: str | None = None,
@@ -138,8 +132,6 @@ def run_one(
     start_label: str | None = None,
     stage_wall_limit_s: float | None = None,
     mumps_blas: str | None = None,
-    eliminate_velocities: bool | None = None,
-    stance_band: tuple[float, float] | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -147,8 +139,7 @@ def run_one(
     stage, then the exact problem; ``coarse_nodes`` first if given, restart when stalled,
     standing's multi-start), as ``runmad run`` does. ``staged=False``: one IPOPT/SNOPT call
     on the problem itself from one random guess
-    (for iteration-capped s/iteration measurements and the scaling study). ``processes``:
-    ``JobSettings.processes`` (None: the package default). ``impulse_band``,
+    (for iteration-capped s/iteration measurements and the scaling study). ``impulse_band``,
     ``foot_impulse_band``: see :func:`build`. ``multibody``: ``RunmadDynamics``'s
     evaluation path of the multibody rows (None: the package default). Running problems
     get the gait checks of ``runmad run`` (``gait_check``: "pass" or what failed).
@@ -158,32 +149,22 @@ def run_one(
     the solution there (for a later row's ``warm_start``). ``stage_wall_limit_s``: IPOPT's
     ``max_wall_time`` for each stage (a stage that reaches it ends with
     ``Maximum_WallTime_Exceeded`` and its last iterate). ``mumps_blas``:
-    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default).
-    ``eliminate_velocities``: ``SolverOptions.eliminate_velocities`` of an ipopt-mumps
-    solve (None: the package default). ``stance_band``: each foot's stance band of a running
-    problem (:func:`build`)."""
-    from runmad_drake.dynamics.residual import RunmadDynamics
+    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default)."""
+    from runmad_drake.analysis.checks import physical_checks, running_check_failures
+    from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.model import load_runmad
-    from runmad_drake.pipeline import (
-        JobSettings,
-        physical_checks,
-        processes_for,
-        running_check_failures,
-        solve_problem,
-    )
+    from runmad_drake.pipeline import JobSettings, solve_problem
 
     model = load_runmad()
-    dyn = RunmadDynamics(model, multibody)
+    dyn = RunmadDynamics(model) if multibody is None else RunmadDynamics(model, multibody)
     t0 = time.perf_counter()
-    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band, stance_band)
+    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band)
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     if stage_wall_limit_s is not None:
         opts["max_wall_time_s"] = float(stage_wall_limit_s)
     if mumps_blas is not None:
         opts["mumps_blas"] = mumps_blas
-    if eliminate_velocities is not None:
-        opts["eliminate_velocities"] = bool(eliminate_velocities)
     job = JobSettings(
         solver=solver,
         init=init,
@@ -197,7 +178,6 @@ def run_one(
         # the next seed, which --seeds measures as a group of its own); standing keeps
         # its multi-start
         random_attempts=JobSettings.random_attempts if staged and name == "standing" else 1,
-        processes=processes,
         options=opts,
     )
     t0 = time.perf_counter()
@@ -225,14 +205,12 @@ def run_one(
         "iterations": int(sr.iterations),
         "max_iter": max_iter,
         "staged": staged,
-        "processes": processes_for(problem, job),
         "stage_wall_limit_s": stage_wall_limit_s,
         "multibody": dyn.multibody,
         "gait_check": gait,
         "coarse_nodes": coarse_nodes if staged else None,
         "impulse_band": None if impulse_band is None else list(impulse_band),
         "foot_impulse_band": None if foot_impulse_band is None else list(foot_impulse_band),
-        "stance_band": None if stance_band is None else list(stance_band),
         "stages": {
             k: v for k, v in (sr.details or {}).items() if k in ("soft_start", "coarse", "restarts")
         },
@@ -243,7 +221,6 @@ def run_one(
         "constraint_violation": float(sr.constraint_violation),
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "blas": blas_text((sr.details or {}).get("blas")),
-        "substituted_variables": (sr.details or {}).get("substituted_variables"),
     }
     row.update(time_split(sr))
     return row
@@ -274,10 +251,8 @@ def timeout_row(spec: dict, timeout_s: float) -> dict:
         "success": False, "iterations": None, "max_iter": spec["max_iter"],
         "staged": spec.get("staged", True), "coarse_nodes": spec.get("coarse_nodes"),
         "impulse_band": spec.get("impulse_band"),
-        "foot_impulse_band": spec.get("foot_impulse_band"),
-        "stance_band": spec.get("stance_band"), "stages": {}, "build_s": None,
-        "processes": spec.get("processes"), "multibody": spec.get("multibody"),
-        "gait_check": None,
+        "foot_impulse_band": spec.get("foot_impulse_band"), "stages": {}, "build_s": None,
+        "multibody": spec.get("multibody"), "gait_check": None,
         "wall_time_s": float(timeout_s), "s_per_iteration": None, "objective": None,
         "constraint_violation": None, "peak_rss_MiB": None, **dict.fromkeys(keys),
     }  # fmt: skip
@@ -356,13 +331,11 @@ def stages_text(row: dict) -> str:
 
 
 def _bands_text(row: dict) -> str:
-    """`` (impulse band 0.98–1.02 BW, per foot 0.4–0.6 BW, stance 0.2–0.45)`` of a row, or
-    ``""``."""
+    """`` (impulse band 0.98–1.02 BW, per foot 0.4–0.6 BW)`` of a row, or ``""``."""
     bands = [
-        f"{label} {b[0]:g}–{b[1]:g}{unit}"
-        for label, b, unit in (("impulse band", row.get("impulse_band"), " BW"),
-                               ("per foot", row.get("foot_impulse_band"), " BW"),
-                               ("stance", row.get("stance_band"), ""))
+        f"{label} {b[0]:g}–{b[1]:g} BW"
+        for label, b in (("impulse band", row.get("impulse_band")),
+                         ("per foot", row.get("foot_impulse_band")))
         if b
     ]  # fmt: skip
     return f" ({', '.join(bands)})" if bands else ""
@@ -370,8 +343,8 @@ def _bands_text(row: dict) -> str:
 
 def final_stage_s_per_iteration(row: dict) -> float | None:
     """s/iteration of the last stage (the problem at its own N): total minus the coarse
-    (or soft) stage, so it includes the last stage's set-up (rebuild, worker start-up:
-    seconds against minutes). ``None`` if unknown."""
+    (or soft) stage, so it includes the last stage's set-up (the rebuild: seconds against
+    minutes). ``None`` if unknown."""
     if row["iterations"] is None:
         return None
     st = row.get("stages") or {}
@@ -383,7 +356,7 @@ def final_stage_s_per_iteration(row: dict) -> float | None:
 
 
 def _start_text(r: dict) -> str:
-    """``random (seed 0)``, ``random-smooth (seed 0)`` or ``warm: <result>``."""
+    """``random (seed 0)``, ``data`` or ``warm: <result>``."""
     init = str(r.get("init", "random"))
     return f"{init} (seed {r['seed']})" if init in RANDOM_INITS else init
 
@@ -403,20 +376,19 @@ def rows_table(rows: list[dict]) -> str:
     """One Markdown table row per solve (status, gait check, iterations, stages, times,
     the time split, objective, violation, peak memory)."""
     head = (
-        "| problem | start | N | backend | multibody rows | processes | status | running gait | "
+        "| problem | start | N | backend | multibody rows | status | running gait | "
         "iterations | stages | wall time [s] | "
         "s/iteration "
         "| s/iteration at N | linear solver [s] | evaluations [s] | overhead [s] | "
         "IPOPT other [s] | objective | max violation | peak RSS [MiB] |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
         its = "" if r["iterations"] is None else str(r["iterations"])
         lines.append(
             f"| {r['problem']} | {_start_text(r)} | {r['nodes']} | {r['solver']} | "
-            f"{r.get('multibody') or ''} | "
-            f"{r.get('processes') or ''} | {r['status']} | {r.get('gait_check') or ''} | "
+            f"{r.get('multibody') or ''} | {r['status']} | {r.get('gait_check') or ''} | "
             f"{its}{' (cap)' if _capped(r) and its else ''} | "
             f"{stages_text(r) if its else _bands_text(r).strip()} | "
             f"{r['wall_time_s']:.1f} | {_fmt(r['s_per_iteration'], '.3f')} | "
@@ -657,12 +629,6 @@ def main(argv: list[str] | None = None) -> int:
         help="stop a capped (slow-backend) run after this many seconds and record that",
     )
     ap.add_argument(
-        "--processes",
-        type=int,
-        default=0,
-        help="JobSettings.processes of every solve (0: the package default)",
-    )
-    ap.add_argument(
         "--impulse-band",
         default=None,
         metavar="LO,HI",
@@ -713,34 +679,12 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, scipy-openblas)",
     )
-    ap.add_argument(
-        "--eliminate-velocities",
-        choices=("on", "off"),
-        default=None,
-        help="ipopt-mumps: SolverOptions.eliminate_velocities (default: the package's)",
-    )
-    ap.add_argument(
-        "--stance-band",
-        default=None,
-        metavar="LO,HI",
-        help="each foot's stance band (fractions of the cycle), as `runmad run --stance-band`, "
-        "on the problems of --band-problems (default: straight running only); not used by "
-        "--scaling",
-    )
-    ap.add_argument(
-        "--init",
-        choices=RANDOM_INITS,
-        default="random",
-        help="the random starts' kind, as `runmad run --init` (default random: uniform within "
-        "the bounds; random-smooth: smooth periodic states with consistent kinematics); not "
-        "used by --scaling",
-    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.one is not None:  # child process: one solve (run_one's arguments), one JSON line
         spec = json.loads(args.one)
-        for key in ("impulse_band", "foot_impulse_band", "stance_band"):
+        for key in ("impulse_band", "foot_impulse_band"):
             if spec.get(key) is not None:
                 spec[key] = tuple(spec[key])
         print(json.dumps(run_one(**spec)), flush=True)
@@ -754,12 +698,6 @@ def main(argv: list[str] | None = None) -> int:
         except argparse.ArgumentTypeError as exc:
             ap.error(str(exc))
         bands[key] = None if band is None else list(band)
-    try:  # the CLI's parser: "LO,HI" with 0 <= LO <= HI <= 1, or "none"
-        band = None if args.stance_band is None else stance_band_argument(args.stance_band)
-    except argparse.ArgumentTypeError as exc:
-        ap.error(str(exc))
-    if band is not None:
-        bands["stance_band"] = list(band)
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1 (got {args.jobs})")
     seeds = [args.seed]
@@ -774,7 +712,6 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--seeds: expected distinct integers >= 0 (got {args.seeds!r})")
         if args.scaling:
             ap.error("--seeds does not apply to --scaling (from the data guess)")
-    processes = args.processes or None
     band_problems = [p for p in args.band_problems.split(",") if p]
     for p in band_problems:
         if p not in RUNNING_PROBLEMS:
@@ -786,7 +723,7 @@ def main(argv: list[str] | None = None) -> int:
             row = run_subprocess(
                 {"name": "straight", "solver": "ipopt-mumps", "nodes": n, "seed": 0,
                  "max_iter": args.scaling_iterations, "init": "data", "staged": False,
-                 "processes": processes, "multibody": args.multibody}
+                 "multibody": args.multibody}
             )  # fmt: skip
             rows.append(row)
             print(json.dumps(row), flush=True)
@@ -819,17 +756,15 @@ def main(argv: list[str] | None = None) -> int:
                     max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
                     spec = {
                         "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
-                        "max_iter": max_iter, "staged": not capped, "init": args.init,
+                        "max_iter": max_iter, "staged": not capped, "init": "random",
                         "coarse_nodes": None if capped else (args.coarse_nodes or None),
-                        "processes": processes, "multibody": args.multibody,
+                        "multibody": args.multibody,
                         **(bands if name in band_problems else {}),
                     }  # fmt: skip
                     if not capped and args.stage_wall_limit is not None:
                         spec["stage_wall_limit_s"] = args.stage_wall_limit
                     if solver == "ipopt-mumps" and args.mumps_blas is not None:
                         spec["mumps_blas"] = args.mumps_blas
-                    if solver == "ipopt-mumps" and args.eliminate_velocities is not None:
-                        spec["eliminate_velocities"] = args.eliminate_velocities == "on"
                     if chain and name == "straight":
                         spec["save_to"] = saved
                     specs.append(spec)

@@ -1,4 +1,4 @@
-"""Curved running end to end: build, solve, save (issue 8).
+"""Curved running end to end: build, solve, save.
 
 Examples::
 
@@ -26,11 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.dynamics import RunmadDynamics
 from runmad_drake.io.results import Result
-from runmad_drake.model.runmad import load_runmad
+from runmad_drake.model import load_runmad
 from runmad_drake.pipeline import NAMED_INITS, JobSettings, solve_problem, write_outputs
-from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_report
+from runmad_drake.problems import CurvedSettings, build_curved
+from runmad_drake.problems.curved import curve_report
 
 
 def _radius(text: str) -> float:
@@ -69,18 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--init",
         default="data",
-        help="'data', 'random', 'random-smooth' or a result .npz to warm-start from",
+        help="'data', 'random' or a result .npz to warm-start from",
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--coarse-nodes", type=int, default=None, help="solve at this N first, then --nodes"
-    )
-    ap.add_argument(
-        "--soft-rows",
-        choices=("auto", "joints", "all"),
-        default="auto",
-        help="multibody rows softened in the first stage of a random start (auto: the "
-        "problem's own, all rows for curved running)",
     )
     ap.add_argument("--max-iter", type=int, default=5000)
     ap.add_argument("--tol", type=float, default=5e-4)
@@ -113,7 +107,6 @@ def main(argv: list[str] | None = None) -> int:
         tol=args.tol,
         max_iter=args.max_iter,
         coarse_nodes=args.coarse_nodes,
-        soft_start_rows=args.soft_rows,
     )
     result, res = solve_problem(problem, job, initial_result=initial)
     print(

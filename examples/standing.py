@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import argparse
 
-from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.dynamics import RunmadDynamics
 from runmad_drake.model import load_runmad
 from runmad_drake.pipeline import JobSettings, solve_problem, write_outputs
-from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
+from runmad_drake.problems import build_standing
+from runmad_drake.problems.standing import DEFAULT_SEED
 
 
 def main() -> None:

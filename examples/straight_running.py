@@ -1,7 +1,7 @@
 """Straight running at the data's 4.0 m/s tracking the bundled data, end to end.
 
     python examples/straight_running.py [--nodes 50]
-        [--init data|random|random-smooth|standing|RESULT] [--seed 0] [--out out/running]
+        [--init data|random|standing|RESULT] [--seed 0] [--out out/running]
         [--paper-problem]
 
 ``--init data`` (default) starts from the tracked data on the nodes; ``random`` from a
@@ -20,20 +20,15 @@ from __future__ import annotations
 import argparse
 import json
 
-from runmad_drake.data.tracking import load_bundled
-from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.analysis.checks import tracking_quality
+from runmad_drake.data import load_bundled
+from runmad_drake.dynamics import RunmadDynamics
 from runmad_drake.io.results import Result
 from runmad_drake.model import load_runmad
-from runmad_drake.pipeline import (
-    NAMED_INITS,
-    JobSettings,
-    solve_problem,
-    tracking_quality,
-    write_outputs,
-)
-from runmad_drake.problems.running import RunningSettings, build_running
-from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
-from runmad_drake.transcription.tracking import (
+from runmad_drake.pipeline import NAMED_INITS, JobSettings, solve_problem, write_outputs
+from runmad_drake.problems import RunningSettings, build_running, build_standing
+from runmad_drake.problems.standing import DEFAULT_SEED
+from runmad_drake.transcription.constraints import (
     RECOMMENDED_FOOT_IMPULSE_BAND,
     RECOMMENDED_IMPULSE_BAND,
 )

@@ -3,14 +3,14 @@
 Subcommands::
 
     runmad standing [--seed S] [--out DIR]            static standing from a random guess
-    runmad run      [--nodes N] [--init random|random-smooth|data|standing|FILE]
+    runmad run      [--nodes N] [--init random|data|standing|FILE]
                     [--track-data F] [--track-grf F]
     runmad curve    --radius R --speed V [--turn left|right] [--mode predict|track]
     runmad show     RESULT                            play in meshcat (browser)
     runmad export   RESULT --to DIR                   OpenSim files
     runmad plot     RESULT [--to DIR]                 figures (PNG + PDF)
 
-Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline`) and ends
+Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline.outputs`) and ends
 with a one-line summary. User mistakes (bad arguments, missing or malformed files) end
 with a one-line ``runmad: error: …`` and exit status 2, never a traceback (set
 ``RUNMAD_DEBUG=1`` to see one).
@@ -25,13 +25,9 @@ import os
 import sys
 from pathlib import Path
 
-from runmad_drake.constants import STANCE_THRESHOLD_BW
-
 EXIT_USAGE = 2
-#: Whether ``runmad curve`` adds the impulse bands by default (``run`` does). Off: from a
-#: random guess with the bands, curved running converged to a poor optimum (objective 272.5
-#: against 53–64; benchmarks/results/curved_random_bands.md); with the total band alone, 1 of
-#: 4 seeds passed against 3 of 4 without (random_starts.md, session 18).
+#: Whether ``runmad curve`` adds the impulse bands by default (``run`` does). Off: from
+#: random guesses curved running with them converged to poor optima (docs/performance.md).
 CURVE_BANDS_BY_DEFAULT = False
 
 
@@ -40,40 +36,23 @@ class UserError(Exception):
 
 
 def band_argument(flag: str):
-    """argparse type: ``"LO,HI"`` -> ``(LO, HI)`` with ``0 <= LO <= HI`` (for ``flag``);
+    """argparse type: ``"LO,HI"`` -> ``(LO, HI)`` [BW] checked by the one band parser
+    (:func:`~runmad_drake.transcription.constraints.check_band`: ``0 <= LO <= HI``);
     ``"none"`` -> ``None``."""
 
     def parse(text: str) -> tuple[float, float] | None:
+        from runmad_drake.transcription.constraints import check_band
+
         if text.strip().lower() == "none":
             return None
         try:
-            lo, hi = (float(v) for v in text.split(","))
+            return check_band(flag, text.split(","))
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"{flag} must be two numbers LO,HI [BW] or 'none', got {text!r}"
+                f"{flag} must be two numbers LO,HI [BW] with 0 <= LO <= HI, or 'none'; got {text!r}"
             ) from None
-        if not 0 <= lo <= hi:
-            raise argparse.ArgumentTypeError(f"{flag} needs 0 <= LO <= HI, got {text!r}")
-        return lo, hi
 
     return parse
-
-
-def stance_band_argument(text: str) -> tuple[float, float] | None:
-    """argparse type of ``--stance-band``: ``"LO,HI"`` -> ``(LO, HI)`` with
-    ``0 <= LO <= HI <= 1`` (fractions of the cycle); ``"none"`` -> ``None``."""
-    if text.strip().lower() == "none":
-        return None
-    from runmad_drake.transcription.tracking import check_stance_band
-
-    parts = text.split(",")
-    try:
-        return check_stance_band(parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--stance-band must be two fractions LO,HI with 0 <= LO <= HI <= 1, or 'none'; "
-            f"got {text!r}"
-        ) from None
 
 
 def _positive_int(name: str, lo: int):
@@ -137,12 +116,6 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
     p.add_argument(
-        "--processes",
-        type=_positive_int("--processes", 1),
-        default=None,
-        help="processes evaluating the dynamics (default: 2 on a machine with >= 4 CPUs)",
-    )
-    p.add_argument(
         "--mumps-blas",
         choices=list(MUMPS_BLAS),
         default=None,
@@ -150,17 +123,10 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         "with this CPU's kernels, 24-46%% less linear-solver time than casadi's own Core 2 "
         "build; casadi: that build, other iterates)",
     )
-    p.add_argument(
-        "--eliminate-velocities",
-        action="store_true",
-        help="ipopt-mumps: substitute the velocities that backward Euler's kinematic rows "
-        "define before IPOPT sees the problem (same problem, a KKT system with 16-21%% "
-        "fewer factor entries, other iterates; see README, Performance)",
-    )
 
 
 def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
-    from runmad_drake.transcription.tracking import (
+    from runmad_drake.transcription.constraints import (
         RECOMMENDED_FOOT_IMPULSE_BAND,
         RECOMMENDED_IMPULSE_BAND,
     )
@@ -182,16 +148,6 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
             help=f"keep {what} within [LO, HI] body weights; 'none' for the paper's problem "
             "(default: %(default)s)",
         )
-    p.add_argument(
-        "--stance-band",
-        type=stance_band_argument,
-        default=None,
-        metavar="LO,HI",
-        help="keep each foot's stance (a smooth approximation of its fraction of the cycle "
-        f"with more than {STANCE_THRESHOLD_BW:g} BW on it) within [LO, HI], e.g. 0.2,0.45 "
-        "(about the gait checks' range); 'none' (default) for no such constraint (from random "
-        "starts it led to poor optima; README, Performance, session 18)",
-    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -218,9 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--init",
         default="random",
-        help="initial guess: random (uniform within the bounds, the paper's), random-smooth "
-        "(random smooth periodic states with consistent kinematics), data (the tracked data), "
-        "standing (solve standing first) or a result .npz",
+        help="initial guess: random (uniform within the bounds, the paper's), data (the "
+        "tracked data), standing (solve standing first) or a result .npz",
     )
     p.add_argument(
         "--duration",
@@ -260,24 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="solve at this N first, then warm-start --nodes from it",
     )
-    p.add_argument("--init", default="random", help="random, random-smooth, data or a result .npz")
+    p.add_argument("--init", default="random", help="random, data or a result .npz")
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
-    p.add_argument(
-        "--clearance-rows",
-        choices=["spheres", "segments"],
-        default="spheres",
-        help="one row per sphere pair (default, 121 per node) or one smooth-minimum row "
-        "per segment pair (15 per node)",
-    )
-    p.add_argument(
-        "--pin-duration",
-        action="store_true",
-        help="the fixed duration as a variable pinned by T = T_fixed: the same problem, "
-        "a different KKT ordering (~30 %% cheaper iterations with MUMPS's matching; curved "
-        "running's default, without the matching, has a similar factor)",
-    )
     _add_impulse_band(p, on_by_default=CURVE_BANDS_BY_DEFAULT)
 
     p = sub.add_parser("show", help="play a result in meshcat")
@@ -316,23 +257,18 @@ def _job(args):
         progress=not args.quiet,
         coarse_nodes=getattr(args, "coarse_nodes", None),
         random_attempts="auto" if args.random_attempts is None else args.random_attempts,
-        processes=args.processes,
         options=_solver_options(args),
     )
 
 
 def _solver_options(args) -> dict:
-    """SolverOptions fields set on the command line (``--mumps-blas``,
-    ``--eliminate-velocities``)."""
-    opts: dict = {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
-    if args.eliminate_velocities:
-        opts["eliminate_velocities"] = True
-    return opts
+    """SolverOptions fields set on the command line (``--mumps-blas``)."""
+    return {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
 
 
 def _load_result(path: Path):
     from runmad_drake.io.results import Result
-    from runmad_drake.pipeline import model_hash
+    from runmad_drake.model.paths import model_hash
 
     return Result.load(path, expected_model_hash=model_hash())
 
@@ -426,7 +362,6 @@ def cmd_run(args) -> int:
         duration=args.duration,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
-        stance_band=args.stance_band,
     )
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
@@ -446,11 +381,8 @@ def cmd_curve(args) -> int:
         speed=(args.speed, 0.0),
         n_intervals=args.nodes,
         clearance=not args.no_clearance,
-        clearance_rows=args.clearance_rows,
-        pin_duration=args.pin_duration,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
-        stance_band=args.stance_band,
     )
     data = None
     if args.track_data is not None or args.track_grf is not None:
@@ -462,19 +394,17 @@ def cmd_curve(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from runmad_drake.io.export import ground_reactions
+    from runmad_drake import layout
+    from runmad_drake.analysis.loads import ground_reactions
     from runmad_drake.viz.meshcat_playback import play
 
-    model, dyn = _model_and_dynamics()
+    model, _ = _model_and_dynamics()
     result = _load_result(args.result)
-    from runmad_drake.dynamics import layout
-
-    gr = ground_reactions(dyn, result.x[:, layout.Q], result.x[:, layout.QDOT])
     play(
         model,
         result.time,
         result.x[:, layout.Q],
-        grf=gr["grf_bw"],
+        grf=ground_reactions(model, result.x).grf_bw,
         rate=args.rate,
         max_loops=args.loops,
     )
@@ -482,7 +412,7 @@ def cmd_show(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from runmad_drake.io.export import export_opensim
+    from runmad_drake.pipeline.outputs import export_opensim
 
     model, dyn = _model_and_dynamics()
     result = _load_result(args.result)
@@ -492,16 +422,15 @@ def cmd_export(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from runmad_drake.dynamics import layout
-    from runmad_drake.io.export import ground_reactions
+    from runmad_drake.analysis.loads import ground_reactions
     from runmad_drake.viz.plots import figures_for_result, save_figure
 
-    model, dyn = _model_and_dynamics()
+    model, _ = _model_and_dynamics()
     result = _load_result(args.result)
     out = Path(args.to) if args.to else args.result.parent / "figures"
     out.mkdir(parents=True, exist_ok=True)
-    gr = ground_reactions(dyn, result.x[:, layout.Q], result.x[:, layout.QDOT])
-    figs = figures_for_result(result, muscle_names=model.muscle_names, grf=gr["grf_bw"])
+    grf = ground_reactions(model, result.x).grf_bw
+    figs = figures_for_result(result, muscle_names=model.muscle_names, grf=grf)
     n = 0
     for name, fig in figs.items():
         n += len(save_figure(fig, out / name))

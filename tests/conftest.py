@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runmad_drake.dynamics import layout
+from runmad_drake import layout
 from runmad_drake.dynamics.residual import RunmadDynamics
 from runmad_drake.io.results import Result
 from runmad_drake.model import load_runmad

@@ -1,1 +1,7 @@
-"""Force elements, implicit dynamics residual and Drake system wrappers of the runMaD model."""
+"""The runMaD model's force elements (muscles, contact, passive and arm torques) and its
+implicit dynamics f(x, ẋ, u) = 0 with the exact sparse Jacobian
+(:class:`~runmad_drake.dynamics.residual.RunmadDynamics`)."""
+
+from runmad_drake.dynamics.residual import RunmadDynamics
+
+__all__ = ["RunmadDynamics"]

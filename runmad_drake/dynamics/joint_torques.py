@@ -13,18 +13,13 @@ from typing import Any
 import numpy as np
 
 from runmad_drake.constants import ARM_TORQUE_SCALE, PASSIVE_DAMPING, PASSIVE_K1, PASSIVE_K2
+from runmad_drake.dynamics.muscles import readonly
 
 __all__ = ["ArmTorques", "PassiveJointMoments"]
 
 
 def _is_missing(v: Any) -> bool:
     return v is None or (isinstance(v, float) and np.isnan(v))
-
-
-def _readonly(x: Any, dtype: type = float) -> np.ndarray:
-    arr = np.array(x, dtype=dtype)
-    arr.setflags(write=False)
-    return arr
 
 
 class PassiveJointMoments:
@@ -53,10 +48,10 @@ class PassiveJointMoments:
         neutral: Any,
     ) -> None:
         self.dof_names: tuple[str, ...] = tuple(dof_names)
-        self.active = _readonly(active, bool)
-        self.lower = _readonly(np.where(self.active, lower, 0.0))
-        self.upper = _readonly(np.where(self.active, upper, 0.0))
-        self.neutral = _readonly(neutral)
+        self.active = readonly(active, bool)
+        self.lower = readonly(np.where(self.active, lower, 0.0))
+        self.upper = readonly(np.where(self.active, upper, 0.0))
+        self.neutral = readonly(neutral)
         self._k1 = np.where(self.active, PASSIVE_K1, 0.0)
         self._k2 = np.where(self.active, PASSIVE_K2, 0.0)
         self._b = np.where(self.active, PASSIVE_DAMPING, 0.0)
@@ -121,14 +116,14 @@ class ArmTorques:
 
     def __init__(self, n_dof: int, dof_indices: Any, scale: float = ARM_TORQUE_SCALE) -> None:
         self.n_dof = int(n_dof)
-        self.dof_indices = _readonly(dof_indices, np.intp)
+        self.dof_indices = readonly(dof_indices, np.intp)
         if np.any(np.diff(self.dof_indices) <= 0):
             raise ValueError("dof_indices must be strictly increasing (DOF order)")
         self.scale = float(scale)
         jac = np.zeros((self.n_dof, self.dof_indices.size))
         jac[self.dof_indices, np.arange(self.dof_indices.size)] = self.scale
         #: Constant Jacobian d tau/d m, shape (33, 10) [N m].
-        self.jacobian = _readonly(jac)
+        self.jacobian = readonly(jac)
 
     @property
     def n_controls(self) -> int:

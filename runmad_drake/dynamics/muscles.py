@@ -92,7 +92,9 @@ def _values(x: Any) -> np.ndarray:
     return np.vectorize(lambda v: v.value() if hasattr(v, "value") else float(v), otypes=[float])(x)
 
 
-def _readonly(x: Any, dtype: type = float) -> np.ndarray:
+def readonly(x: Any, dtype: type = float) -> np.ndarray:
+    """A read-only copy of ``x`` as an array of ``dtype`` (the parameter tables of the
+    force elements are shared and must not change)."""
     arr = np.array(x, dtype=dtype)
     arr.setflags(write=False)
     return arr
@@ -171,20 +173,20 @@ class MuscleParameters:
 
     def __post_init__(self) -> None:
         for name in _RECORD_COLUMNS:
-            object.__setattr__(self, name, _readonly(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
         n = len(self.names)
         for name in _RECORD_COLUMNS:
             if getattr(self, name).shape != (n,):
                 raise ValueError(f"MuscleParameters.{name} must have shape ({n},)")
         pennated = self.pennation_at_lopt >= PENNATION_EPSILON
-        object.__setattr__(self, "pennated", _readonly(pennated, bool))
+        object.__setattr__(self, "pennated", readonly(pennated, bool))
         object.__setattr__(
-            self, "thickness", _readonly(np.where(pennated, np.sin(self.pennation_at_lopt), 0.0))
+            self, "thickness", readonly(np.where(pennated, np.sin(self.pennation_at_lopt), 0.0))
         )
         object.__setattr__(
-            self, "k1_pee", _readonly(ELASTIC_LINEAR_STIFFNESS * self.lopt / self.fmax)
+            self, "k1_pee", readonly(ELASTIC_LINEAR_STIFFNESS * self.lopt / self.fmax)
         )
-        object.__setattr__(self, "k1_see", _readonly(ELASTIC_LINEAR_STIFFNESS / self.fmax))
+        object.__setattr__(self, "k1_see", readonly(ELASTIC_LINEAR_STIFFNESS / self.fmax))
 
     @property
     def n_muscles(self) -> int:
@@ -255,8 +257,8 @@ class MusclePaths:
             if a is None or b is None or not np.isfinite(a) or not np.isfinite(b):
                 continue
             lo[dof_index[name]], hi[dof_index[name]] = float(a), float(b)
-        self.fit_lower = _readonly(lo)
-        self.fit_upper = _readonly(hi)
+        self.fit_lower = readonly(lo)
+        self.fit_upper = readonly(hi)
         # Each term c * prod_k P(q_dk, e_k) keeps only its non-trivial factors (e_k >= 1),
         # padded to K factors with the constant row ONE of the power table.
         n_rows = n_dof * (_MAX_POWER + 1)
@@ -310,9 +312,9 @@ class MusclePaths:
         self._pair_erows = fac_idx[others[pair_slot].T, pair_term[None, :]]  # (K-1, Np)
         self._pair_segments = _segments(np.array(pair_entry, dtype=np.intp)[order], len(rows))
         #: Row (muscle) indices of the Jacobian's nonzeros (nnz,).
-        self.jacobian_rows = _readonly(rows, np.intp)
+        self.jacobian_rows = readonly(rows, np.intp)
         #: Column (DOF) indices of the Jacobian's nonzeros (nnz,).
-        self.jacobian_cols = _readonly(cols, np.intp)
+        self.jacobian_cols = readonly(cols, np.intp)
         self.n_muscles = len(self.muscle_names)
         self.n_dof = n_dof
 
@@ -650,7 +652,7 @@ def contraction_residual_derivatives(
         F5 = 0.001 sdot                                           CE damping
         f  = F4 - (a F1 F2 + F3) cos(phi) - F5
 
-    Differences from issue #3's restatement of the paper (we follow the C code; the
+    Differences from a plain reading of the paper (we follow the C code; the
     constants are in ``runmad_drake.constants``): the PEE stretches with l_CE (it is
     parallel to the CE), not with s; the linear stiffness k1 of PEE and SEE is 1 N/m, not
     1 F_ISO per normalised length (which would let slack elements push with a sizeable

@@ -1,6 +1,6 @@
 """The implicit musculoskeletal dynamics ``f(x, xdot, u) = 0`` of runMaD and its Jacobian.
 
-Layout (``runmad_drake.dynamics.layout``): ``x = [q (33), qdot (33), s (92), a (92)]``,
+Layout (``runmad_drake.layout``): ``x = [q (33), qdot (33), s (92), a (92)]``,
 ``u = [e (92), m (10)]``; the Jacobian columns are ``[x (250) | xdot (250) | u (102)]``.
 
 Residual rows and their scaling (each row is O(1) near running):
@@ -30,7 +30,7 @@ of two paths (``RunmadDynamics(multibody=...)``), which agree to rounding (teste
 
 * ``"symbolic"`` (default): the full plant's Newton–Euler equations with gravity and the
   16 contact forces as a CasADi expression graph, differentiated by CasADi and compiled
-  once per model (:mod:`runmad_drake.dynamics.symbolic_multibody`); one call evaluates
+  once per model (:mod:`runmad_drake.dynamics.multibody`); one call evaluates
   ``tau_full``, ``∂tau_full/∂(q_full, v_full)``, ``M_full`` and the contact forces with
   their Jacobian for all nodes (≈ 4 ms for 50 nodes), and numpy applies the knee map
   (chain rule with ``G``, ``∂v_full/∂(q, q̇)`` and the knee rows of ``∂v̇_full/∂(q, q̇)``).
@@ -54,7 +54,6 @@ two agree) and the toolbox's C code for the muscle (see
 
 from __future__ import annotations
 
-import os
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
@@ -65,9 +64,9 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.multibody.math import SpatialForce, SpatialForce_
 from pydrake.multibody.tree import MultibodyForces_
 
-from runmad_drake import constants
+from runmad_drake import constants, layout
 from runmad_drake.dynamics import contact as contact_model
-from runmad_drake.dynamics import joint_torques, layout
+from runmad_drake.dynamics import joint_torques
 from runmad_drake.dynamics import muscles as muscle_model
 
 N_Q = layout.N_DOF
@@ -174,23 +173,20 @@ class RunmadDynamics:
         model: the loaded model (:func:`runmad_drake.model.load_runmad`).
         multibody: how the multibody rows and their derivatives are evaluated:
             ``"symbolic"`` (Newton–Euler in CasADi, compiled once per model and cached,
-            :mod:`~runmad_drake.dynamics.symbolic_multibody`; ≈ 6x faster than the Drake
-            passes), ``"drake"`` (Drake's float plant and one ``AutoDiffXd`` pass per node),
-            or ``None``: the environment variable ``RUNMAD_DRAKE_MULTIBODY`` if set, else
-            ``"symbolic"``. Both give the same rows to rounding (tested); the Jacobian's
-            sparsity pattern always comes from the Drake path.
+            :mod:`~runmad_drake.dynamics.multibody`; ≈ 6x faster than the Drake
+            passes, the default), or ``"drake"`` (Drake's float plant and one ``AutoDiffXd``
+            pass per node: the independent reference the tests compare against). Both give
+            the same rows to rounding (tested); the Jacobian's sparsity pattern always
+            comes from the Drake path.
     """
 
     n_states = N_X
     n_controls = N_U
 
-    def __init__(self, model, multibody: str | None = None) -> None:
-        if multibody is None:
-            multibody = os.environ.get("RUNMAD_DRAKE_MULTIBODY", "symbolic")
+    def __init__(self, model, multibody: str = "symbolic") -> None:
         if multibody not in MULTIBODY_PATHS:
             raise ValueError(
-                f"multibody must be one of {list(MULTIBODY_PATHS)} (got {multibody!r}; "
-                "also checked: environment variable RUNMAD_DRAKE_MULTIBODY)"
+                f"multibody must be one of {list(MULTIBODY_PATHS)} (got {multibody!r})"
             )
         #: ``"symbolic"`` or ``"drake"`` (see the class docstring).
         self.multibody = multibody
@@ -266,8 +262,6 @@ class RunmadDynamics:
         #: ``(count, q, qdot, grf, dgrf)``, valid while the count is unchanged.
         self._grf_generation = 0
         self._grf_batch_memo: tuple | None = None
-        #: Worker processes for the AutoDiff node passes (:meth:`set_processes`).
-        self._workers = None
         # Reused buffers and constant seeds of the Drake passes.
         nf, nd = self.nq_full, 2 * N_Q
         self._forces = MultibodyForces_[float](plant)
@@ -738,10 +732,10 @@ class RunmadDynamics:
 
     @property
     def symbolic_multibody(self):
-        """The :class:`~runmad_drake.dynamics.symbolic_multibody.SymbolicMultibody` of
+        """The :class:`~runmad_drake.dynamics.multibody.SymbolicMultibody` of
         this plant (built, and compiled or loaded from the cache, on first use)."""
         if self._symbolic is None:
-            from runmad_drake.dynamics.symbolic_multibody import SymbolicMultibody
+            from runmad_drake.dynamics.multibody import SymbolicMultibody
 
             cp = self.model.contact_points
             bodies = [int(self.plant.GetBodyByName(b).index()) for b in cp.bodies]
@@ -838,7 +832,7 @@ class RunmadDynamics:
             ``d tau/d[q, qdot, qddot]``; foot forces ``grf`` ``(n, 6)`` [BW] (right then
             left ``[Fx, Fy, Fz]``, world frame) and ``dgrf`` ``(n, 6, 66)`` =
             ``d grf/d[q, qdot]``. Nodes are independent: any split of a batch gives the
-            same rows (what :class:`~runmad_drake.dynamics.parallel.NodeWorkers` uses).
+            same rows.
         """
         q, qdot, qddot = (np.asarray(a, dtype=float).reshape(-1, N_Q) for a in (q, qdot, qddot))
         n = q.shape[0]
@@ -850,39 +844,6 @@ class RunmadDynamics:
         feet = [self._foot_forces(F[k], dF[k]) for k in range(n)]
         grf, dgrf = (np.stack(parts) for parts in zip(*feet, strict=True))
         return (*self._minimal_rows(tau_full, dtau_full, M, kn, qdot, qddot), grf, dgrf)
-
-    def set_processes(self, processes: int) -> None:
-        """Evaluate the AutoDiff node passes of :meth:`residual_and_jacobian` in
-        ``processes`` processes (this one and ``processes - 1`` workers; 1: serial).
-
-        Workers are separate Python processes, each with its own model from
-        :func:`~runmad_drake.model.load_runmad` (pydrake holds the GIL, so threads would
-        not help); results are identical to the serial path. Needs a model from
-        ``load_runmad``. Workers stop with :meth:`set_processes` ``(1)``, :meth:`close`
-        or at interpreter exit.
-        """
-        from runmad_drake.dynamics.parallel import NodeWorkers
-
-        processes = int(processes)
-        if processes < 1:
-            raise ValueError(f"processes must be >= 1, got {processes}")
-        current = self._workers.processes if self._workers is not None else 1
-        if processes == current:
-            return
-        self.close()
-        if processes > 1:
-            self._workers = NodeWorkers(self.model, processes, self.multibody)
-
-    @property
-    def processes(self) -> int:
-        """Number of processes evaluating the node passes (1: serial)."""
-        return 1 if self._workers is None else self._workers.processes
-
-    def close(self) -> None:
-        """Stop the worker processes, if any (:meth:`set_processes`)."""
-        if self._workers is not None:
-            workers, self._workers = self._workers, None
-            workers.close()
 
     # ------------------------------------------------------------------ muscles
     def _muscle_terms(self, q, s, sdot, a, derivatives):
@@ -1065,20 +1026,6 @@ class RunmadDynamics:
         """``(rows, cols)`` of the residual Jacobian in ``[x | xdot | u]`` columns."""
         return self._rows, self._cols
 
-    @property
-    def rate_definitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The kinematic rows as definitions: ``(rows, rates, positions)``, each ``(33,)``.
-
-        Row ``rows[j]`` of the residual is exactly ``x[rates[j]] − xdot[positions[j]]``
-        (``qdot_j − dq_j/dt``, rows 0–32; ``rates`` index ``qdot`` and ``positions`` index
-        ``q`` in the state layout), with no other term. A transcription may use this to
-        substitute the rate variable by its difference quotient
-        (:meth:`~runmad_drake.transcription.collocation.IntervalDynamicsEvaluator.
-        input_definitions`).
-        """
-        j = np.arange(N_Q)
-        return ROW_KIN + j, layout.QDOT_OFFSET + j, layout.Q_OFFSET + j
-
     @cached_property
     def nnz(self) -> int:
         """Number of structural nonzeros of the residual Jacobian per node."""
@@ -1104,16 +1051,7 @@ class RunmadDynamics:
         f = np.empty((n, N_X))
         f[:, ROW_KIN:ROW_MB] = qd - xdot[:, layout.Q]
         # D: per node [d/dq | d/dqdot | d/dqddot] of the multibody rows (before scaling)
-        if self._workers is None:
-            tau_mb, D, grf, dgrf = self.multibody_ad_batch(q, qd, qdd)
-        else:
-            try:
-                tau_mb, D, grf, dgrf = self._workers.multibody_ad_batch(
-                    q, qd, qdd, self.multibody_ad_batch
-                )
-            finally:
-                if not self._workers.usable:  # stopped after a failure: serial from now on
-                    self._workers = None
+        tau_mb, D, grf, dgrf = self.multibody_ad_batch(q, qd, qdd)
         for k in range(n):
             self._store_grf(self._grf_key(q[k], qd[k]), grf[k], dgrf[k])
         mus = self._muscle_terms(q, s, sdot, a, derivatives=True)

@@ -7,7 +7,6 @@ from runmad_drake.io.atomic import atomic_open, atomic_write_text
 from runmad_drake.io.opensim_files import (
     OpenSimTable,
     grf_column_names,
-    ground_reaction_wrench,
     read_grf_mot,
     read_kinematics_mot,
     read_opensim_table,
@@ -27,7 +26,6 @@ __all__ = [
     "SolverInfo",
     "atomic_open",
     "atomic_write_text",
-    "ground_reaction_wrench",
     "grf_column_names",
     "load_result",
     "read_grf_mot",

@@ -489,39 +489,3 @@ def read_grf_mot(path: PathLike) -> dict[str, np.ndarray]:
         for key, labs in (("force", cols[0:3]), ("point", cols[3:6]), ("torque", cols[6:9])):
             out[f"{key}_{side}"] = np.column_stack([table.column(c) for c in labs])
     return out
-
-
-def ground_reaction_wrench(
-    points: np.ndarray, forces: np.ndarray, min_vertical_force: float = 1.0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Total force, centre of pressure and free moment of one foot's contact forces.
-
-    The centre of pressure p lies on the ground plane y = 0 and is chosen so that the
-    torque about p has no x or z component (only the free moment about the vertical).
-    While the vertical force is below ``min_vertical_force`` (swing), p = 0 and the torque
-    is the moment about the origin.
-
-    Args:
-        points: (n, k, 3) contact point positions in the ground frame [m].
-        forces: (n, k, 3) forces of the ground on the points [N].
-        min_vertical_force: vertical force [N] below which no CoP is computed.
-
-    Returns:
-        ``(force (n, 3) [N], point (n, 3) [m], torque (n, 3) [N m])`` such that
-        force applied at point plus torque is equivalent to the contact forces.
-    """
-    pts = np.asarray(points, dtype=float)
-    fs = np.asarray(forces, dtype=float)
-    if pts.shape != fs.shape or pts.ndim != 3 or pts.shape[2] != 3:
-        raise ValueError(
-            f"points and forces must both have shape (n, k, 3), got {pts.shape}, {fs.shape}"
-        )
-    force = fs.sum(axis=1)
-    moment = np.cross(pts, fs).sum(axis=1)  # about the origin
-    point = np.zeros_like(force)
-    fy = force[:, 1]
-    ok = fy > min_vertical_force
-    point[ok, 0] = moment[ok, 2] / fy[ok]
-    point[ok, 2] = -moment[ok, 0] / fy[ok]
-    torque = moment - np.cross(point, force)
-    return force, point, torque

@@ -2,7 +2,7 @@
 
 File format (``format_version`` 1): a NumPy ``.npz`` (zip, compressed) with the arrays
 
-* ``time`` (n,) [s], ``x`` (n, 250), ``u`` (n, 102) (layout: ``runmad_drake.dynamics.layout``:
+* ``time`` (n,) [s], ``x`` (n, 250), ``u`` (n, 102) (layout: ``runmad_drake.layout``:
   x = q (33) | qdot (33) | s (92) | a (92), u = e (92) | m (10); SI units),
 * ``history__<key>`` (n_iter,) per-iteration convergence history (e.g. objective, inf_pr),
 * ``extra__<key>`` any further arrays (e.g. contact forces),
@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from runmad_drake import __version__ as _PACKAGE_VERSION
+from runmad_drake import layout
 from runmad_drake.constants import N_CONTROLS, N_DOF, N_STATES
-from runmad_drake.dynamics import layout
 from runmad_drake.io.atomic import atomic_open
 
 PathLike = str | os.PathLike[str]

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 #: Repository root (the directory that contains the ``runmad_drake`` package).
@@ -22,3 +23,13 @@ OSIM_COPY_PATH: Path = MODELS_DIR / "gait3d_pelvis213.osim"
 SHARED_DIR: Path = REPO_ROOT.parent / "shared"
 #: The runMaD reference data inside ``SHARED_DIR``.
 SHARED_RUNMAD_DIR: Path = SHARED_DIR / "runmad"
+
+
+def model_hash(knee: str = "spline") -> str:
+    """SHA-256 (first 16 hex digits) of the committed model files and the knee option: a
+    result records it, and loading a result made with another model is refused."""
+    h = hashlib.sha256()
+    for p in (SDF_PATH, SIDECAR_PATH):
+        h.update(Path(p).read_bytes())
+    h.update(knee.encode())
+    return h.hexdigest()[:16]

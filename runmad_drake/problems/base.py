@@ -1,4 +1,6 @@
-"""Pieces shared by all problems: the :class:`Problem` record and effort weights."""
+"""Pieces shared by the problems: the :class:`Problem` record (with the hooks the study
+workflow calls: ``data_guess``, ``warm_guess``, ``rebuild``, ``accept_random_start``, the
+soft-start recipe), the effort terms, and the running problems' tracking weights."""
 
 from __future__ import annotations
 
@@ -6,8 +8,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from runmad_drake import layout
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import Trajectory
+from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
+
+#: Variance floors of the toolbox's TrackingData.correctVariance.
+MIN_ANGLE_VARIANCE = np.deg2rad(2.0) ** 2
+MIN_GRF_VARIANCE = 0.0004
 
 #: Iteration limit of a soft first stage (``JobSettings.soft_start_weight``) for a
 #: problem that does not set its own (``Problem.soft_start_max_iter``).
@@ -16,10 +24,8 @@ DEFAULT_SOFT_START_MAX_ITER = 1500
 #: (``Problem.soft_start_mu_strategy``): IPOPT's default.
 DEFAULT_SOFT_START_MU_STRATEGY = "monotone"
 #: Random starts a running problem's random-start job tries (``Problem.random_attempts``):
-#: the next seed when the first does not converge to a running gait. Measured from seeds
-#: 0-5 / 0-3 (``benchmarks/results/seeds_session16.md``): 5 of 6 straight-running and 3 of
-#: 4 curved-running starts pass the gait checks, and straight running's seed 0, the CLI's
-#: default, hops on one leg; each attempt takes minutes at N = 50.
+#: the next seed when the first does not converge to a running gait; about one start in
+#: four does not (``benchmarks/results/mumps_blas_seeds.md``), and each takes minutes.
 RUNNING_RANDOM_ATTEMPTS = 2
 
 
@@ -60,6 +66,12 @@ class Problem:
         accept_random_start: ``(problem, result) ↦ bool``: whether a converged random
             start is the kind of solution the problem is after (e.g. standing on flat
             feet, not on the toes); ``None`` accepts every converged solve.
+        warm_guess: ``(problem, result, base) ↦ z0``: this problem's start from a previous
+            result (curved running re-places the path on its circle), or ``None``: the
+            result resampled by phase
+            (:func:`~runmad_drake.transcription.initial_guess.guess_from_trajectory`).
+        periodic: whether the last node repeats the first (shifted): a straight cycle;
+            a curved cycle ends rotated (``Result.periodic``).
     """
 
     name: str
@@ -81,11 +93,18 @@ class Problem:
     soft_start_solver_options: dict = field(default_factory=dict)
     random_attempts: int = 1
     accept_random_start: object | None = None
+    warm_guess: object | None = None
+    periodic: bool = True
 
     @property
     def prog(self):
         """The Drake ``MathematicalProgram``."""
         return self.traj.prog
+
+    def path_description(self) -> dict:
+        """What a result records of this problem's path beyond its speed (curved running:
+        ``{"radius": r}`` [m]); empty for a straight path."""
+        return {}
 
     def objective_terms(self, z: np.ndarray) -> dict[str, float]:
         """Value of each cost term at decision vector ``z``."""
@@ -99,20 +118,46 @@ class Problem:
         return out
 
 
-def is_running_gait(problem: Problem, result) -> bool:
-    """``Problem.accept_random_start`` of the running problems: True when the cycle
-    ``result`` (a :class:`~runmad_drake.io.results.Result` of ``problem``) passes the
-    running-gait checks of ``runmad run`` and the benchmark
-    (:func:`runmad_drake.pipeline.running_check_failures` of its
-    :func:`~runmad_drake.pipeline.physical_checks`: mean vertical GRF 1 BW ± 2 %, each
-    foot on the ground 20-45 % of the cycle)."""
-    from runmad_drake.pipeline import physical_checks, running_check_failures  # imports us
-
-    dynamics = problem.dynamics
-    return not running_check_failures(physical_checks(result, dynamics.model, dynamics))
-
-
 def muscle_effort_coefficients(model) -> np.ndarray:
     """Volume weights ``F_ISO · l_CE,opt`` normalised to sum 1, shape ``(92,)``."""
     w = np.asarray(model.muscles["volume_weight_Fmax_x_lopt_Nm"], dtype=float)
     return w / w.sum()
+
+
+def tracking_weights(n_angles: int, n_grf: int, ratio: float = 5.0) -> tuple[float, float]:
+    """``(w_ang, w_grf)`` splitting the tracking weight by variable count (toolbox)."""
+    total = ratio * n_grf + n_angles
+    return n_angles / total, ratio * n_grf / total
+
+
+def add_effort_terms(model, traj, settings, speed_norm: float) -> dict:
+    """Muscle effort, torque effort and regularisation over the first ``N`` nodes."""
+    N = traj.n_intervals
+    out = {
+        "muscle_effort": add_power_sum_cost(
+            traj.prog,
+            traj.u[:N, layout.E],
+            muscle_effort_coefficients(model),
+            3.0,
+            settings.muscle_effort_weight,
+            normaliser=speed_norm**3,
+            description="muscle_effort",
+        ),
+        "torque_effort": add_power_sum_cost(
+            traj.prog,
+            traj.u[:N, layout.M],
+            np.full(layout.N_ARM_TORQUES, 1.0 / layout.N_ARM_TORQUES),
+            2.0,
+            settings.torque_effort_weight,
+            description="torque_effort",
+        ),
+    }
+    if settings.regularization_weight > 0:
+        out["regularization"] = add_regularization_cost(traj, settings.regularization_weight)
+    return out
+
+
+def data_angle_names(model, data) -> list[str]:
+    """The tracked angles: every DOF except the pelvis translations, in DOF order."""
+    skip = {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
+    return [n for n in model.dof_names if n not in skip]

@@ -43,7 +43,7 @@ circle: tracking relative to each one's own heading absorbs that inconsistency.
 Any circle: ``radius`` in [2, 50] m or ``inf`` (straight, with the straight
 periodicity), ``turn`` left/right, ``speed`` given.
 
-Defaults (issue 8 / toolbox curved example): speed (2.705, 0.388) m/s, duration 0.733 s
+Defaults (the toolbox curved example): speed (2.705, 0.388) m/s, duration 0.733 s
 (fixed) and radius 3.734 m from the measured curved data, muscle effort 10000, torque
 effort 10, regularisation 0.01, tracking 1, clearance constraints on with 1 cm.
 """
@@ -55,12 +55,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from runmad_drake import constants
-from runmad_drake.dynamics import layout
-from runmad_drake.problems.base import RUNNING_RANDOM_ATTEMPTS, Problem, is_running_gait
-from runmad_drake.problems.running import (
+from runmad_drake import constants, layout
+from runmad_drake.analysis.checks import is_running_gait
+from runmad_drake.analysis.clearance import min_leg_distance
+from runmad_drake.problems.base import (
     MIN_ANGLE_VARIANCE,
     MIN_GRF_VARIANCE,
+    RUNNING_RANDOM_ATTEMPTS,
+    Problem,
     add_effort_terms,
     data_angle_names,
     tracking_weights,
@@ -70,65 +72,37 @@ from runmad_drake.solvers.options import IPOPT_MUMPS_PERMUTING_SCALING
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription import clearance as clearance_mod
 from runmad_drake.transcription import curve as curve_mod
-from runmad_drake.transcription.collocation import PIN_FIXED_DURATION, build_trajectory
+from runmad_drake.transcription.collocation import build_trajectory
+from runmad_drake.transcription.constraints import add_impulse_bands, check_band
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import (
     guess_from_coordinates,
     periodic_backward_euler_rates,
 )
-from runmad_drake.transcription.tracking import (
-    add_impulse_bands,
-    add_stance_bands,
-    check_band,
-    check_stance_band,
-)
 
 MODES = ("predict", "track")
 #: Typical radii of the any-circle study [m] (not a limit: r > chord / 2 is the only bound).
 RADIUS_RANGE = (2.0, 50.0)
-I_ROT, I_TX, I_TZ = curve_mod.I_ROT, curve_mod.I_TX, curve_mod.I_TZ
+I_ROT, I_TX, I_TZ = layout.I_ROT, layout.I_TX, layout.I_TZ
 
 
 #: Soft first stage of a cold start of curved running (``JobSettings`` "auto"): penalty
-#: weight [1 / BW²] and softened rows. Measured at N = 50 from a random guess (seed 0,
-#: session 5): with the joint rows softened the first stage stalled at objective 4768 (a
-#: feasible point far from running); with all 33 multibody rows softened it reached 44.08
-#: in 1500 iterations and the exact problem converged in 378 more to 41.65, a running gait
-#: (``benchmarks/results/solve_times.md``; the known warm-started optima: 53–64).
+#: weight [1 / BW²] and softened rows; with the joint rows alone the stage stalls far from
+#: running (docs/performance.md, "Levers tried").
 SOFT_START_WEIGHT = 10.0
 SOFT_START_ROWS = "all"
-#: Its iteration limit. Measured (same seed, session 6, MUMPS pivot tolerance 1e-6):
-#: stopped at 1500 iterations (soft objective 44.08) the exact stage converged in 378
-#: more to 41.65; at 1100 (45.68) in 444 to 41.52, a running gait (every check passed);
-#: at 800 (71) it did not recover (objective 2500, violation 12 after 470 iterations).
+#: Its iteration limit: 800 left a start the exact stage did not recover from.
 SOFT_START_MAX_ITER = 1100
-#: Its N as a fraction of the problem's. Measured (same seed, session 6): at N = 25 (half
-#: of 50) the soft stage's 1100 iterations took 134 s instead of 294 s (two solves on the
-#: two cores), the exact stage at N = 50 converged in 591 iterations (444 from the N = 50
-#: soft stage) to 38.99 (41.52), a running gait (every check passed): 548 s instead of 605
-#: s in all. Straight running with its soft stage at N = 25 went to a worse basin
-#: (objective 50.8 after 1211 exact iterations), so it keeps its own N.
+#: Its N as a fraction of the problem's: half the soft stage's time, the same kind of
+#: optimum (straight running keeps its own N: a worse basin at N / 2).
 SOFT_START_NODE_FRACTION = 0.5
 #: MUMPS's maximum-weight matching (``SolverOptions.mumps_permuting_scaling``, MUMPS
-#: ``ICNTL(6)``) for the exact problem: off. Its factor then has 4.63 instead of 6.39
-#: million entries at N = 50 (data guess; ``benchmarks/results/profile_N50.md``, session
-#: 9). Measured from a random guess (session 10, the benchmark's settings, the default soft
-#: stage, two solves on the machine): seed 0's exact stage converged in 582 iterations
-#: (397 s) to 61.67, a running gait, where the matching's took 636 to 62.14; seed 1 fails
-#: either way (not converged at 260.7 with the matching; stalled at 251.3 after 764
-#: iterations without it, stopped; ``random_starts.md``, session 10). It applies to every
-#: start of curved running (data guess, warm starts, ``mode="track"``, a pinned duration),
-#: measured only as above and over 40 iterations from the data guess (session 9: 31 %
-#: less time in the linear solver).
+#: ``ICNTL(6)``) for the exact problem: off; its factor has 4.63 instead of 6.39 million
+#: entries at N = 50 (docs/performance.md). Applies to every start of curved running.
 MUMPS_PERMUTING_SCALING = 0
-#: The soft stage keeps IPOPT's matching: without it there, seed 0 was stopped by the
-#: 900 s stage limit at objective 245, not running (session 9).
+#: The soft stage keeps IPOPT's matching (without it there, it did not reach running), and
+#: IPOPT's monotone barrier update (with the adaptive one the exact stage stalled).
 SOFT_START_SOLVER_OPTIONS = {"mumps_permuting_scaling": IPOPT_MUMPS_PERMUTING_SCALING}
-# The soft stage keeps IPOPT's monotone barrier update (``Problem.soft_start_mu_strategy``
-# default). Measured with the adaptive one (seed 0, N = 50, session 8): the soft stage
-# converged (967 iterations at N = 25, 159.7 s, objective 59.1), but the exact stage was
-# stopped by the 900 s stage limit after 1083 iterations (objective 40.1, violation
-# 3.6e-5), where the monotone recipe converged in 1271 iterations in all, 666.5 s.
 
 
 @dataclass
@@ -147,9 +121,6 @@ class CurvedSettings:
         duration: ``"data"`` = fixed to the curved data's 0.733 s; a number = fixed [s];
             ``None`` = free within ``duration_bounds``.
         duration_bounds: [s] for a free duration; ``None`` = (0.2, min(2, 0.95 · 2r/‖v‖)).
-        pin_duration: a fixed duration as a ``T`` variable pinned by ``T = duration``
-            (the same problem; see
-            :func:`~runmad_drake.transcription.collocation.build_trajectory`).
         scheme: collocation scheme.
         muscle_effort_weight, torque_effort_weight, regularization_weight,
         tracking_weight, grf_to_angle_ratio: objective weights (toolbox curved example).
@@ -158,21 +129,13 @@ class CurvedSettings:
             lateral GRF (see module docstring).
         clearance: add the clearance (no-interpenetration) constraints.
         clearance_m: minimum surface distance of the spheres [m] (≥ 0, ≤ 0.1).
-        clearance_rows: ``"spheres"`` (default: one row per sphere pair, 121 per node) or
-            ``"segments"`` (one smooth-minimum row per segment pair, 15 per node; a
-            smaller KKT system, see :mod:`runmad_drake.transcription.clearance`).
-            Measured from a random guess (seed 0, N = 50): with ``"spheres"`` the solve
-            converged to 41.52 (1544 iterations); with ``"segments"`` the exact stage was
-            at objective 535 after 360 iterations, so the default stays.
         position_margin: the pelvis tx/tz bounds are the bounding box of the arc plus
             this margin [m].
         vertical_impulse_band: ``(lower, upper)`` [BW] for the cycle's mean vertical GRF
-            (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`), or
+            (:func:`~runmad_drake.transcription.constraints.add_vertical_impulse_band`), or
             ``None`` (no such constraint, as in the paper).
         foot_impulse_band: ``(lower, upper)`` [BW] for each foot's mean vertical GRF, or
             ``None``.
-        stance_band: ``(lower, upper)`` for each foot's smooth stance fraction
-            (:func:`~runmad_drake.transcription.tracking.add_stance_band`), or ``None``.
     """
 
     mode: str = "predict"
@@ -182,7 +145,6 @@ class CurvedSettings:
     n_intervals: int = 50
     duration: float | str | None = "data"
     duration_bounds: tuple[float, float] | None = None
-    pin_duration: bool = PIN_FIXED_DURATION
     scheme: str = "backward_euler"
     muscle_effort_weight: float = 10000.0
     torque_effort_weight: float = 10.0
@@ -193,11 +155,9 @@ class CurvedSettings:
     grf_centripetal: bool = True
     clearance: bool = True
     clearance_m: float = clearance_mod.DEFAULT_CLEARANCE
-    clearance_rows: str = "spheres"
     position_margin: float = 1.0
     vertical_impulse_band: tuple[float, float] | None = None
     foot_impulse_band: tuple[float, float] | None = None
-    stance_band: tuple[float, float] | None = None
     solver_defaults: dict = field(
         default_factory=lambda: {
             "tol": 5e-4,
@@ -209,8 +169,6 @@ class CurvedSettings:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the field and its allowed range."""
-        if not isinstance(self.pin_duration, bool):
-            raise ValueError(f"pin_duration must be True or False, got {self.pin_duration!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.turn not in curve_mod.TURNS:
@@ -253,16 +211,10 @@ class CurvedSettings:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (math.isfinite(self.clearance_m) and 0 <= self.clearance_m <= 0.1):
             raise ValueError(f"clearance_m must be in [0, 0.1] m, got {self.clearance_m}")
-        if self.clearance_rows not in clearance_mod.ROW_LAYOUTS:
-            raise ValueError(
-                f"clearance_rows must be one of {clearance_mod.ROW_LAYOUTS}, "
-                f"got {self.clearance_rows!r}"
-            )
         if not (math.isfinite(self.position_margin) and 0 < self.position_margin <= 10):
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
         check_band("vertical_impulse_band", self.vertical_impulse_band)
         check_band("foot_impulse_band", self.foot_impulse_band)
-        check_stance_band(self.stance_band)
 
 
 @dataclass
@@ -285,6 +237,10 @@ class CurvedProblem(Problem):
     def radius(self) -> float:
         """Circle radius [m] (``inf`` = straight)."""
         return self.curve.radius
+
+    def path_description(self) -> dict:
+        """``{"radius": r}`` [m] for a finite circle about the origin, else empty."""
+        return {"radius": float(self.radius)} if math.isfinite(self.radius) else {}
 
     def theta(self, duration: float | None = None) -> float:
         """Signed cycle angle θ [rad] at ``duration`` (default: nominal) [s]."""
@@ -427,7 +383,6 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         scheme=settings.scheme,
         duration=duration,
         duration_bounds=dbounds,
-        pin_duration=settings.pin_duration,
     )
     prog = traj.prog
     nb = bounds_mod.node_bounds(model.dofs.records, "running").copy()
@@ -454,16 +409,13 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
 
     cc = curve_mod.add_curve_constraint(traj, radius, speed, turn)
     add_impulse_bands(traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band)
-    add_stance_bands(traj, dynamics, settings.stance_band)
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(
         _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, radius, turn)
     )
     clr = None
     if settings.clearance:
-        clr = clearance_mod.add_clearance_constraints(
-            traj, model, settings.clearance_m, rows=settings.clearance_rows
-        )
+        clr = clearance_mod.add_clearance_constraints(traj, model, settings.clearance_m)
     return CurvedProblem(
         f"curved_{settings.mode}",
         traj,
@@ -489,6 +441,9 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         soft_start_solver_options=dict(SOFT_START_SOLVER_OPTIONS),
         random_attempts=RUNNING_RANDOM_ATTEMPTS,
         accept_random_start=is_running_gait,
+        # resample by phase and re-place the pelvis on this circle
+        warm_guess=lambda problem, result, base: guess_from_result(problem, result, base=base),
+        periodic=False,  # the cycle ends rotated by θ, not shifted
     )
 
 
@@ -745,7 +700,7 @@ def curve_report(problem: CurvedProblem, z: np.ndarray) -> dict:
             "one_cycle_fit": {"centre": (cx, cz), "radius": r},
             "radial_deviation_max": float(np.abs(np.hypot(tx, tz) - problem.radius).max()),
         }
-    leg = clearance_mod.min_leg_distance(model, X[:, layout.Q])
+    leg = min_leg_distance(model, X[:, layout.Q])
     out["min_leg_distance"] = leg["min"]
     out["min_leg_pair"] = leg["pair"]
     if problem.clearance is not None:

@@ -11,18 +11,12 @@ random initial guess. IPOPT settings as the toolbox's standing script: ``tol = 1
 random-start job tries up to :data:`RANDOM_ATTEMPTS` seeds until one converges on flat
 feet (:func:`stands_on_flat_feet`).
 
-Why (measured on the 2-core AMD EPYC machine of session 7, one BLAS thread;
-``benchmarks/results/standing_seed_study.md``): with ``tol = 1e-7`` alone and the
-limited-memory Hessian, 1 of seeds 0-6 converged; the others sat for thousands of
-iterations at or near feasible points (violation ≤ 1e-4) with a dual infeasibility of
-1e-3-1e-4. With the acceptable level 9 of seeds 0-15 converged (334-983 iterations,
-3-11 s). The optima are discrete: both feet flat (objective 7.9e-4, heel/toe 0.415/0.085 BW
-on each foot: seed 10), one foot on its toes (5.1e-4, 7.9e-4 or 3.0e-3: 8 seeds), both feet
-on the toes (7.9e-3-1.4e-2, pelvis 1.044 m, the local optimum the toolbox warns about,
-not converged: 7 seeds). Which one a seed reaches changes with the last bits of the
-arithmetic (seed 4 stood flat on the machine of sessions 1-6 and ends on its toes here;
-numpy's BLAS kernel alone changes it), so no single seed is safe on every machine: hence
-the attempts. Each attempt has 1500 iterations (the converged ones took at most 983).
+Why (``benchmarks/results/standing_seeds.md``): with ``tol = 1e-7`` alone and the
+limited-memory Hessian few seeds converge (the others sit near feasible points with a dual
+infeasibility of 1e-3-1e-4); with the acceptable level most do. The optima are discrete:
+both feet flat, one foot or both feet on the toes (the local optimum the toolbox warns
+about). Which one a seed reaches changes with the last bits of the arithmetic (another
+machine or BLAS kernel), so no single seed is safe on every machine: hence the attempts.
 """
 
 from __future__ import annotations
@@ -31,17 +25,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from runmad_drake.dynamics import layout
-from runmad_drake.dynamics.analysis import contact_body_loads
+from runmad_drake import layout
+from runmad_drake.analysis.loads import contact_body_loads
 from runmad_drake.problems.base import Problem, muscle_effort_coefficients
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.costs import add_power_sum_cost
 from runmad_drake.transcription.static import build_static
 
-#: Seed of the default random initial guess: the first seed that converged on flat feet on
-#: the session-7 machine (seeds 0-15; on the machine of sessions 1-6 it was seed 4, which
-#: ends on its toes here: see the module docstring). A random-start job continues with the
-#: next seeds (:data:`RANDOM_ATTEMPTS`) where it does not stand flat.
+#: Seed of the default random initial guess: the first that converged on flat feet in the
+#: seed study (``benchmarks/results/standing_seeds.md``); a random-start job continues with
+#: the next seeds (:data:`RANDOM_ATTEMPTS`) where it does not stand flat.
 DEFAULT_SEED = 10
 #: Random starts a standing job tries (seed, seed + 1, ...) before it settles for the best
 #: converged one (``Problem.random_attempts``).

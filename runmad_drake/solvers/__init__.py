@@ -4,7 +4,7 @@ Importing this package never imports casadi (the ``ipopt-mumps`` backend imports
 lazily), because opensim and casadi cannot be loaded in the same process.
 """
 
-from .ipopt_mumps import AssembledNLP, expected_ipopt_counts
+from .nlp import AssembledNLP, expected_ipopt_counts
 from .options import SOLVER_NAMES, SolverOptions
 from .result import (
     IpoptReport,

@@ -12,10 +12,8 @@ from the heap), ``M_TRIM_THRESHOLD`` (never give the heap's top back) and ``M_TO
 (grow the heap 64 MiB at a time) with ``mallopt``. Freed blocks then stay mapped and are
 reused. Arithmetic is untouched: IPOPT takes bit-identical iterates.
 
-Measured (``benchmarks/results/profile_N50.md``, session 12): 40 iterations of straight
-running at N = 50 from the data guess, two solves side by side as in the benchmark:
-minor page faults 472 000 → 68 000, system time 1.7 → 0.3 s, and the linear solver's
-time 5–24 % lower in each of four pairs.
+Measured at N = 50 (docs/performance.md, "Levers tried"): minor page faults per
+iteration 11 800 → 1 200–1 700 and the linear solver 5–24 % faster, same iterates.
 
 The settings apply to the whole process and cannot be undone for memory already kept:
 a process's resident memory stays near its peak after a solve. That suits a solver

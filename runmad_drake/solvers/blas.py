@@ -28,14 +28,10 @@ slightly different iterates. It applies to the whole process and cannot be undon
 casadi's IPOPT was already loaded before the first call, nothing can be swapped any more
 and :func:`use_scipy_openblas` says so.
 
-Measured (``benchmarks/results/profile_N50.md`` and ``random_starts.md``, session 14),
-straight running at N = 50: on the same KKT systems (``benchmarks/bench_mumps_blas.py``)
-24-46 % less time in the linear solver; 300 iterations from the data guess, both side by
-side, 29-34 % less. Random starts take other paths: seeds 1-5 of straight running and
-0, 1 and 3 of curved running reached running gaits, seed 0 of straight running and seed 2
-of curved running did not; with casadi's BLAS, seeds 0, 1 and 4 of straight running and
-seed 0 of curved running did (``seeds_session16.md``). It is the default
-(``SolverOptions.mumps_blas``) since session 16.
+Measured at N = 50 (``benchmarks/results/mumps_blas.md``): 24-46 % less time in the
+linear solver on the same KKT systems; random starts take other paths, and more of them
+reached running gaits with it (``benchmarks/results/mumps_blas_seeds.md``). It is the
+default (``SolverOptions.mumps_blas``).
 """
 
 from __future__ import annotations

@@ -40,6 +40,7 @@ from pydrake.solvers import (
 )
 from pydrake.solvers import SolverOptions as DrakeSolverOptions
 
+from .monitor import SolveInterrupted, SolveMonitor
 from .options import SolverOptions
 from .result import (
     IterationRecord,
@@ -48,7 +49,6 @@ from .result import (
     parse_ipopt_iterations,
     parse_ipopt_output,
 )
-from .solve import SolveInterrupted, SolveMonitor
 
 __all__ = ["solve_drake_ipopt", "solve_drake_snopt", "IPOPT_STATUS_NAMES", "parse_snopt_print"]
 

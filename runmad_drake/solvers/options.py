@@ -162,28 +162,12 @@ class SolverOptions:
             permanent; where it cannot swap, e.g. without the compiled forwarding library
             or once casadi's IPOPT is loaded, it keeps casadi's BLAS and says why in
             ``SolveResult.details["blas"]``). ``"casadi"``: the casadi wheel's own
-            OpenBLAS (Core 2 kernels), the default before session 16. Measured on
-            straight running at N = 50: 24-46 % less time in the linear solver on the same
-            KKT systems, 29-34 % less over 300 iterations from the data guess. The kernels
-            round differently, so a random start takes another path: from the same seeds
-            with the current recipes, straight running reached a running gait from 5 of
-            seeds 0-5 with it and 3 with casadi's, curved running from 3 of seeds 0-3 with
-            it and 1 with casadi's (``benchmarks/results/seeds_session16.md``).
+            OpenBLAS (Core 2 kernels): the fallback where scipy-openblas32 misbehaves,
+            and the baseline of ``benchmarks/bench_mumps_blas.py``. The tuned kernels
+            spend 24-46 % less time in the linear solver
+            (``benchmarks/results/mumps_blas.md``).
         mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
             default 1, as the benchmark's ``OPENBLAS_NUM_THREADS=1`` for casadi's BLAS).
-        eliminate_velocities: ``ipopt-mumps`` only: substitute every variable that a
-            constraint row defines (backward Euler's kinematic rows define the velocities
-            ``q̇_k = (q_k − q_{k−1}) / h`` of nodes 1..N) before IPOPT sees the program
-            (:class:`~runmad_drake.solvers.elimination.ReducedNLP`; same feasible set,
-            a KKT system of the same dimension that fills in less). Ignored by the other
-            backends. Measured at N = 50
-            (``benchmarks/results/profile_N50.md``, session 17): MUMPS's factor 16 %
-            (straight running) and 21 % (curved) smaller, the linear solver ~20 % faster
-            per iteration; other iterates, and on the random starts measured it converged
-            less often than without (``random_starts.md``, session 17), so it is off by
-            default. The pipeline's soft first stage of a random start does not
-            substitute (its guess's velocities are not difference quotients of its
-            coordinates); a solve from a random guess without that stage does.
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:
@@ -228,7 +212,6 @@ class SolverOptions:
     retain_freed_memory: bool = True
     mumps_blas: str = "scipy-openblas"
     mumps_blas_threads: int = 1
-    eliminate_velocities: bool = False
     extra: dict[str, OptionValue] = field(default_factory=dict)
     # --- SNOPT
     snopt_major_feasibility_tol: float | None = None
@@ -274,7 +257,7 @@ class SolverOptions:
             )
         _check_choice("mumps_blas", self.mumps_blas, MUMPS_BLAS)
         _check_int("mumps_blas_threads", self.mumps_blas_threads, 1)
-        for name in ("print_timing_statistics", "retain_freed_memory", "eliminate_velocities"):
+        for name in ("print_timing_statistics", "retain_freed_memory"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(
                     f"SolverOptions.{name} must be a bool (got {getattr(self, name)!r})"

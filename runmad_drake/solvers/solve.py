@@ -17,108 +17,16 @@ A ``progress`` callback that raises ``KeyboardInterrupt`` has the same effect as
 
 from __future__ import annotations
 
-import contextlib
-import signal
-import threading
-import time
-from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram
 
+from .monitor import ProgressCallback, SolveMonitor, print_progress
 from .options import SOLVER_NAMES, SolverOptions
-from .result import IterationRecord, SolveResult
+from .result import SolveResult
 
 __all__ = ["solve", "print_progress", "ProgressCallback", "SolveMonitor", "available_solvers"]
-
-#: ``progress(record)`` is called once per iteration; raise KeyboardInterrupt to stop.
-ProgressCallback = Callable[[IterationRecord], Any]
-
-
-def print_progress(rec: IterationRecord) -> None:
-    """Print one iteration: iteration, objective, infeasibility, elapsed time (s)."""
-    tag = "r" if rec.restoration else " "
-    print(
-        f"iter {rec.iter:5d}{tag} objective {rec.objective: .8e}  inf_pr {rec.inf_pr:.2e}  "
-        f"inf_du {rec.inf_du:.2e}  elapsed {rec.elapsed_s:8.2f} s",
-        flush=True,
-    )
-
-
-class SolveInterrupted(Exception):  # noqa: N818 (control-flow signal, not an error)
-    """Raised inside solver callbacks to unwind a Drake solver after a stop request."""
-
-
-class SolveMonitor:
-    """Per-solve bookkeeping shared by the backends: history, progress, stop requests.
-
-    Args:
-        progress: None, True/"print" (print each iteration) or a callback taking an
-            :class:`IterationRecord`.
-        history: keep per-iteration records.
-    """
-
-    def __init__(self, progress: ProgressCallback | bool | str | None, history: bool) -> None:
-        if progress is True or progress == "print":
-            self.progress: ProgressCallback | None = print_progress
-        elif progress is None or progress is False:
-            self.progress = None
-        elif callable(progress):
-            self.progress = progress
-        else:
-            raise ValueError(
-                f"progress must be None, True, 'print' or a callable (got {progress!r})"
-            )
-        self.keep_history = history
-        self.history: list[IterationRecord] = []
-        self.stop_requested = False
-        self.stop_reason = "interrupted"
-        self.t0 = time.perf_counter()
-
-    def elapsed(self) -> float:
-        """Seconds since the monitor was (re)started."""
-        return time.perf_counter() - self.t0
-
-    def start(self) -> None:
-        """Reset the clock (call right before the solver starts)."""
-        self.t0 = time.perf_counter()
-
-    def request_stop(self, reason: str = "interrupted") -> None:
-        """Ask the running solve to stop at the next opportunity."""
-        if not self.stop_requested:
-            self.stop_requested = True
-            self.stop_reason = reason
-
-    def report(self, rec: IterationRecord) -> None:
-        """Record an iteration and call the progress callback (KeyboardInterrupt -> stop)."""
-        if self.keep_history:
-            self.history.append(rec)
-        if self.progress is not None:
-            try:
-                self.progress(rec)
-            except KeyboardInterrupt:
-                self.request_stop("interrupted")
-
-    @contextlib.contextmanager
-    def sigint_guard(self) -> Iterator[None]:
-        """Within the block, the first SIGINT only requests a stop; the second raises."""
-        if threading.current_thread() is not threading.main_thread():
-            yield
-            return
-        old = signal.getsignal(signal.SIGINT)
-
-        def handler(signum: int, frame: Any) -> None:
-            if self.stop_requested:
-                signal.signal(signal.SIGINT, old)
-                raise KeyboardInterrupt
-            self.request_stop("interrupted")
-
-        signal.signal(signal.SIGINT, handler)
-        try:
-            yield
-        finally:
-            signal.signal(signal.SIGINT, old)
 
 
 def available_solvers() -> list[str]:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runmad_drake.dynamics import layout
+from runmad_drake import layout
 
 QDOT_LIMIT = 30.0
 S_RANGE = (-1.0, 3.0)

@@ -31,27 +31,9 @@ Pairs (:func:`default_pairs`): every right-leg sphere against every left-leg sph
 (thigh, shank, foot: 9 × 9 = 81) and every arm sphere against every trunk/pelvis sphere
 of the same side's trunk (5 × 4 per arm = 40): 121 sphere pairs per node.
 
-**Rows** (``rows`` of :func:`add_clearance_constraints`): ``"spheres"`` (the default of
-curved running) binds one row per sphere pair (121 per node). ``"segments"`` binds one
-row per *segment pair*
-(:func:`default_groups`: right thigh/shank/foot × left thigh/shank/foot, and each arm's
-upper arm/forearm/hand × trunk: 15 per node), the Kreisselmeier–Steinhauser smooth
-minimum of the group's normalised gaps (:class:`SegmentClearanceEvaluator`)
-
-    h_ij = g_ij / (2 d_ij)  [m],   d_ij = ρ_i + ρ_j + c,
-    KS = m − (1/κ) log Σ exp(−κ (h_ij − m)),   m = min h_ij,
-
-with ``h`` ≈ the surface gap beyond the clearance for small gaps (``h = 0`` exactly at
-``g = 0``). ``min h − log(n)/κ ≤ KS ≤ min h``, so ``KS ≥ 0`` implies every pair's
-``g ≥ 0``: the segment rows are conservative by at most ``log(9)/κ`` = 2.2 mm
-(κ = :data:`DEFAULT_SHARPNESS`, all nine pairs of a group equally close), and by
-nothing when one pair is clearly the closest. Why: measured at N = 50 (curved running,
-data start), the 121 rows per node (6050 inequalities, each with a slack and a
-multiplier in IPOPT's KKT system) make MUMPS's factor 16 % larger (6.39 versus 5.53
-million entries without clearance); the 15 segment rows per node (750 inequalities)
-make it 6 % smaller than the sphere rows (4.90 versus 5.21 million, measured with IPOPT's
-``limited_memory_aug_solver = extended``). Both layouts evaluate the same sphere
-kinematics.
+Why one row per sphere pair: measured at N = 50 (curved running, data start) the 121 rows
+per node make MUMPS's factor 16 % larger than without clearance; one smooth-minimum row per
+segment pair was 6 % smaller but moved no outcome (docs/performance.md, "Levers tried").
 """
 
 from __future__ import annotations
@@ -62,16 +44,11 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from runmad_drake.dynamics import layout
+from runmad_drake import layout
 from runmad_drake.solvers import add_sparse_constraint
 
 #: Default clearance between sphere surfaces [m].
 DEFAULT_CLEARANCE = 0.01
-#: Sharpness κ [1/m] of the segment rows' smooth minimum (:class:`SegmentClearanceEvaluator`):
-#: at most log(9)/κ = 2.2 mm conservative for a 3 × 3 sphere group.
-DEFAULT_SHARPNESS = 1000.0
-#: Row layouts of :func:`add_clearance_constraints`.
-ROW_LAYOUTS = ("segments", "spheres")
 
 
 @dataclass(frozen=True)
@@ -177,24 +154,6 @@ def default_pairs(
         arm = [i for i, s in enumerate(spheres) if s.group == "arm"]
         pairs += [(i, j) for i in arm for j in trunk]
     return pairs
-
-
-def default_groups(spheres: Sequence[Sphere], pairs: Sequence[tuple[int, int]]) -> list[list[int]]:
-    """Indices into ``pairs`` grouped by segment pair: a sphere's segment is its leg
-    group and side (``thigh r``, …) or, for arm spheres, its body (upper arm ``humerus``,
-    forearm ``ulna``, ``hand``); the trunk and pelvis spheres form one segment. Groups in
-    order of first appearance (default pairs: 9 leg groups of 9 pairs, then 3 groups of 8,
-    8 and 4 pairs per arm)."""
-
-    def segment(s: Sphere) -> tuple[str, str]:
-        if s.group == "arm":
-            return (s.body, s.side)
-        return (s.group, s.side)
-
-    groups: dict[tuple, list[int]] = {}
-    for k, (i, j) in enumerate(pairs):
-        groups.setdefault((segment(spheres[i]), segment(spheres[j])), []).append(k)
-    return list(groups.values())
 
 
 class SphereKinematics:
@@ -361,102 +320,14 @@ class ClearanceEvaluator:
         return g, dg[self.sparsity]  # row-major by pair, the order of ``sparsity``
 
 
-class SegmentClearanceEvaluator:
-    """One smooth-minimum row per segment pair (see the module docstring): for group
-    ``G``, ``KS_G = m − (1/κ) log Σ_{k∈G} exp(−κ (h_k − m))`` with the normalised gaps
-    ``h_k = g_k / (2 d_k)`` [m] of :class:`ClearanceEvaluator`'s pairs, ``m = min h``.
-
-    Input ``q`` (33,); output (n_groups,) [m]; constraint ``KS ≥ 0``. Jacobian
-    ``∂KS_G/∂q = Σ_k w_k ∂h_k/∂q`` with the softmax weights
-    ``w_k = exp(−κ (h_k − m)) / Σ exp(−κ (h − m))``; row ``G``'s sparsity is the union of
-    its pairs' columns.
-
-    Args:
-        pairs: the per-pair :class:`ClearanceEvaluator`.
-        groups: lists of indices into ``pairs.pairs`` (each pair in exactly one group).
-        sharpness: κ [1/m] (> 0).
-    """
-
-    def __init__(
-        self,
-        pairs: ClearanceEvaluator,
-        groups: Sequence[Sequence[int]],
-        sharpness: float = DEFAULT_SHARPNESS,
-    ) -> None:
-        if not (np.isfinite(sharpness) and sharpness > 0):
-            raise ValueError(f"sharpness must be a finite number > 0 [1/m], got {sharpness}")
-        members = np.sort(np.concatenate([np.asarray(g, dtype=np.int64) for g in groups]))
-        if not np.array_equal(members, np.arange(pairs.num_outputs)):
-            raise ValueError("groups must hold every sphere pair exactly once")
-        self.pairs = pairs
-        self.groups = [np.asarray(g, dtype=np.int64) for g in groups]
-        self.sharpness = float(sharpness)
-        self.num_inputs = layout.N_DOF
-        self.num_outputs = len(self.groups)
-        self._scale = 1.0 / (2.0 * pairs.min_dist)  # h = g · scale
-        self._cols = [
-            np.unique(np.concatenate([pairs.row_columns[k] for k in g])) for g in self.groups
-        ]
-        rows = [np.full(c.size, r) for r, c in enumerate(self._cols)]
-        self.sparsity = (np.concatenate(rows), np.concatenate(self._cols))
-        # position of each pair's Jacobian entries in the dense (n_pairs, 33) layout
-        self._pair_rows, self._pair_cols = pairs.sparsity
-
-    def _smooth_min(self, h: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-        """``KS`` per group (n_groups,) and the softmax weights of each group."""
-        ks = np.empty(self.num_outputs)
-        weights = []
-        for r, g in enumerate(self.groups):
-            hg = h[g]
-            m = hg.min()
-            e = np.exp(-self.sharpness * (hg - m))
-            total = e.sum()
-            ks[r] = m - np.log(total) / self.sharpness
-            weights.append(e / total)
-        return ks, weights
-
-    def value(self, q: np.ndarray) -> np.ndarray:
-        """``KS`` (n_groups,) [m]."""
-        return self._smooth_min(self.pairs.value(q) * self._scale)[0]
-
-    def value_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``KS`` (n_groups,) and Jacobian values (nnz,) in ``sparsity`` order [m/rad, 1]."""
-        return self._from_pairs(*self.pairs.value_and_jacobian(q))
-
-    def batch_value(self, Q: np.ndarray) -> np.ndarray:
-        """``KS`` of ``n`` nodes ``Q`` (n, 33): (n, n_groups), rows equal to :meth:`value`
-        bit for bit."""
-        G = self.pairs.batch_value(Q)
-        return np.stack([self._smooth_min(g * self._scale)[0] for g in G])
-
-    def batch_value_and_jacobian(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``KS`` (n, n_groups) and Jacobian values (n, nnz) of ``n`` nodes, rows equal
-        to :meth:`value_and_jacobian` bit for bit."""
-        G, D = self.pairs.batch_value_and_jacobian(Q)
-        rows = [self._from_pairs(g.copy(), d.copy()) for g, d in zip(G, D, strict=True)]
-        return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
-
-    def _from_pairs(self, g: np.ndarray, data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ks, weights = self._smooth_min(g * self._scale)
-        dh = np.zeros((self.pairs.num_outputs, layout.N_DOF))
-        dh[self._pair_rows, self._pair_cols] = data
-        dh *= self._scale[:, None]
-        out = [
-            w @ dh[grp][:, c] for w, grp, c in zip(weights, self.groups, self._cols, strict=True)
-        ]
-        return ks, np.concatenate(out)
-
-
 @dataclass
 class ClearanceConstraints:
-    """Result of :func:`add_clearance_constraints`: the per-pair evaluator (``g`` [m²],
-    for reports), the evaluator bound at each node (the same one, or the segment rows'
-    :class:`SegmentClearanceEvaluator`), the bindings and their nodes."""
+    """Result of :func:`add_clearance_constraints`: the per-pair evaluator bound at each
+    node (``g`` [m²]), the bindings and their nodes."""
 
     evaluator: ClearanceEvaluator
     bindings: list
     nodes: list[int]
-    constraint_evaluator: ClearanceEvaluator | SegmentClearanceEvaluator | None = None
 
 
 def add_clearance_constraints(
@@ -467,8 +338,6 @@ def add_clearance_constraints(
     pairs: Sequence[tuple[int, int]] | None = None,
     nodes: Sequence[int] | None = None,
     description: str = "clearance",
-    rows: str = "spheres",
-    sharpness: float = DEFAULT_SHARPNESS,
 ) -> ClearanceConstraints:
     """Add the clearance rows ``≥ 0`` at ``nodes`` (default: the ``N`` distinct nodes
     ``0 … N−1``; node ``N`` is a rotated/shifted copy of node 0 on a periodic or curved
@@ -479,67 +348,16 @@ def add_clearance_constraints(
         model: the loaded model.
         clearance: minimum surface distance between paired spheres [m].
         spheres: sphere set; pairs: index pairs (default :func:`default_pairs`).
-        rows: ``"spheres"`` (default: one row ``g ≥ 0`` per sphere pair) or
-            ``"segments"`` (one smooth-minimum row per segment pair, :func:`default_groups`).
-        sharpness: κ [1/m] of the segment rows.
-
-    Raises:
-        ValueError: for ``rows`` not in :data:`ROW_LAYOUTS`.
     """
-    if rows not in ROW_LAYOUTS:
-        raise ValueError(f"clearance rows must be one of {ROW_LAYOUTS} (got {rows!r})")
     kin = SphereKinematics(model, spheres)
     pairs = default_pairs(kin.spheres) if pairs is None else list(pairs)
     ev = ClearanceEvaluator(kin, pairs, clearance)
-    bound = ev
-    if rows == "segments":
-        bound = SegmentClearanceEvaluator(ev, default_groups(kin.spheres, pairs), sharpness)
     if nodes is None:
         nodes = list(range(max(traj.n_nodes - 1, 1)))
     bindings = [
         add_sparse_constraint(
-            traj.prog, bound, 0.0, np.inf, traj.x[k, layout.Q], f"{description}[{k}]"
+            traj.prog, ev, 0.0, np.inf, traj.x[k, layout.Q], f"{description}[{k}]"
         )
         for k in nodes
     ]
-    return ClearanceConstraints(ev, bindings, list(nodes), bound)
-
-
-def surface_distances(
-    kin: SphereKinematics, q: np.ndarray, pairs: Sequence[tuple[int, int]]
-) -> np.ndarray:
-    """Surface-to-surface distance ``‖p_i − p_j‖ − ρ_i − ρ_j`` [m] per pair (n_pairs,)."""
-    pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    p = kin.positions(q)
-    d = np.linalg.norm(p[pr[:, 0]] - p[pr[:, 1]], axis=1)
-    return d - kin.radii[pr[:, 0]] - kin.radii[pr[:, 1]]
-
-
-def min_leg_distance(
-    model,
-    q_nodes: np.ndarray,
-    spheres: Sequence[Sphere] = DEFAULT_SPHERES,
-    pairs: Sequence[tuple[int, int]] | None = None,
-) -> dict:
-    """Minimum surface distance between the two legs' spheres over a trajectory.
-
-    Args:
-        model: the loaded model.
-        q_nodes: ``(n, 33)`` coordinates per node (or ``(n, 250)`` states).
-        pairs: default: right leg × left leg (:func:`default_pairs` with ``arms=False``).
-
-    Returns:
-        ``{"min": m [m], "node": k, "pair": (name_i, name_j), "per_node": (n,) [m]}``.
-    """
-    q_nodes = np.atleast_2d(np.asarray(q_nodes, dtype=float))[:, : layout.N_DOF]
-    kin = SphereKinematics(model, spheres)
-    pairs = default_pairs(kin.spheres, legs=True, arms=False) if pairs is None else list(pairs)
-    dist = np.array([surface_distances(kin, q, pairs) for q in q_nodes])
-    k, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
-    i_a, i_b = pairs[j]
-    return {
-        "min": float(dist[k, j]),
-        "node": int(k),
-        "pair": (kin.spheres[i_a].name, kin.spheres[i_b].name),
-        "per_node": dist.min(axis=1),
-    }
+    return ClearanceConstraints(ev, bindings, list(nodes))

@@ -3,31 +3,7 @@
 Nodes ``x_0 … x_{n-1}`` and ``u_0 … u_{n-1}`` are decision variables; for a
 trajectory with ``N`` intervals there are ``n = N + 1`` nodes and the step is
 ``h = T / N``. The duration ``T`` [s] is a decision variable free within bounds, or a
-fixed value: a constant in the rows (default), or, with ``pin_duration=True``, a ``T``
-variable *pinned* by the linear equality ``T = T_fixed``.
-
-Why pin rather than substitute a constant: the problem is the same, but the KKT system
-that IPOPT factorises is not. A ``T`` column in every interval's rows changes the
-fill-reducing ordering MUMPS computes; measured on curved running (fixed 0.733 s, data
-guess, MUMPS ``INFO(9)``), the factor has 2.34 / 4.69 / 9.59 million entries at
-N = 25 / 50 / 100 with ``T`` pinned against 2.61 / 6.39 / 14.0 million with ``T`` a
-constant, and 40 iterations at N = 50 spend 14.5 s instead of 20.0 s in the linear solver
-(``benchmarks/results/profile_N50.md``, session 7). But from random guesses, curved
-running with the pinned duration (seeds 0, 1, 2, the package's soft-stage recipe) ended all
-three exact stages in IPOPT's restoration phase, unconverged after 700-900 iterations,
-where the constant duration converged from seed 0 (objective 62.1), was converging to a
-poor optimum from seed 1 and failed from seed 2; from seed 3 both failed
-(``random_starts.md``, session 7): too few seeds to tell chaos from cause, so the
-constant stays the default. From the data guess both converged: pinned 801 iterations in
-443 s to objective 38.6, constant 604 in 504 s to 68.7.
-
-The ``T`` column most likely acts through MUMPS's maximum-weight matching, which MUMPS
-computes at the analysis and uses for its ordering: with the matching switched off
-(``SolverOptions.mumps_permuting_scaling = 0``) the constant duration's factor has a
-similar 4.63 million entries at N = 50, and ``T`` with the matching off has 4.71 million,
-so the two do not add up (``profile_N50.md``, session 9). Since session 10 curved running's
-exact problem runs without the matching by default (``problems.curved``), so pinning its
-duration gains nothing more there; the figures above are against IPOPT's matching.
+fixed value, a constant in the rows.
 
 Schemes (one constraint binding per interval ``i → i+1``):
 
@@ -35,7 +11,8 @@ Schemes (one constraint binding per interval ``i → i+1``):
   ``f(x_{i+1}, (x_{i+1} − x_i)/h, u_{i+1}) = 0``;
 * ``"midpoint"``: ``f((x_i + x_{i+1})/2, (x_{i+1} − x_i)/h, (u_i + u_{i+1})/2) = 0``.
 
-A *static* problem (standing) has one node and ``f(x_0, 0, u_0) = 0``.
+A *static* problem (standing) has one node and ``f(x_0, 0, u_0) = 0``: see
+:func:`runmad_drake.transcription.static.build_static`.
 
 Each binding declares its exact gradient sparsity (chain rule of the model's fixed
 pattern through the scheme), so every solver receives a sparse Jacobian, and carries a
@@ -49,7 +26,6 @@ call the per-binding ``value``/``value_and_jacobian``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -59,14 +35,6 @@ from runmad_drake.solvers import add_sparse_constraint
 from runmad_drake.transcription.implicit import ImplicitDynamics
 
 SCHEMES = ("backward_euler", "midpoint")
-#: Default of ``pin_duration`` (:func:`build_trajectory`, the problems' settings): a fixed
-#: duration as a constant in the rows. Pinning it is 28 % faster per iteration for curved
-#: running, but its random starts went worse on the seeds tried (module docstring), so it
-#: is an option until judged on more seeds.
-PIN_FIXED_DURATION = False
-#: Relative half-width of a pinned duration's bounds: ``T ∈ [(1 − b) T_fixed, (1 + b)
-#: T_fixed]`` keeps ``T`` near its value where IPOPT relaxes the pin (restoration phase).
-PIN_BOX = 0.01
 
 
 def _merge_pattern(rows: np.ndarray, cols: np.ndarray, n_cols: int):
@@ -80,29 +48,11 @@ def _merge_pattern(rows: np.ndarray, cols: np.ndarray, n_cols: int):
     return (unique // n_cols).astype(np.int64), (unique % n_cols).astype(np.int64), inverse
 
 
-class InputDefinitions(NamedTuple):
-    """Rows of an evaluator that define inputs by a difference quotient (all positions are
-    the evaluator's own: output rows and input indices).
-
-    Row ``rows[j]`` equals ``z[defined[j]] − (z[plus[j]] − z[minus[j]]) / (T / N)`` exactly,
-    where ``T = z[duration_input]`` [s] (or the constant ``duration`` when
-    ``duration_input`` is None) and ``N = n_intervals``. Shapes: ``(k,)`` each.
-    """
-
-    rows: np.ndarray
-    defined: np.ndarray
-    plus: np.ndarray
-    minus: np.ndarray
-    duration_input: int | None
-    duration: float | None
-    n_intervals: int
-
-
 class IntervalDynamicsEvaluator:
     """Collocation defect of one interval as a sparse evaluator.
 
     Input vector ``z`` (in this order): ``x_prev (n_x)``, ``x_next (n_x)``,
-    ``u_prev (n_u)`` (midpoint only), ``u_next (n_u)``, ``T`` (free or pinned duration).
+    ``u_prev (n_u)`` (midpoint only), ``u_next (n_u)``, ``T`` (free duration).
     Output: the ``n_x`` residual rows of the model at the collocation point.
 
     Args:
@@ -207,32 +157,6 @@ class IntervalDynamicsEvaluator:
         """``(rows, cols)`` of the nonzeros of ``d output / d z`` (fixed)."""
         return self.sparsity_rows, self.sparsity_cols
 
-    def input_definitions(self) -> InputDefinitions | None:
-        """The output rows that *define* one input each, or ``None`` (no such rows).
-
-        With ``backward_euler`` and a model that declares ``rate_definitions`` (rows
-        ``r_j = x[rate_j] − xdot[position_j]``), row ``r_j`` of an interval is
-        ``z[defined_j] − (z[plus_j] − z[minus_j]) / (T / N)``: the rate at the interval's
-        end node minus the difference quotient of the position between its nodes. Setting
-        ``z[defined_j] = (z[plus_j] − z[minus_j]) / (T / N)`` makes the row exactly zero,
-        so a solver may substitute those inputs (see
-        :class:`~runmad_drake.solvers.elimination.ReducedNLP`). The midpoint scheme's rows
-        average two nodes' rates, so they define nothing here (``None``).
-        """
-        defs = getattr(self.dynamics, "rate_definitions", None)
-        if self.scheme != "backward_euler" or defs is None:
-            return None
-        rows, rates, positions = (np.asarray(a, dtype=np.int64) for a in defs)
-        return InputDefinitions(
-            rows=rows,
-            defined=self.off_xn + rates,
-            plus=self.off_xn + positions,
-            minus=self.off_xp + positions,
-            duration_input=self.off_T,
-            duration=self.duration,
-            n_intervals=self.n_intervals,
-        )
-
     # --- evaluation ----------------------------------------------------------------------
     def split(self, z: np.ndarray):
         """Split ``z`` (or a batch ``(n, num_inputs)``) into ``x, xdot, u, h``."""
@@ -323,48 +247,6 @@ class IntervalDynamicsEvaluator:
         return f, out
 
 
-class StaticDynamicsEvaluator:
-    """Static equilibrium ``f(x, 0, u) = 0`` of one node; input ``z = [x, u]``.
-
-    Generic (any implicit model, all rows, velocities as unknowns). For runMaD standing
-    use :func:`runmad_drake.transcription.static.build_static`, which fixes the velocities
-    and drops the kinematic rows.
-    """
-
-    def __init__(self, dynamics: ImplicitDynamics) -> None:
-        self.dynamics = dynamics
-        self.nx, self.nu = dynamics.n_states, dynamics.n_controls
-        self.num_inputs = self.nx + self.nu
-        self.num_outputs = self.nx
-        rows, cols = (np.asarray(a, dtype=np.int64) for a in dynamics.jacobian_sparsity)
-        keep = (cols < self.nx) | (cols >= 2 * self.nx)
-        self._keep = np.flatnonzero(keep)
-        c = cols[keep]
-        c = np.where(c >= 2 * self.nx, c - self.nx, c)
-        self.sparsity_rows, self.sparsity_cols = rows[keep], c
-        self.nnz = self._keep.size
-
-    @property
-    def sparsity(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(rows, cols)`` of the nonzeros of ``d output / d z`` (fixed)."""
-        return self.sparsity_rows, self.sparsity_cols
-
-    def _split(self, z):
-        z = np.atleast_2d(z)
-        x = z[:, : self.nx]
-        u = z[:, self.nx :]
-        return x, np.zeros_like(x), u
-
-    def value(self, z: np.ndarray) -> np.ndarray:
-        """Residual rows ``(n_x,)``."""
-        return self.dynamics.residual(*self._split(z))[0]
-
-    def value_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residual ``(n_x,)`` and Jacobian values ``(nnz,)``."""
-        f, jd = self.dynamics.residual_and_jacobian(*self._split(z))
-        return f[0], jd[0, self._keep]
-
-
 @dataclass
 class Trajectory:
     """Decision variables of a collocation problem.
@@ -373,11 +255,9 @@ class Trajectory:
         prog: the Drake program.
         x: state variables ``(n_nodes, n_states)``.
         u: control variables ``(n_nodes, n_controls)``.
-        duration: the duration variable ``T`` (free, or pinned to ``fixed_duration``) or
-            ``None`` when ``T`` is a constant in the rows.
-        fixed_duration: the fixed duration [s] (constant or pinned; ``None`` when free).
-        duration_pin: the binding of the linear equality ``T = fixed_duration`` (pinned
-            duration only, else ``None``).
+        duration: the free duration variable ``T``, or ``None`` when ``T`` is a constant
+            in the rows.
+        fixed_duration: the fixed duration [s] (``None`` when free).
         n_intervals: ``N`` (0 for a static problem).
         scheme: collocation scheme name, ``"static"`` for one node.
     """
@@ -390,14 +270,13 @@ class Trajectory:
     n_intervals: int
     scheme: str
     dynamics_bindings: list = field(default_factory=list)
-    interval_evaluator: IntervalDynamicsEvaluator | StaticDynamicsEvaluator | None = None
-    duration_pin: object | None = None
+    interval_evaluator: object | None = None
 
     @property
     def constant_duration(self) -> float | None:
         """The duration [s] where it enters the rows as a constant: ``fixed_duration``
         when there is no ``T`` variable, else ``None`` (evaluators then take ``T`` as an
-        input, also when it is pinned)."""
+        input)."""
         return self.fixed_duration if self.duration is None else None
 
     @property
@@ -427,60 +306,41 @@ def build_trajectory(
     scheme: str = "backward_euler",
     duration: float | None = None,
     duration_bounds: tuple[float, float] = (0.2, 2.0),
-    pin_duration: bool = PIN_FIXED_DURATION,
     prog: MathematicalProgram | None = None,
 ) -> Trajectory:
     """Create the variables and the dynamics constraints of a trajectory.
 
     Args:
         dynamics: implicit model ``f(x, xdot, u) = 0``.
-        n_intervals: ``N`` ≥ 1 intervals (``N + 1`` nodes), or 0 for a static problem
-            (one node, ``xdot = 0``).
+        n_intervals: ``N`` ≥ 1 intervals (``N + 1`` nodes); a static problem is built by
+            :func:`~runmad_drake.transcription.static.build_static`.
         scheme: ``"backward_euler"`` (default, as the paper's toolbox) or ``"midpoint"``.
         duration: fixed duration ``T`` [s]; ``None`` makes ``T`` a decision variable
             bounded by ``duration_bounds`` [s].
-        pin_duration: for a fixed ``duration``: make ``T`` a decision variable anyway,
-            bounded by ``duration · (1 ± PIN_BOX)`` (``duration_bounds`` is not used),
-            and pinned by the linear equality ``T = duration``; False (default
-            :data:`PIN_FIXED_DURATION`, see the module docstring for why) puts the
-            constant into the rows.
         prog: add to this program instead of a new one.
 
     Returns:
         The :class:`Trajectory` with one dynamics binding per interval.
     """
-    if n_intervals < 0:
-        raise ValueError(f"n_intervals must be >= 0 (0 = static), got {n_intervals}")
+    if n_intervals < 1:
+        raise ValueError(
+            f"n_intervals must be >= 1 (a static problem: transcription.static), got {n_intervals}"
+        )
     prog = prog or MathematicalProgram()
     nx, nu = dynamics.n_states, dynamics.n_controls
-    n_nodes = 1 if n_intervals == 0 else n_intervals + 1
+    n_nodes = n_intervals + 1
     x = prog.NewContinuousVariables(n_nodes, nx, "x")
     u = prog.NewContinuousVariables(n_nodes, nu, "u")
-    if n_intervals == 0:
-        ev = StaticDynamicsEvaluator(dynamics)
-        zeros = np.zeros(nx)
-        b = add_sparse_constraint(
-            prog, ev, zeros, zeros, np.concatenate([x[0], u[0]]), "dynamics[static]"
-        )
-        return Trajectory(prog, x, u, None, None, 0, "static", [b], ev)
 
-    T = pin = None
+    T = None
     if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a finite number > 0 s, got {duration!r}")
-    if duration is None or pin_duration:
-        if duration is None:
-            lo, hi = duration_bounds
-            if not 0 < lo <= hi:
-                raise ValueError(
-                    f"duration_bounds must satisfy 0 < lo <= hi, got {duration_bounds}"
-                )
-        else:  # a box that does not fix T (IPOPT would remove it) but keeps it near its pin
-            lo, hi = (1.0 - PIN_BOX) * duration, (1.0 + PIN_BOX) * duration
+    if duration is None:
+        lo, hi = duration_bounds
+        if not 0 < lo <= hi:
+            raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {duration_bounds}")
         T = prog.NewContinuousVariables(1, "T")[0]
         prog.AddBoundingBoxConstraint(lo, hi, T)
-        if duration is not None:
-            pin = prog.AddLinearEqualityConstraint(np.ones((1, 1)), [duration], [T])
-            pin.evaluator().set_description("duration_pin")
     constant = None if T is not None else duration
     ev = IntervalDynamicsEvaluator(dynamics, n_intervals, scheme, constant)
     zeros = np.zeros(nx)
@@ -496,4 +356,4 @@ def build_trajectory(
             prog, ev, zeros, zeros, np.concatenate(parts), f"dynamics[{i}->{i + 1}]"
         )
         bindings.append(b)
-    return Trajectory(prog, x, u, T, duration, n_intervals, scheme, bindings, ev, pin)
+    return Trajectory(prog, x, u, T, duration, n_intervals, scheme, bindings, ev)

@@ -43,14 +43,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runmad_drake.dynamics import layout
+from runmad_drake import layout
 from runmad_drake.solvers import add_sparse_constraint
-from runmad_drake.transcription.tracking import add_periodicity
+from runmad_drake.transcription.constraints import add_periodicity
 
 TURNS = ("left", "right")
 
 #: DOF indices (toolbox order) of pelvis_rotation, pelvis_tx, pelvis_tz.
-I_ROT, I_TX, I_TZ = 0, 3, 5
+I_ROT, I_TX, I_TZ = layout.I_ROT, layout.I_TX, layout.I_TZ
 
 
 def turn_sign(turn: str) -> int:

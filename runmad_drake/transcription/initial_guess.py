@@ -2,16 +2,19 @@
 
 * :func:`random_guess` — uniform within each variable's bounds, from a seeded
   generator (the paper's "random initial guess"; reproducible for a given seed).
-* :func:`smooth_periodic_signals` — random smooth periodic signals within bounds, the
-  pieces of a random start with consistent kinematics
-  (:func:`runmad_drake.pipeline.smooth_random_guess`).
+* :func:`random_start` — the random start of a problem: :func:`random_guess` with
+  neutral controls and, optionally, grounded feet (:func:`ground_random_guess`).
 * :func:`guess_from_trajectory` — a known trajectory (e.g. a saved result) resampled
   periodically or linearly onto this problem's nodes.
+* :func:`guess_from_static_pose` — a static pose (a standing result) repeated on every node
+  of a running cycle, the pelvis advancing at the running speed.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from runmad_drake import layout
 
 
 def variable_bounds(prog) -> tuple[np.ndarray, np.ndarray]:
@@ -47,87 +50,6 @@ def random_guess(prog, seed: int = 0, unbounded_range: float = 1.0) -> np.ndarra
     a = np.where(np.isfinite(lo), lo, np.minimum(-unbounded_range, hi))
     b = np.where(np.isfinite(hi), hi, np.maximum(unbounded_range, a))
     return a + (b - a) * rng.random(lo.size)
-
-
-#: Harmonics of :func:`smooth_periodic_signals` (a running cycle's joint angles are mostly
-#: in their first three).
-SMOOTH_HARMONICS = 3
-#: Samples per period on which :func:`smooth_periodic_signals` finds each signal's peak.
-_PEAK_SAMPLES = 512
-
-
-def smooth_periodic_signals(
-    rng: np.random.Generator,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    n_nodes: int,
-    harmonics: int = SMOOTH_HARMONICS,
-    unbounded_range: float = 1.0,
-    max_step: np.ndarray | float = np.inf,
-) -> np.ndarray:
-    """Random smooth periodic signals within bounds, sampled on ``n_nodes`` nodes that span
-    one period (node ``n_nodes − 1`` is one period after node 0 and equals it).
-
-    Column ``j`` is ``m_j + A_j g_j(φ)`` at the phases ``φ = k / (n_nodes − 1)``: ``g_j`` a
-    Fourier series of ``harmonics`` harmonics with standard-normal coefficients divided by
-    the harmonic's number, scaled to a peak of 1 over the period; the mean ``m_j`` uniform
-    in ``[lower_j, upper_j]`` and the amplitude ``A_j`` uniform in ``[0, min(m_j − lower_j,
-    upper_j − m_j)]``, so every value lies within the bounds; the amplitude is then
-    lowered where needed so that no two neighbouring nodes differ by more than
-    ``max_step_j``.
-
-    Args:
-        rng: the generator (``numpy.random.default_rng``).
-        lower, upper: ``(m,)`` bounds (an infinite side is replaced as in
-            :func:`random_guess`, by ``∓unbounded_range``).
-        n_nodes: nodes (≥ 1; one node gets the means).
-        harmonics: harmonics per signal (≥ 1).
-        unbounded_range: half-width of the range drawn for an unbounded side.
-        max_step: ``(m,)`` or a scalar (≥ 0): the largest change between neighbouring
-            nodes (e.g. a rate bound times the step, so that difference quotients stay
-            within their bounds); default unlimited.
-
-    Returns:
-        ``(n_nodes, m)``.
-
-    Raises:
-        ValueError: naming the argument, for ``n_nodes < 1``, ``harmonics < 1``,
-            ``lower > upper`` or ``max_step < 0``.
-    """
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    if n_nodes < 1:
-        raise ValueError(f"n_nodes must be >= 1, got {n_nodes}")
-    if harmonics < 1:
-        raise ValueError(f"harmonics must be >= 1, got {harmonics}")
-    if lower.shape != upper.shape or np.any(lower > upper):
-        raise ValueError("lower and upper must have one shape with lower <= upper")
-    max_step = np.broadcast_to(np.asarray(max_step, dtype=float), lower.shape)
-    if np.any(~(max_step >= 0)):
-        raise ValueError("max_step must be >= 0")
-    lo = np.where(np.isfinite(lower), lower, np.minimum(-unbounded_range, upper))
-    hi = np.where(np.isfinite(upper), upper, np.maximum(unbounded_range, lo))
-    m = lo.size
-    k = np.arange(1, harmonics + 1)
-    cos_coef, sin_coef = rng.standard_normal((2, m, harmonics)) / k
-
-    def series(phase: np.ndarray) -> np.ndarray:  # (p,) -> (p, m)
-        angle = 2.0 * np.pi * np.outer(phase, k)
-        return np.cos(angle) @ cos_coef.T + np.sin(angle) @ sin_coef.T
-
-    peak = np.abs(series(np.arange(_PEAK_SAMPLES) / _PEAK_SAMPLES)).max(axis=0)
-    mean = lo + (hi - lo) * rng.random(m)
-    amplitude = rng.random(m) * np.minimum(mean - lo, hi - mean)
-    if n_nodes == 1:
-        return mean[None, :].copy()
-    raw = series(np.arange(n_nodes) / (n_nodes - 1))
-    steepest = np.abs(np.diff(raw / peak, axis=0)).max(axis=0)
-    with np.errstate(divide="ignore"):
-        amplitude = np.minimum(amplitude, max_step / steepest)
-    out = mean + amplitude * raw / peak
-    out[-1] = out[0]
-    # a node between the peak samples may overshoot the sampled peak by a hair
-    return np.clip(out, lo, hi)
 
 
 def periodic_backward_euler_rates(q: np.ndarray, duration: float) -> np.ndarray:
@@ -185,8 +107,6 @@ def guess_from_trajectory(
     us = resample_nodes(u_nodes, traj.n_nodes)
     z[traj.var_index(traj.x)] = xs
     z[traj.var_index(traj.u)] = us
-    if traj.duration_pin is not None:  # (a pin implies the T variable)
-        duration = traj.fixed_duration
     if traj.duration is not None and duration is not None:
         z[prog.FindDecisionVariableIndex(traj.duration)] = duration
     return z
@@ -210,7 +130,7 @@ def guess_from_coordinates(
     Returns:
         ``(num_vars,)``.
     """
-    from runmad_drake.dynamics import layout
+    from runmad_drake import layout
 
     n = traj.n_nodes
     q = np.asarray(q, dtype=float)
@@ -229,3 +149,70 @@ def guess_from_coordinates(
     if traj.duration is not None:
         z[traj.prog.FindDecisionVariableIndex(traj.duration)] = duration
     return z
+
+
+def random_start(problem, seed: int, ground_feet: bool = True) -> np.ndarray:
+    """The random start of ``problem`` (a :class:`~runmad_drake.problems.base.Problem`):
+    every variable uniform within its bounds, node by node (:func:`random_guess`, the
+    paper's random initial guess), the controls neutral (0, as the toolbox's random
+    guesses), and with ``ground_feet`` each node's pelvis height set so that its lowest
+    contact point touches the ground (:func:`ground_random_guess`): a random pelvis height
+    puts the feet up to a metre into the ground, where the contact forces are thousands of
+    body weights.
+
+    Returns:
+        ``(num_vars,)``.
+    """
+    traj = problem.traj
+    z = random_guess(problem.prog, seed=seed)
+    z[traj.var_index(traj.u)] = 0.0
+    if ground_feet:
+        ground_random_guess(problem, z)
+    return z
+
+
+def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> None:
+    """Set each node's pelvis height in ``z`` (in place) so that the lowest contact point is
+    ``penetration`` [m] below the ground, clipped to the pelvis-height bounds."""
+    traj, dyn = problem.traj, problem.dynamics
+    i_ty = dyn.dof_names.index("pelvis_ty")
+    idx = traj.var_index(traj.x[:, layout.Q_OFFSET + i_ty])
+    lo, hi = variable_bounds(problem.prog)
+    xi = traj.var_index(traj.x)
+    for k in range(traj.n_nodes):
+        q = z[xi[k, layout.Q]].copy()
+        q[i_ty] = 0.0
+        lowest = dyn.contact_kinematics(q, np.zeros_like(q)).p[:, 1].min()
+        z[idx[k]] = np.clip(-lowest - penetration, lo[idx[k]], hi[idx[k]])
+
+
+def guess_from_static_pose(
+    problem, x_pose: np.ndarray, u_pose: np.ndarray, base: np.ndarray
+) -> np.ndarray:
+    """Running initial guess from a static pose (the standing result).
+
+    Every node takes the pose ``x_pose`` ``(250,)`` and controls ``u_pose`` ``(102,)``, with
+    the pelvis advancing at the problem's speed (``tx, tz = v · t``, ``ṫx, ṫz = v``) so
+    that the kinematic rows and the shifted periodicity hold from the start; the duration
+    is the tracking data's (or the fixed one, or the middle of its bounds). Other variables
+    keep ``base``.
+
+    Returns:
+        ``(num_vars,)``.
+    """
+    traj = problem.traj
+    names = problem.dynamics.dof_names
+    T = traj.fixed_duration
+    if T is None:
+        data_T = getattr(problem.data, "duration", None)
+        lo, hi = problem.settings.duration_bounds
+        T = float(np.clip(data_T, lo, hi)) if data_T else 0.5 * (lo + hi)
+    n = traj.n_nodes
+    phase = np.arange(n) / (n - 1)
+    x = np.repeat(np.asarray(x_pose, dtype=float).reshape(1, -1), n, axis=0)
+    u = np.repeat(np.asarray(u_pose, dtype=float).reshape(1, -1), n, axis=0)
+    for name, v in zip(("pelvis_tx", "pelvis_tz"), problem.speed, strict=True):
+        j = names.index(name)
+        x[:, layout.Q_OFFSET + j] = v * T * phase
+        x[:, layout.QDOT_OFFSET + j] = v
+    return guess_from_trajectory(traj, x, u, duration=T, base=base)

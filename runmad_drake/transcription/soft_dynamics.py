@@ -27,7 +27,7 @@ import numpy as np
 from runmad_drake.dynamics.residual import ROW_ACT, ROW_MB
 from runmad_drake.solvers import add_sparse_cost
 from runmad_drake.solvers.sparse import registered_evaluator
-from runmad_drake.transcription.tracking import IMPULSE_BAND, STANCE_BAND
+from runmad_drake.transcription.constraints import IMPULSE_BAND
 
 #: Number of pelvis (root) DOFs, the first coordinates of ``q``: their rows stay exact.
 N_ROOT_DOFS = 6
@@ -43,27 +43,21 @@ ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 #: Descriptions of the one-row constraints the soft stage turns into a penalty
 #: (:class:`OutsideBandPenalty`, weight :data:`BAND_PENALTY_WEIGHT`): the vertical impulse
 #: bands of both feet and of each foot
-#: (:func:`~runmad_drake.transcription.tracking.add_vertical_impulse_band`). They rule out
+#: (:func:`~runmad_drake.transcription.constraints.add_vertical_impulse_band`). They rule out
 #: floating (limb motion standing in for ground force) and hopping on one leg. The soft
 #: stage needs that even more than the exact problem (with the joint rows free, fast limb
 #: motion costs little). Measured at N = 50: as a hard constraint in the soft stage the
 #: band held IPOPT back (violation 24 after 940 iterations); left out of it, the exact
 #: stage started from a floating soft solution and climbed out slowly (violation 0.6
 #: after 500–1000 iterations); as this penalty, random and standing starts converged.
-#: The stance bands (:func:`~runmad_drake.transcription.tracking.add_stance_band`) are
-#: treated the same way, by analogy (not measured as a hard constraint in the soft stage).
 EXACT_STAGE_CONSTRAINTS = (
     IMPULSE_BAND,
     f"{IMPULSE_BAND}_r",
     f"{IMPULSE_BAND}_l",
-    f"{STANCE_BAND}_r",
-    f"{STANCE_BAND}_l",
 )
-#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²] for the impulse bands,
-#: [1] for the stance bands (a fraction): a floating solution (mean vertical GRF 0.2 BW)
-#: costs 100 · 0.78² ≈ 61 for the total band alone, more than a whole running gait's
-#: objective. Measured at 1000 (session 18, random_starts.md): as many seeds passed, with
-#: other optima.
+#: Weight of :class:`OutsideBandPenalty` in the soft stage [1 / BW²]: a floating solution
+#: (mean vertical GRF 0.2 BW) costs 100 · 0.78² ≈ 61 for the total band alone, more than a
+#: whole running gait's objective (1000 passed no more random starts: docs/performance.md).
 BAND_PENALTY_WEIGHT = 100.0
 
 

@@ -7,7 +7,7 @@ circle of its radius in every orthographic view), right leg red, left leg blue, 
 spheres grey; the closest pair is outlined in black, joined by a line between the
 centres, and its surface distance ``‖p_i − p_j‖ − ρ_i − ρ_j`` (negative: overlap) is in
 the title. :func:`worst_frame_figure` picks the node of a result with the smallest leg
-distance (:func:`~runmad_drake.transcription.clearance.min_leg_distance`) and draws it.
+distance (:func:`~runmad_drake.analysis.clearance.min_leg_distance`) and draws it.
 
 Frame of the views: with ``heading_frame=True`` (default) the points are expressed
 relative to the pelvis origin in the pelvis heading frame, i.e. rotated about the
@@ -33,21 +33,19 @@ from matplotlib.patches import Circle
 from numpy.typing import ArrayLike, NDArray
 from pydrake.multibody.tree import JointIndex
 
-from runmad_drake.dynamics import layout
+from runmad_drake import layout
+from runmad_drake.analysis.clearance import min_leg_distance, surface_distances
 from runmad_drake.model.runmad import RunmadModel
 from runmad_drake.transcription.clearance import (
     DEFAULT_SPHERES,
     Sphere,
     SphereKinematics,
     default_pairs,
-    min_leg_distance,
-    surface_distances,
 )
 from runmad_drake.viz.plots import COLOR_CENTRAL, COLOR_LEFT, COLOR_RIGHT
 
 __all__ = ["plot_leg_clearance_frame", "skeleton_points", "worst_frame_figure"]
 
-_I_ROT, _I_TX, _I_TY, _I_TZ = 0, 3, 4, 5
 #: (title, horizontal axis, vertical axis, invert vertical) of the three views.
 _VIEWS = (
     ("side view", 0, 1, False),
@@ -110,9 +108,9 @@ def _to_view_frame(p: NDArray[np.float64], q: NDArray[np.float64], heading: bool
     """World points (k, 3) -> pelvis heading frame (relative to the pelvis origin)."""
     if not heading:
         return p
-    psi = float(q[_I_ROT])
+    psi = float(q[layout.I_ROT])
     c, s = math.cos(psi), math.sin(psi)
-    d = p - q[[_I_TX, _I_TY, _I_TZ]] * np.array([1.0, 0.0, 1.0])
+    d = p - q[[layout.I_TX, layout.I_TY, layout.I_TZ]] * np.array([1.0, 0.0, 1.0])
     out = d.copy()
     out[:, 0] = c * d[:, 0] - s * d[:, 2]
     out[:, 2] = s * d[:, 0] + c * d[:, 2]

@@ -5,7 +5,7 @@ a simulated cycle over % of the cycle against the measured mean ± 1 SD (right s
 left side blue, pelvis/trunk black), with the RMS difference in every panel title;
 :func:`plot_pelvis_path_comparison` is the top view of the pelvis path with the circle
 and the measured path. :func:`comparison_figures` returns both. The numbers come from
-:mod:`runmad_drake.dynamics.comparison` (conventions, frames and units are documented
+:mod:`runmad_drake.analysis.comparison` (conventions, frames and units are documented
 there): translations relative to the first node in the chord frame [m], moments in
 N·m/kg (``normalize=True``, ÷ ``constants.BODY_MASS``) or N·m.
 
@@ -21,7 +21,7 @@ from typing import Any
 from matplotlib.figure import Figure
 
 from runmad_drake import constants
-from runmad_drake.dynamics.comparison import (
+from runmad_drake.analysis.comparison import (
     PELVIS_DOFS,
     TRANSLATION_NAMES,
     ComparisonSeries,
@@ -68,10 +68,10 @@ def plot_moment_comparison(
     """Fig. S2: pelvis translations and net joint moments vs the measured mean ± 1 SD.
 
     Args:
-        series: from :func:`runmad_drake.dynamics.comparison.comparison_series`.
+        series: from :func:`runmad_drake.analysis.comparison.comparison_series`.
         data: the same ``TrackingData`` (its ``moment`` rows give the bands on the data's
             own phase grid, converted to N·m).
-        summary: :func:`~runmad_drake.dynamics.comparison.summarize_comparison` of
+        summary: :func:`~runmad_drake.analysis.comparison.summarize_comparison` of
             ``series`` (computed if None); its RMS values go into the panel titles.
         normalize: moments in N·m/kg (÷ ``constants.BODY_MASS``), else N·m.
         title: figure title (None: none).
@@ -148,10 +148,10 @@ def plot_pelvis_path_comparison(
 
     The measured path is drawn in the simulation's world frame: shifted to the
     simulation's start and rotated so that the chords of the two cycles point the same
-    way (:class:`~runmad_drake.dynamics.comparison.ComparisonSeries` ``data_path_xz``).
+    way (:class:`~runmad_drake.analysis.comparison.ComparisonSeries` ``data_path_xz``).
 
     Args:
-        series: from :func:`~runmad_drake.dynamics.comparison.comparison_series`.
+        series: from :func:`~runmad_drake.analysis.comparison.comparison_series`.
         summary: its summary (for the lateral RMS in the title; computed if None).
         circle: ``(radius [m], centre (x, z) [m] or None)`` of the curve, or None.
         title: figure title (the lateral RMS is appended).

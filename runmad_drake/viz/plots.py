@@ -596,7 +596,7 @@ def figures_for_result(
         ``{"joint_angles", "activations", "pelvis_path", ["joint_moments"], ["grf"],
         ["convergence"]: Figure}`` (optional ones only when their inputs exist).
     """
-    from runmad_drake.dynamics import layout
+    from runmad_drake import layout
 
     t = np.asarray(result.time, dtype=float)
     x = np.asarray(result.x, dtype=float)

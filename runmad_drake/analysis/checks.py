@@ -1,0 +1,118 @@
+"""Is a solution the motion it should be? Physics of a result (ground reaction vs body
+weight, speed, stance), the running-gait checks, and tracking quality against data."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from runmad_drake import layout
+from runmad_drake.analysis.gait import stance_phases
+from runmad_drake.analysis.loads import contact_body_loads, ground_reactions
+from runmad_drake.data.names import GRF_NAMES
+from runmad_drake.io.results import Result
+
+
+def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
+    """Physics of a solution: GRF vs body weight, pelvis speed, stance phases, symmetry.
+
+    Returns a JSON-serialisable dict (used in ``summary.json`` and by tests).
+    """
+    q, qd = result.x[:, layout.Q], result.x[:, layout.QDOT]
+    out: dict[str, Any] = {}
+    fy = ground_reactions(model, result.x).grf_bw[:, [1, 4]]
+    if result.n_nodes == 1:
+        out["vertical_grf_bw"] = float(fy.sum())
+        out["load_split_bw"] = contact_body_loads(dynamics, q[0], qd[0])
+        names = model.dof_names
+        pairs = [(n, n[:-2] + "_l") for n in names if n.endswith("_r")]
+        out["max_left_right_difference_deg"] = float(
+            max(abs(np.rad2deg(q[0, names.index(a)] - q[0, names.index(b)])) for a, b in pairs)
+        )
+        out["pelvis_height_m"] = float(q[0, names.index("pelvis_ty")])
+        return out
+    # running: mean vertical GRF over the cycle (the N distinct nodes), speed, stance
+    N = result.n_nodes - 1
+    out["mean_vertical_grf_bw"] = float(fy[:N].sum(axis=1).mean())
+    i_tx = model.dof_names.index("pelvis_tx")
+    i_tz = model.dof_names.index("pelvis_tz")
+    dist = np.hypot(q[-1, i_tx] - q[0, i_tx], q[-1, i_tz] - q[0, i_tz])
+    out["mean_pelvis_speed_m_s"] = float(dist / result.duration)
+    out["stance_fraction"] = {
+        foot: stance_phases(fy[:N, k], result.duration)["fraction_nodes"]
+        for k, foot in enumerate(("r", "l"))
+    }
+    out["duration_s"] = float(result.duration)
+    return out
+
+
+#: Limits of :func:`running_check_failures`: mean vertical GRF 1 BW ± 2 % (the issue's
+#: check at N = 50) and each foot's stance fraction (the issue's "roughly 25–40 %").
+RUNNING_GRF_TOLERANCE_BW = 0.02
+RUNNING_STANCE_RANGE = (0.2, 0.45)
+
+
+def running_check_failures(checks: dict[str, Any]) -> list[str]:
+    """Which running-gait checks a cycle's :func:`physical_checks` fail, as sentences
+    (empty: a running gait; also empty for a static result, which has no such checks).
+
+    Converged solutions of the transcribed problem can be something else than running
+    (measured: floating at 0.19 BW, hopping on one leg, a foot on the ground 80 % of the
+    cycle); IPOPT cannot tell, these checks do.
+    """
+    if "stance_fraction" not in checks:
+        return []
+    out = []
+    grf = checks["mean_vertical_grf_bw"]
+    if abs(grf - 1.0) > RUNNING_GRF_TOLERANCE_BW:
+        out.append(
+            f"mean vertical GRF {grf:.3f} BW is not within 1 ± {RUNNING_GRF_TOLERANCE_BW} BW"
+        )
+    lo, hi = RUNNING_STANCE_RANGE
+    for foot, fraction in checks["stance_fraction"].items():
+        if not lo <= fraction <= hi:
+            out.append(
+                f"stance of the {'right' if foot == 'r' else 'left'} foot {100 * fraction:.0f} %"
+                f" of the cycle is not within {100 * lo:.0f}–{100 * hi:.0f} %"
+            )
+    return out
+
+
+def is_running_gait(problem, result) -> bool:
+    """``Problem.accept_random_start`` of the running problems: True when the cycle
+    ``result`` (a :class:`~runmad_drake.io.results.Result` of ``problem``) passes
+    :func:`running_check_failures` (mean vertical GRF 1 BW ± 2 %, each foot on the ground
+    20-45 % of the cycle)."""
+    dynamics = problem.dynamics
+    return not running_check_failures(physical_checks(result, dynamics.model, dynamics))
+
+
+def tracking_quality(result: Result, model, dynamics, data) -> dict[str, Any]:
+    """How well a running result tracks ``data``: per tracked angle the RMS difference to
+    the measured mean [deg], per GRF component [% BW], and the fraction of samples within
+    ±1 SD (angles and GRFs separately). Evaluated at the ``N`` distinct nodes against the
+    data resampled to them (periodically). JSON-serialisable."""
+    N = result.n_nodes - 1
+    rs = data.resample(N)
+    q = result.x[:N, layout.Q]
+    out: dict[str, Any] = {"angles_rms_deg": {}, "grf_rms_percent_bw": {}}
+    inside_a, inside_g = [], []
+    for j, name in enumerate(model.dof_names):
+        if ("angle", name) not in rs:
+            continue
+        v = rs[("angle", name)]
+        err = q[:, j] - v.mean
+        out["angles_rms_deg"][name] = float(np.rad2deg(np.sqrt(np.mean(err**2))))
+        inside_a.append(np.abs(err) <= np.sqrt(v.var))
+    grf = ground_reactions(model, result.x[:N]).grf_bw
+    for j, name in enumerate(GRF_NAMES):
+        if ("GRF", name) not in rs:
+            continue
+        v = rs[("GRF", name)]
+        err = grf[:, j] - v.mean
+        out["grf_rms_percent_bw"][name] = float(100 * np.sqrt(np.mean(err**2)))
+        inside_g.append(np.abs(err) <= np.sqrt(v.var))
+    out["angles_within_1sd"] = float(np.mean(inside_a)) if inside_a else None
+    out["grf_within_1sd"] = float(np.mean(inside_g)) if inside_g else None
+    return out

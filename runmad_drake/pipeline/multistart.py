@@ -1,0 +1,94 @@
+"""Random multi-start: seed after seed until a start converges and the problem accepts it
+(:attr:`~runmad_drake.problems.base.Problem.accept_random_start`)."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+from runmad_drake.io.results import Result
+from runmad_drake.pipeline.packaging import add_earlier_stage, package_result
+from runmad_drake.pipeline.settings import JobSettings
+
+
+def choose_attempt(outcomes: list[dict]) -> int:
+    """Index of the attempt a multi-start keeps: the first accepted one; else the converged
+    one with the lowest objective; else the one with the smallest constraint violation.
+    ``outcomes``: per attempt ``{"success", "accepted", "objective",
+    "constraint_violation"}``."""
+    for i, o in enumerate(outcomes):
+        if o["accepted"]:
+            return i
+    converged = [i for i, o in enumerate(outcomes) if o["success"]]
+    if converged:
+        return min(converged, key=lambda i: outcomes[i]["objective"])
+    return min(range(len(outcomes)), key=lambda i: outcomes[i]["constraint_violation"])
+
+
+def solve_random_starts(
+    problem,
+    settings: JobSettings,
+    attempts: int,
+    knee: str,
+    solve_one: Callable[[Any, JobSettings], tuple[Result, Any]],
+) -> tuple[Result, Any]:
+    """A random start with up to ``attempts`` seeds (see ``JobSettings.random_attempts``):
+    ``solve_one(problem, settings)`` solves one seed's start (all its stages) and returns
+    ``(result, solve_result)``.
+
+    Returns:
+        ``(result, solve_result)`` of the kept attempt, with every attempt's iterations and
+        time added and their outcomes in ``details["random_attempts"]``.
+    """
+    accept = getattr(problem, "accept_random_start", None)
+    runs, outcomes = [], []
+    for k in range(attempts):
+        # random_attempts=1: the stages' own solves (soft, coarse) are single starts
+        trial = replace(
+            settings, seed=settings.seed + k, restart_when_stalled=False, random_attempts=1
+        )
+        result, sr = solve_one(problem, trial)
+        ok = bool(sr.success)
+        accepted = ok and (accept is None or bool(accept(problem, result)))
+        runs.append(sr)
+        outcomes.append(
+            {
+                "seed": trial.seed,
+                "status": str(sr.status),
+                "success": ok,
+                "accepted": accepted,
+                "iterations": int(sr.iterations),
+                "wall_time_s": float(sr.wall_time_s),
+                "objective": float(sr.objective),
+                "constraint_violation": float(sr.constraint_violation),
+            }
+        )
+        if accepted or sr.status == "interrupted":  # Ctrl-C ends the multi-start too
+            break
+        if settings.progress and k + 1 < attempts:
+            why = (
+                "the problem's check rejected it (Problem.accept_random_start)"
+                if ok
+                else "it did not converge"
+            )
+            print(
+                f"{problem.name}: random start from seed {trial.seed}: {sr.status}, but {why}; "
+                f"trying seed {trial.seed + 1}",
+                flush=True,
+            )
+    keep = choose_attempt(outcomes)
+    if accept is not None and not any(o["accepted"] for o in outcomes):
+        warnings.warn(
+            f"{problem.name}: none of {len(outcomes)} random starts (seeds "
+            f"{outcomes[0]['seed']}-{outcomes[-1]['seed']}) was accepted; keeping seed "
+            f"{outcomes[keep]['seed']} ({outcomes[keep]['status']})",
+            stacklevel=3,
+        )
+    sr = runs[keep]
+    for i in reversed(range(len(runs))):
+        if i != keep:
+            add_earlier_stage(sr, runs[i])
+    sr.details = {**(sr.details or {}), "random_attempts": outcomes, "seed": outcomes[keep]["seed"]}
+    return package_result(problem, sr, knee=knee), sr

@@ -1,0 +1,282 @@
+"""The ``runmad`` command line: every user-error path ends with a one-line message naming
+the problem and exit status 2 (no traceback); a real standing solve writes the documented
+output folder."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runmad_drake.cli import main
+from runmad_drake.data.names import DOF_NAMES
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m runmad_drake.cli`` in a subprocess (the installed entry point's code)."""
+    return subprocess.run(
+        [sys.executable, "-m", "runmad_drake.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
+def write_mot(path: Path, names: list[str], data: np.ndarray) -> None:
+    lines = [
+        "Coordinates",
+        "version=1",
+        f"nRows={data.shape[0]}",
+        f"nColumns={data.shape[1] + 1}",
+        "inDegrees=yes",
+        "endheader",
+        "\t".join(["time", *names]),
+    ]
+    t = np.linspace(0, 0.8, data.shape[0])
+    for k in range(data.shape[0]):
+        lines.append("\t".join(f"{v:.6f}" for v in [t[k], *data[k]]))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def assert_user_error(proc: subprocess.CompletedProcess, *fragments: str) -> None:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    err = proc.stderr.strip().splitlines()[-1]
+    assert "error" in err
+    for f in fragments:
+        assert f in err, (f, err)
+
+
+def test_missing_file():
+    proc = run_cli("export", "/nonexistent/result.npz", "--to", "/tmp/x")
+    assert_user_error(proc, "file not found", "/nonexistent/result.npz")
+
+
+def test_unknown_dof_name_in_data(tmp_path):
+    names = list(DOF_NAMES)
+    names[9] = "knee_angel_r"  # typo
+    write_mot(tmp_path / "trial.mot", names, np.zeros((11, len(names))))
+    proc = run_cli(
+        "run",
+        "--nodes",
+        "4",
+        "--track-data",
+        str(tmp_path / "trial.mot"),
+        "--out",
+        str(tmp_path / "out"),
+    )
+    assert_user_error(proc, "knee_angel_r")
+
+
+def test_nan_in_data(tmp_path):
+    data = np.zeros((11, len(DOF_NAMES)))
+    data[3, 7] = np.nan
+    write_mot(tmp_path / "trial.mot", list(DOF_NAMES), data)
+    proc = run_cli(
+        "run",
+        "--nodes",
+        "4",
+        "--track-data",
+        str(tmp_path / "trial.mot"),
+        "--out",
+        str(tmp_path / "out"),
+    )
+    assert_user_error(proc, "NaN")
+
+
+@pytest.mark.parametrize("radius", ["-3", "0"])
+def test_negative_radius(radius):
+    proc = run_cli("curve", "--radius", radius, "--speed", "3")
+    assert_user_error(proc, "--radius", "> 0")
+
+
+def test_radius_smaller_than_half_chord(tmp_path):
+    # 0.733 s at 6 m/s is a 4.4 m chord: r = 1.5 m < c/2
+    proc = run_cli(
+        "curve", "--radius", "1.5", "--speed", "6", "--nodes", "4", "--out", str(tmp_path / "out")
+    )
+    assert_user_error(proc, "radius 1.5 m is too small", "chord")
+
+
+@pytest.mark.parametrize("nodes", ["1", "0", "-5"])
+def test_too_few_nodes(nodes):
+    proc = run_cli("run", "--nodes", nodes)
+    assert_user_error(proc, "--nodes must be >= 2")
+
+
+@pytest.mark.parametrize("attempts", ["0", "-2"])
+def test_too_few_random_attempts(attempts):
+    proc = run_cli("standing", "--random-attempts", attempts)
+    assert_user_error(proc, "--random-attempts must be >= 1")
+
+
+def test_random_attempts_reach_the_job(monkeypatch, tmp_path):
+    """``--random-attempts N`` becomes ``JobSettings.random_attempts``; without it "auto"."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append(job.random_attempts)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    for extra, expected in (([], "auto"), (["--random-attempts", "3"], 3)):
+        with pytest.raises(SystemExit):
+            main(["standing", "--out", str(tmp_path / "o"), "--quiet", *extra])
+        assert seen[-1] == expected
+
+
+def test_mumps_blas_reaches_the_job(monkeypatch, tmp_path):
+    """``--mumps-blas casadi|scipy-openblas`` becomes the job's ``SolverOptions`` field;
+    without it the job sets nothing (the package default, scipy-openblas); a bad value is
+    refused."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append(dict(job.options))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    for extra, expected in (
+        ([], {}),
+        (["--mumps-blas", "scipy-openblas"], {"mumps_blas": "scipy-openblas"}),
+        (["--mumps-blas", "casadi"], {"mumps_blas": "casadi"}),
+    ):
+        with pytest.raises(SystemExit):
+            main(["standing", "--out", str(tmp_path / "o"), "--quiet", *extra])
+        assert seen[-1] == expected
+    proc = run_cli("standing", "--mumps-blas", "mkl")
+    assert (
+        proc.returncode == 2 and "--mumps-blas" in proc.stderr and "scipy-openblas" in proc.stderr
+    )
+
+
+@pytest.mark.parametrize(
+    ("command", "flag", "band", "fragment"),
+    [
+        ("run", "--impulse-band", "1.1,0.9", "0 <= LO <= HI"),
+        ("run", "--impulse-band", "abc", "two numbers LO,HI"),
+        ("run", "--foot-impulse-band", "0.6,0.4", "0 <= LO <= HI"),
+        ("curve", "--foot-impulse-band", "0.4", "two numbers LO,HI"),
+        ("run", "--impulse-band", "0.9,inf", "0 <= LO <= HI"),
+    ],
+)
+def test_bad_impulse_band(command, flag, band, fragment):
+    extra = ("--radius", "5", "--speed", "3") if command == "curve" else ()
+    proc = run_cli(command, "--nodes", "4", *extra, flag, band)
+    assert_user_error(proc, flag, fragment)
+
+
+def test_bad_init_file(tmp_path):
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a result")
+    proc = run_cli("run", "--nodes", "4", "--init", str(bad), "--out", str(tmp_path / "o"))
+    assert_user_error(proc, "broken.npz")
+
+
+def test_standing_writes_the_output_folder(tmp_path, capsys):
+    """A real (small) job through the CLI's code path: standing, default seed."""
+    out = tmp_path / "standing"
+    status = main(["standing", "--out", str(out), "--quiet", "--no-animation"])
+    assert status == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    line = [x for x in lines if x.startswith("standing: ")][-1]
+    assert line.split()[1] in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), line
+    assert str(out) in line
+    for name in (
+        "result.npz",
+        "kinematics.mot",
+        "states.sto",
+        "controls.sto",
+        "grf.mot",
+        "external_loads.xml",
+        "summary.json",
+    ):
+        assert (out / name).is_file(), name
+    assert (out / "figures" / "pose.png").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] and abs(summary["checks"]["vertical_grf_bw"] - 1) < 0.005
+    start = summary["random_start"]  # standing is a multi-start: its seeds are recorded
+    assert start["attempts"][0]["seed"] == 10 and start["seed"] in [
+        a["seed"] for a in start["attempts"]
+    ]
+    # export and plot of the saved result
+    assert main(["export", str(out / "result.npz"), "--to", str(tmp_path / "exp")]) == 0
+    assert (tmp_path / "exp" / "kinematics.mot").is_file()
+    assert main(["plot", str(out / "result.npz"), "--to", str(tmp_path / "fig")]) == 0
+    assert (tmp_path / "fig" / "pose.pdf").is_file()
+
+
+def test_impulse_band_defaults():
+    """``run`` adds the recommended bands unless told 'none'; ``curve`` follows
+    ``CURVE_BANDS_BY_DEFAULT``."""
+    from runmad_drake.cli import CURVE_BANDS_BY_DEFAULT, build_parser
+    from runmad_drake.transcription.constraints import (
+        RECOMMENDED_FOOT_IMPULSE_BAND,
+        RECOMMENDED_IMPULSE_BAND,
+    )
+
+    parser = build_parser()
+    args = parser.parse_args(["run"])
+    assert args.impulse_band == RECOMMENDED_IMPULSE_BAND == (0.98, 1.02)
+    assert args.foot_impulse_band == RECOMMENDED_FOOT_IMPULSE_BAND == (0.4, 0.6)
+    args = parser.parse_args(["run", "--impulse-band", "none", "--foot-impulse-band", "None"])
+    assert args.impulse_band is None and args.foot_impulse_band is None
+    args = parser.parse_args(["run", "--foot-impulse-band", "0.45,0.55"])
+    assert args.foot_impulse_band == (0.45, 0.55)
+    args = parser.parse_args(["curve", "--radius", "5", "--speed", "3"])
+    assert CURVE_BANDS_BY_DEFAULT is False  # measured: a poor optimum from random
+    assert args.impulse_band is None and args.foot_impulse_band is None
+    args = parser.parse_args(["curve", "--radius", "5", "--speed", "3", "--impulse-band", "1,1"])
+    assert args.impulse_band == (1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [((), ((0.98, 1.02), (0.4, 0.6))), (("--impulse-band", "none", "--foot-impulse-band",
+                                         "none"), (None, None))],
+)  # fmt: skip
+def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
+    """What ``runmad run`` solved, read back from the saved result's settings (a 4-node
+    problem, 3 iterations: only the wiring is under test)."""
+    from runmad_drake.io.results import Result
+
+    out = tmp_path / "out"
+    argv = ["run", "--nodes", "4", "--max-iter", "3", "--random-attempts", "1"]
+    argv += ["--quiet", "--no-figures"]  # one random start: this test is about the bands
+    main([*argv, "--no-animation", "--out", str(out), *extra])
+    saved = out / "result.npz" if (out / "result.npz").is_file() else out / "result.failed.npz"
+    settings = Result.load(saved).problem["settings"]
+    got = (settings["vertical_impulse_band"], settings["foot_impulse_band"])
+    assert tuple(None if b is None else tuple(b) for b in got) == expected
+
+
+@pytest.mark.parametrize("command", ["run", "curve"])
+def test_init_reaches_the_job(monkeypatch, tmp_path, command):
+    """``--init data`` becomes ``JobSettings.init`` with no initial result; ``--init random``
+    is the default; the removed ``random-smooth`` start is refused naming ``--init``."""
+    import runmad_drake.pipeline as pipeline
+
+    seen = []
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append((job.init, initial_result))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    argv = [command, "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
+    if command == "curve":
+        argv += ["--radius", "5", "--speed", "3"]
+    for extra, expected in (([], "random"), (["--init", "data"], "data")):
+        with pytest.raises(SystemExit):
+            main([*argv, *extra])
+        assert seen[-1] == (expected, None)
+    assert main([*argv, "--init", "random-smooth"]) == 2

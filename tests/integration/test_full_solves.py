@@ -1,0 +1,29 @@
+"""The long real solves, at the README's problem size (N = 50): marked ``slow``, excluded by
+default (``pytest -m slow`` runs them; several minutes each on two cores).
+
+They check what a user of ``runmad run --init data`` is promised: the solve converges to a
+running gait whose cycle, speed and ground reactions are those of the tracked data.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from runmad_drake.analysis.checks import physical_checks, running_check_failures
+from runmad_drake.data.tracking import load_bundled
+from runmad_drake.pipeline import JobSettings, solve_problem
+from runmad_drake.problems import RunningSettings, build_running
+
+pytestmark = pytest.mark.slow
+
+
+def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
+    data = load_bundled("straight")
+    problem = build_running(model, dyn, data, RunningSettings(n_intervals=50))
+    result, sr = solve_problem(problem, JobSettings(init="data", progress=False))
+    assert sr.success, sr.status
+    checks = physical_checks(result, model, dyn)
+    assert running_check_failures(checks) == []
+    # the cycle of the data (0.771 s) within 10 %, at the data's speed
+    assert result.duration == pytest.approx(data.duration, rel=0.10)
+    assert checks["mean_pelvis_speed_m_s"] == pytest.approx(float(data.speed[0]), rel=1e-3)
