@@ -72,6 +72,12 @@ PENNATION_EPSILON = 0.01
 VMAX_ACTIVATION_C0 = 0.5025
 VMAX_ACTIVATION_C1 = 0.5341
 
+# --- Tracking --------------------------------------------------------------------------
+#: Variance floors of the tracked data (the toolbox's TrackingData.correctVariance): angles
+#: (2°)² [rad²], ground reaction forces [BW²]; the tracking costs and the acceptance use them.
+MIN_ANGLE_VARIANCE = (2.0 * 3.141592653589793 / 180.0) ** 2
+MIN_GRF_VARIANCE = 0.0004
+
 # --- Problem layout ----------------------------------------------------------------------
 N_DOF = 33
 N_MUSCLES = 92

@@ -1,4 +1,5 @@
-"""Central-difference check of a scalar evaluator's gradient, shared by the tests."""
+"""Central-difference checks of derivatives, shared by the tests (a derivative is checked
+against central differences with a stated tolerance)."""
 
 from __future__ import annotations
 
@@ -48,3 +49,39 @@ def assert_row_gradient_matches_central_differences(
     d = rng.standard_normal(z.size)
     fd = (value(z + FD_STEP * d)[0] - value(z - FD_STEP * d)[0]) / (2 * FD_STEP)
     assert abs(grad @ d - fd) <= REL_TOL * max(1.0, abs(fd)), (grad @ d, fd)
+
+
+def declared_jacobian(ev, z: np.ndarray) -> np.ndarray:
+    """The dense ``(num_outputs, num_inputs)`` Jacobian that a sparse evaluator ``ev``
+    declares at ``z`` (``value_and_jacobian`` data placed at ``ev.sparsity``)."""
+    _, data = ev.value_and_jacobian(z)
+    J = np.zeros((ev.num_outputs, ev.num_inputs))
+    np.add.at(J, ev.sparsity, data)
+    return J
+
+
+def central_differences(fun: Callable, z: np.ndarray, step: float = FD_STEP) -> np.ndarray:
+    """``(m, z.size)``: column ``j`` is ``(fun(z + h e_j) − fun(z − h e_j)) / 2h``."""
+    f0 = np.atleast_1d(fun(z))
+    J = np.zeros((f0.size, z.size))
+    for j in range(z.size):
+        zp, zm = z.copy(), z.copy()
+        zp[j] += step
+        zm[j] -= step
+        J[:, j] = (np.atleast_1d(fun(zp)) - np.atleast_1d(fun(zm))) / (2 * step)
+    return J
+
+
+def assert_sparse_jacobian_matches_central_differences(
+    ev, z: np.ndarray, tol: float, outside_tol: float | None = None
+) -> np.ndarray:
+    """``ev``'s declared Jacobian at ``z`` within ``tol`` (absolute) of central differences
+    of ``ev.value`` (step :data:`FD_STEP`), and no difference above ``outside_tol``
+    (default ``tol``) outside the declared sparsity; returns the declared Jacobian."""
+    J = declared_jacobian(ev, z)
+    Jfd = central_differences(ev.value, np.asarray(z, dtype=float))
+    assert np.abs(J - Jfd).max() < tol, np.abs(J - Jfd).max()
+    mask = np.zeros_like(J, dtype=bool)
+    mask[ev.sparsity] = True
+    assert np.abs(Jfd[~mask]).max(initial=0.0) < (tol if outside_tol is None else outside_tol)
+    return J

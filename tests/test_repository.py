@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: "session 12", "Sessions 4-19" (a process's or meshcat's session has no number after it)
 SESSION = re.compile(r"\bsessions? \d", re.IGNORECASE)
 #: "(issue 8)", "issue #12": an issue number means nothing to a user
-ISSUE = re.compile(r"\bissues? #?\d", re.IGNORECASE)
+ISSUE = re.compile(r"\bissues?[ -]#?\d", re.IGNORECASE)
 
 
 def tracked_text_files() -> list[Path]:
@@ -55,5 +55,5 @@ def test_no_file_cites_an_issue_number():
 def test_the_patterns_catch_what_they_are_for():
     assert SESSION.search("measured in session 17") and SESSION.search("Sessions 4-19")
     assert not SESSION.search("a meshcat session opens") and not SESSION.search("session_id")
-    assert ISSUE.search("(issue 8)") and ISSUE.search("see issue #12")
+    assert ISSUE.search("(issue 8)") and ISSUE.search("see issue #12") and ISSUE.search("issue-8")
     assert not ISSUE.search("known issues of MUMPS")

@@ -75,7 +75,6 @@ __all__ = [
     "ComparisonSeries",
     "chord_frame",
     "comparison_series",
-    "moment_comparison",
     "moment_unit_factor",
     "summarize_comparison",
 ]
@@ -443,31 +442,3 @@ def summarize_comparison(series: ComparisonSeries) -> dict[str, Any]:
     out["sim_heading_rad"] = series.sim_heading
     out["data_heading_rad"] = series.data_heading
     return out
-
-
-def moment_comparison(
-    result: Any,
-    model: RunmadModel,
-    data: Any,
-    *,
-    moments: ArrayLike | None = None,
-    align_heading: bool = True,
-) -> dict[str, Any]:
-    """Net joint moments and pelvis translations of a solved cycle vs measured data.
-
-    ``summarize_comparison(comparison_series(result, model, data, ...))``; see the module
-    docstring for the moment convention and unit (N·m, normalised by
-    ``constants.BODY_MASS`` to N·m/kg), the translation frames and the grids, and
-    :func:`summarize_comparison` for the keys of the returned (JSON-serialisable) dict.
-
-    Args:
-        result: solved cycle (``time`` (n,) [s], ``x`` (n, 250), ``u`` (n, 102),
-            ``duration`` [s]).
-        model: the loaded model.
-        data: ``TrackingData`` with ``moment`` / ``translation`` variables.
-        moments: optional (n, 33) simulated generalized forces [N·m | N].
-        align_heading: compare horizontal translations in the chord frames.
-    """
-    return summarize_comparison(
-        comparison_series(result, model, data, moments=moments, align_heading=align_heading)
-    )

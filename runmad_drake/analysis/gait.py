@@ -1,6 +1,6 @@
 """Gait metrics of a solved periodic running cycle: stance, step width, lean, hip moments.
 
-These are the quantities of the issue-8 "prediction on any circle" table: stance time,
+These are the quantities of the any-circle study (``benchmarks/any_circle.py``): stance time,
 step width, lean and the inside/outside-leg hip adduction moment, for straight running and
 for running on a circle centred at the origin.
 
@@ -32,7 +32,7 @@ the pelvis's up axis toward its +z, the runner's right** (and lowers the right h
 torso relative to the pelvis, so positive bending also leans the trunk to the right. The
 raw means are thus *right-positive*; leaning **into the turn** (toward the circle centre)
 is ``−s ×`` the right-positive value: for a left turn, negative obliquity is an inward
-lean. (Checked numerically in ``tests/test_gait_metrics.py`` with Drake's body poses.)
+lean. (Checked numerically in ``tests/unit/test_gait_metrics.py`` with Drake's body poses.)
 
 Cycle nodes
 -----------

@@ -27,7 +27,7 @@ joint's outboard subtree, and the joint's generalized force is ``â_W · (n_sub 
 forces are applied at the contact points themselves.
 
 The test suite checks the values and the Jacobians against Drake's ``CalcInverseDynamics``
-and its ``AutoDiffXd`` plant at random states (``tests/test_symbolic_multibody.py``).
+and its ``AutoDiffXd`` plant at random states (``tests/unit/test_multibody.py``).
 
 The functions are compiled to machine code once per model (C code from CasADi's code
 generator, built with the system C compiler and cached under

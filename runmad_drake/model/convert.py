@@ -10,7 +10,7 @@ How the .osim joints become Drake joints (all 1-dof, chained through massless li
   body-fixed sequence ``R = R(a1, f1) · R(a2, f2) · R(a3, f3)`` (axis a2 expressed in the frame
   already rotated by the first rotation, ...) and the translation ``p = Σ f_i(q) t_i``
   along the axes t_i fixed in the parent joint frame F. (Checked against OpenSim 4.6 in
-  ``tests/test_model_opensim.py``: body origins agree to < 1e-12 m.)
+  ``tests/validation/test_model_opensim.py``: body origins agree to < 1e-12 m.)
 * Drake realisation: F (on the parent, at ``location_in_parent``/``orientation_in_parent``)
   → prismatic t1 → prismatic t2 → prismatic t3 → revolute a1 → revolute a2 → revolute a3
   → M (on the child, at ``location``/``orientation``), skipping primitives whose function

@@ -92,7 +92,7 @@ class JobSettings:
             ``details["random_attempts"]``. An integer >= 1 or ``"auto"`` (default): the
             problem's ``random_attempts`` (standing 8; straight and curved running 2,
             accepted when the cycle passes the running-gait checks,
-            :func:`~runmad_drake.problems.base.is_running_gait`).
+            :func:`~runmad_drake.analysis.checks.is_running_gait`).
         first_stage_options: :class:`~runmad_drake.solvers.SolverOptions` fields for the
             first stages (coarse N, soft dynamics; default
             :data:`FIRST_STAGE_IPOPT_OPTIONS`); ``options`` given by the user win.

@@ -9,13 +9,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from runmad_drake import layout
+from runmad_drake.analysis.checks import is_running_gait
+from runmad_drake.constants import MIN_ANGLE_VARIANCE, MIN_GRF_VARIANCE
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import Trajectory
+from runmad_drake.transcription.constraints import check_band
 from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
-
-#: Variance floors of the toolbox's TrackingData.correctVariance.
-MIN_ANGLE_VARIANCE = np.deg2rad(2.0) ** 2
-MIN_GRF_VARIANCE = 0.0004
 
 #: Iteration limit of a soft first stage (``JobSettings.soft_start_weight``) for a
 #: problem that does not set its own (``Problem.soft_start_max_iter``).
@@ -118,6 +117,41 @@ class Problem:
         return out
 
 
+#: Objective weights of the running problems' settings, each a number >= 0.
+OBJECTIVE_WEIGHTS = (
+    "muscle_effort_weight",
+    "torque_effort_weight",
+    "regularization_weight",
+    "tracking_weight",
+    "grf_to_angle_ratio",
+)
+
+
+def check_running_settings(settings) -> None:
+    """The checks both running problems' settings share; raises ``ValueError`` naming the
+    field: ``n_intervals`` an integer >= 2, the :data:`OBJECTIVE_WEIGHTS` >= 0, the impulse
+    bands valid (:func:`~runmad_drake.transcription.constraints.check_band`)."""
+    n = settings.n_intervals
+    if int(n) != n or n < 2:
+        raise ValueError(f"n_intervals must be an integer >= 2, got {n}")
+    for name in OBJECTIVE_WEIGHTS:
+        if not getattr(settings, name) >= 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(settings, name)}")
+    check_band("vertical_impulse_band", settings.vertical_impulse_band)
+    check_band("foot_impulse_band", settings.foot_impulse_band)
+
+
+def running_problem(cls, name: str, traj, dynamics, bounds, costs, settings, speed, data, **hooks):
+    """A running problem of class ``cls`` (:class:`Problem` or a subclass) with what both
+    running problems share: the settings' ``solver_defaults``, and up to
+    :data:`RUNNING_RANDOM_ATTEMPTS` random starts, accepted when the cycle is a running gait
+    (:func:`~runmad_drake.analysis.checks.is_running_gait`); ``hooks``: further fields."""
+    return cls(
+        name, traj, dynamics, bounds, costs, settings, dict(settings.solver_defaults), speed, data,
+        random_attempts=RUNNING_RANDOM_ATTEMPTS, accept_random_start=is_running_gait, **hooks,
+    )  # fmt: skip
+
+
 def muscle_effort_coefficients(model) -> np.ndarray:
     """Volume weights ``F_ISO · l_CE,opt`` normalised to sum 1, shape ``(92,)``."""
     w = np.asarray(model.muscles["volume_weight_Fmax_x_lopt_Nm"], dtype=float)
@@ -155,6 +189,13 @@ def add_effort_terms(model, traj, settings, speed_norm: float) -> dict:
     if settings.regularization_weight > 0:
         out["regularization"] = add_regularization_cost(traj, settings.regularization_weight)
     return out
+
+
+def tracked_data(data, n: int):
+    """``data`` resampled to the ``n`` distinct nodes of a cycle with the toolbox's
+    variance floors (:data:`MIN_ANGLE_VARIANCE`, :data:`MIN_GRF_VARIANCE`)."""
+    rs = data.resample(n).with_min_variance("angle", MIN_ANGLE_VARIANCE)
+    return rs.with_min_variance("GRF", MIN_GRF_VARIANCE)
 
 
 def data_angle_names(model, data) -> list[str]:

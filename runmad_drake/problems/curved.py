@@ -56,15 +56,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from runmad_drake import constants, layout
-from runmad_drake.analysis.checks import is_running_gait
 from runmad_drake.analysis.clearance import min_leg_distance
 from runmad_drake.problems.base import (
-    MIN_ANGLE_VARIANCE,
-    MIN_GRF_VARIANCE,
-    RUNNING_RANDOM_ATTEMPTS,
     Problem,
     add_effort_terms,
+    check_running_settings,
     data_angle_names,
+    running_problem,
+    tracked_data,
     tracking_weights,
 )
 from runmad_drake.solvers import add_sparse_cost
@@ -73,7 +72,7 @@ from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription import clearance as clearance_mod
 from runmad_drake.transcription import curve as curve_mod
 from runmad_drake.transcription.collocation import build_trajectory
-from runmad_drake.transcription.constraints import add_impulse_bands, check_band
+from runmad_drake.transcription.constraints import add_impulse_bands
 from runmad_drake.transcription.costs import TrackingCost
 from runmad_drake.transcription.initial_guess import (
     guess_from_coordinates,
@@ -186,8 +185,7 @@ class CurvedSettings:
                 raise ValueError(f"speed must be a pair (v_x, v_z) of finite m/s, got {sp!r}")
             if not 0.5 <= math.hypot(*sp) <= 10.0:
                 raise ValueError(f"speed norm must be in [0.5, 10] m/s, got {math.hypot(*sp):g}")
-        if int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
-            raise ValueError(f"n_intervals must be an integer >= 2, got {self.n_intervals}")
+        check_running_settings(self)
         d = self.duration
         if isinstance(d, str):
             if d != "data":
@@ -200,21 +198,10 @@ class CurvedSettings:
                 raise ValueError(
                     f"duration_bounds must satisfy 0 < lo <= hi s, got {self.duration_bounds}"
                 )
-        for name in (
-            "muscle_effort_weight",
-            "torque_effort_weight",
-            "regularization_weight",
-            "tracking_weight",
-            "grf_to_angle_ratio",
-        ):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (math.isfinite(self.clearance_m) and 0 <= self.clearance_m <= 0.1):
             raise ValueError(f"clearance_m must be in [0, 0.1] m, got {self.clearance_m}")
         if not (math.isfinite(self.position_margin) and 0 < self.position_margin <= 10):
             raise ValueError(f"position_margin must be in (0, 10] m, got {self.position_margin}")
-        check_band("vertical_impulse_band", self.vertical_impulse_band)
-        check_band("foot_impulse_band", self.foot_impulse_band)
 
 
 @dataclass
@@ -306,8 +293,7 @@ def tracking_targets(
     heading frame [BW] (plus the centripetal correction in predict mode).
     """
     names = data_angle_names(model, data)
-    rs = data.resample(n).with_min_variance("angle", MIN_ANGLE_VARIANCE)
-    rs = rs.with_min_variance("GRF", MIN_GRF_VARIANCE)
+    rs = tracked_data(data, n)
     psi_d = data_heading(data, n)
     ang = rs.angles(names)
     mean = ang.mean.copy()
@@ -416,15 +402,8 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
     clr = None
     if settings.clearance:
         clr = clearance_mod.add_clearance_constraints(traj, model, settings.clearance_m)
-    return CurvedProblem(
-        f"curved_{settings.mode}",
-        traj,
-        dynamics,
-        nb,
-        costs,
-        settings,
-        dict(settings.solver_defaults),
-        speed,
+    return running_problem(
+        CurvedProblem, f"curved_{settings.mode}", traj, dynamics, nb, costs, settings, speed,
         data,
         data_guess=data_guess,
         curve=cc,
@@ -439,12 +418,10 @@ def build_curved(model, dynamics, data, settings: CurvedSettings | None = None, 
         soft_start_max_iter=SOFT_START_MAX_ITER,
         soft_start_node_fraction=SOFT_START_NODE_FRACTION,
         soft_start_solver_options=dict(SOFT_START_SOLVER_OPTIONS),
-        random_attempts=RUNNING_RANDOM_ATTEMPTS,
-        accept_random_start=is_running_gait,
         # resample by phase and re-place the pelvis on this circle
         warm_guess=lambda problem, result, base: guess_from_result(problem, result, base=base),
         periodic=False,  # the cycle ends rotated by θ, not shifted
-    )
+    )  # fmt: skip
 
 
 def _add_tracking(model, dynamics, traj, data, settings, heading, speed_norm, radius, turn) -> dict:

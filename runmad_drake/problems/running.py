@@ -24,19 +24,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from runmad_drake import layout
-from runmad_drake.analysis.checks import is_running_gait
 from runmad_drake.problems.base import (
-    MIN_ANGLE_VARIANCE,
-    MIN_GRF_VARIANCE,
-    RUNNING_RANDOM_ATTEMPTS,
     Problem,
     add_effort_terms,
+    check_running_settings,
     data_angle_names,
+    running_problem,
+    tracked_data,
     tracking_weights,
 )
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import build_trajectory
-from runmad_drake.transcription.constraints import add_impulse_bands, add_periodicity, check_band
+from runmad_drake.transcription.constraints import add_impulse_bands, add_periodicity
 from runmad_drake.transcription.initial_guess import guess_from_coordinates
 from runmad_drake.transcription.tracking import add_angle_tracking, add_grf_tracking
 
@@ -97,24 +96,12 @@ class RunningSettings:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the field for settings out of range."""
-        if int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
-            raise ValueError(f"n_intervals must be an integer >= 2, got {self.n_intervals}")
+        check_running_settings(self)
         if self.duration is not None and not 0.05 <= self.duration <= 10.0:
             raise ValueError(f"duration must be in [0.05, 10] s, got {self.duration}")
         lo, hi = self.duration_bounds
         if not 0 < lo <= hi:
             raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {(lo, hi)}")
-        check_band("vertical_impulse_band", self.vertical_impulse_band)
-        check_band("foot_impulse_band", self.foot_impulse_band)
-        for name in (
-            "muscle_effort_weight",
-            "torque_effort_weight",
-            "regularization_weight",
-            "tracking_weight",
-            "grf_to_angle_ratio",
-        ):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
 
 
 def build_running(model, dynamics, data, settings: RunningSettings | None = None) -> Problem:
@@ -156,33 +143,22 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
 
     costs = add_effort_terms(model, traj, settings, speed_norm)
     costs.update(add_running_tracking(model, dynamics, traj, data, settings))
-    return Problem(
-        "running",
-        traj,
-        dynamics,
-        nb,
-        costs,
-        settings,
-        dict(settings.solver_defaults),
-        speed,
-        data,
-        data_guess,
+    return running_problem(
+        Problem, "running", traj, dynamics, nb, costs, settings, speed, data,
+        data_guess=data_guess,
         rebuild=lambda n: build_running(model, dynamics, data, replace(settings, n_intervals=n)),
         soft_start_weight=SOFT_START_WEIGHT,
         soft_start_rows=SOFT_START_ROWS,
         soft_start_max_iter=SOFT_START_MAX_ITER,
         soft_start_mu_strategy=SOFT_START_MU_STRATEGY,
-        random_attempts=RUNNING_RANDOM_ATTEMPTS,
-        accept_random_start=is_running_gait,
-    )
+    )  # fmt: skip
 
 
 def add_running_tracking(model, dynamics, traj, data, settings) -> dict:
     """Angle and GRF tracking of ``data`` resampled to the ``N`` distinct nodes."""
     N = traj.n_intervals
     names = list(settings.tracked_angles or data_angle_names(model, data))
-    rs = data.resample(N).with_min_variance("angle", MIN_ANGLE_VARIANCE)
-    rs = rs.with_min_variance("GRF", MIN_GRF_VARIANCE)
+    rs = tracked_data(data, N)
     n_grf = 6 if settings.track_grf else 0
     w_ang, w_grf = tracking_weights(len(names), n_grf, settings.grf_to_angle_ratio)
     out = {}

@@ -30,15 +30,15 @@ Baumgarte-stabilised acceleration condition (``ċ = C v``). :class:`KneeConstrai
 solves the KKT system ``M v̇ = h + Cᵀλ``, ``C v̇ = b`` with Drake's mass matrix and
 ``h = τ_applied − C(q, v) v + τ_g`` (from ``CalcInverseDynamics`` at v̇ = 0 with gravity,
 the contact forces and all other generalized forces) for λ and outputs the ideal
-constraint force ``τ_c = Cᵀλ``. Deviation from the brief: ``τ_c`` acts on the 4 knee
-translations *and* (with −f' λ) on the 2 knee angles. A force on the translations alone
-would make them prescribed-motion actuators that do work (``λ·v_K ≠ 0``) and whose
-reaction is missing on θ, so ``Gᵀ(M v̇ − h) ≠ 0``, i.e. the motion would not be the
-runMaD dynamics. With ``Cᵀλ`` the power is ``λᵀ ċ ≈ 0`` and ``Gᵀ Cᵀ = (C G)ᵀ = 0``, so the
-forward dynamics are exactly the Lagrangian reduction used by the residual (checked in
-``tests/test_systems.py``). The constraint system's inputs are the plant state and the
-other systems' outputs, which depend only on states (and time), never on the plant's
-generalized-force input, so there is no algebraic loop.
+constraint force ``τ_c = Cᵀλ``, which acts on the 4 knee translations *and* (with −f' λ)
+on the 2 knee angles. A force on the translations alone would make them prescribed-motion
+actuators that do work (``λ·v_K ≠ 0``) and whose reaction is missing on θ, so
+``Gᵀ(M v̇ − h) ≠ 0``, i.e. the motion would not be the runMaD dynamics. With ``Cᵀλ`` the
+power is ``λᵀ ċ ≈ 0`` and ``Gᵀ Cᵀ = (C G)ᵀ = 0``, so the forward dynamics are exactly the
+Lagrangian reduction used by the residual (checked in ``tests/unit/test_systems.py``). The
+constraint system's inputs are the plant state and the other systems' outputs, which
+depend only on states (and time), never on the plant's generalized-force input, so there
+is no algebraic loop.
 
 Baumgarte gain: ``ω = KNEE_BAUMGARTE_RATE = 100 1/s`` (critically damped error dynamics
 ``c̈ + 2ω ċ + ω² c = 0``, time constant 10 ms — slower than the integrator's step but fast
@@ -370,7 +370,20 @@ def contact_point_kinematics(
     return p, pd
 
 
-class ContactSystem(LeafSystem):
+class _PlantStateSystem(LeafSystem):
+    """A system that reads the plant state ``[q_full, v_full]`` (74) on its first input
+    port, ``plant_state``, and evaluates ``plant`` (default ``model.plant``) in a context of
+    its own."""
+
+    def __init__(self, model: RunmadModel, plant: MultibodyPlant | None) -> None:
+        super().__init__()
+        self.model = model
+        self.plant = plant or model.plant
+        self._ctx = self.plant.CreateDefaultContext()
+        self.state_port = self.DeclareVectorInputPort("plant_state", _N_STATE_FULL)
+
+
+class ContactSystem(_PlantStateSystem):
     """Ground contact of the 16 points (S16–S19) as externally applied spatial forces.
 
     Input port: ``plant_state`` (74) ``[q_full, v_full]``.
@@ -397,17 +410,13 @@ class ContactSystem(LeafSystem):
         plant: MultibodyPlant | None = None,
         dissipative: bool = True,
     ) -> None:
-        super().__init__()
-        self.model = model
-        self.plant = plant or model.plant
-        self._ctx = self.plant.CreateDefaultContext()
+        super().__init__(model, plant)
         self.dissipative = dissipative
         cp = model.contact_points
         self._p_B = cp.positions
         self._body_index = [self.plant.GetBodyByName(b).index() for b in cp.bodies]
         self.right = cp.foot_indices("r")
         self.left = cp.foot_indices("l")
-        self.state_port = self.DeclareVectorInputPort("plant_state", _N_STATE_FULL)
         self.spatial_force_port = self.DeclareAbstractOutputPort(
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -456,7 +465,7 @@ class ContactSystem(LeafSystem):
 # ------------------------------------------------------------------------------------------
 
 
-class KneeConstraintSystem(LeafSystem):
+class KneeConstraintSystem(_PlantStateSystem):
     """Exact constraint forces of the knee coupling q_K = f(θ) (see the module docstring).
 
     Input ports:
@@ -484,12 +493,8 @@ class KneeConstraintSystem(LeafSystem):
         plant: MultibodyPlant | None = None,
         rate: float = KNEE_BAUMGARTE_RATE,
     ) -> None:
-        super().__init__()
-        self.model = model
-        self.plant = plant or model.plant
-        self._ctx = self.plant.CreateDefaultContext()
+        super().__init__(model, plant)
         self.rate = float(rate)
-        self.state_port = self.DeclareVectorInputPort("plant_state", _N_STATE_FULL)
         self.tau_port = self.DeclareVectorInputPort("generalized_force", N_FULL)
         self.spatial_force_port = self.DeclareAbstractInputPort(
             "spatial_forces", AbstractValue.Make([ExternallyAppliedSpatialForce()])

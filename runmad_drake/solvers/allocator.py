@@ -4,16 +4,16 @@ IPOPT + MUMPS allocate the factor and the frontal workspace at every factorisati
 per iteration) and free them afterwards. With glibc's default settings, blocks above the
 dynamic mmap threshold are ``mmap``-ed and returned with ``munmap``, and the top of the
 heap is trimmed once more than 128 KiB is free. So each iteration faults tens of
-megabytes of fresh, kernel-zeroed pages back in: straight running at N = 50 made
-≈ 11 800 minor page faults per iteration, 0.04 s of system time per iteration.
+megabytes of fresh, kernel-zeroed pages back in (≈ 11 800 minor page faults, 0.04 s of
+system time per iteration of straight running at N = 50).
 
 :func:`retain_freed_memory` sets glibc's ``M_MMAP_THRESHOLD`` (serve blocks up to 1 GiB
 from the heap), ``M_TRIM_THRESHOLD`` (never give the heap's top back) and ``M_TOP_PAD``
 (grow the heap 64 MiB at a time) with ``mallopt``. Freed blocks then stay mapped and are
 reused. Arithmetic is untouched: IPOPT takes bit-identical iterates.
 
-Measured at N = 50 (docs/performance.md, "Levers tried"): minor page faults per
-iteration 11 800 → 1 200–1 700 and the linear solver 5–24 % faster, same iterates.
+At N = 50 that takes the page faults per iteration from 11 800 to 1 200–1 700 and makes
+the linear solver 5–24 % faster (``docs/performance.md``).
 
 The settings apply to the whole process and cannot be undone for memory already kept:
 a process's resident memory stays near its peak after a solve. That suits a solver

@@ -2,9 +2,9 @@
 
 casadi 3.8.2's IPOPT and MUMPS call ``libcasadi-tp-openblas.so.0``: OpenBLAS 0.3.24 built
 for the Core 2 target only (``strings`` shows ``CORE2``), so its ``dgemm`` runs SSE2
-kernels even on an AVX2/FMA machine. MUMPS spends most of its factorisation in ``dgemm``
-(a ``perf`` profile of straight running at N = 50: 27 % of all samples in
-``dgemm_kernel``, 10 % more in its packing routines).
+kernels even on an AVX2/FMA machine, and MUMPS spends most of its factorisation in
+``dgemm`` (straight running at N = 50: 27 % of the time in ``dgemm_kernel``, 10 % more
+in its packing routines).
 
 ``scipy-openblas32`` (PyPI, the OpenBLAS that SciPy's wheels use) is built with
 ``DYNAMIC_ARCH`` and picks its kernels at load time (Haswell kernels on Zen 3, here).
@@ -28,10 +28,8 @@ slightly different iterates. It applies to the whole process and cannot be undon
 casadi's IPOPT was already loaded before the first call, nothing can be swapped any more
 and :func:`use_scipy_openblas` says so.
 
-Measured at N = 50 (``benchmarks/results/mumps_blas.md``): 24-46 % less time in the
-linear solver on the same KKT systems; random starts take other paths, and more of them
-reached running gaits with it (``benchmarks/results/mumps_blas_seeds.md``). It is the
-default (``SolverOptions.mumps_blas``).
+It is the default (``SolverOptions.mumps_blas``): 24-46 % less time in the linear solver
+on the same KKT systems at N = 50 (``benchmarks/results/mumps_blas.md``).
 """
 
 from __future__ import annotations
@@ -151,9 +149,8 @@ def use_scipy_openblas(threads: int = 1) -> dict[str, Any]:
     Later calls only set the thread count again.
 
     Args:
-        threads: OpenBLAS threads (>= 1). 1 keeps one solve on one core, as the
-            benchmark's ``OPENBLAS_NUM_THREADS=1`` does for casadi's BLAS; the benchmark
-            runs two solves side by side.
+        threads: OpenBLAS threads (>= 1). 1 keeps one solve on one core, so that solves
+            side by side do not compete for cores.
 
     Returns:
         :func:`blas_in_use`'s record. ``library`` is ``"casadi"`` (with the reason) when

@@ -1,5 +1,10 @@
 """Backends on Drake's own solvers: ``IpoptSolver`` (``"ipopt"``) and ``SnoptSolver``.
 
+Both are called by :func:`~runmad_drake.solvers.solve.solve` as ``backend(prog, x0,
+options, monitor)``: the program, the initial guess (num_vars,), the :class:`SolverOptions`
+and the :class:`SolveMonitor` (progress, history, stop requests); both return a
+:class:`SolveResult`.
+
 Iterations, history and progress: Drake exposes no per-iteration callback, so we
 
 - let the solver write its log to a temporary file (IPOPT ``output_file`` with
@@ -25,9 +30,7 @@ history and the major-iteration count are parsed from the file after the solve.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 import time
 from typing import Any
 
@@ -45,6 +48,7 @@ from .options import SolverOptions
 from .result import (
     IterationRecord,
     SolveResult,
+    SolverLog,
     build_result,
     parse_ipopt_iterations,
     parse_ipopt_output,
@@ -142,11 +146,21 @@ class _Tracker:
             raise SolveInterrupted(self.monitor.stop_reason)
 
 
-def _set_options(so: DrakeSolverOptions, solver_id: Any, opts: dict[str, Any]) -> None:
+def _available(solver: Any) -> Any:
+    """``solver`` if this drake build has it enabled, else ``RuntimeError``."""
+    if not (solver.available() and solver.enabled()):
+        raise RuntimeError(f"Drake's {type(solver).__name__} is not available in this drake build")
+    return solver
+
+
+def _drake_options(solver: Any, opts: dict[str, Any]) -> DrakeSolverOptions:
+    """``opts`` as Drake ``SolverOptions`` of ``solver``."""
+    so = DrakeSolverOptions()
     for k, v in opts.items():
         if isinstance(v, bool):
             raise ValueError(f"solver option {k!r}: use 'yes'/'no' strings, not bool")
-        so.SetOption(solver_id, k, v)
+        so.SetOption(solver.solver_id(), k, v)
+    return so
 
 
 def _history_with_times(
@@ -164,10 +178,11 @@ def _run(
     x0: np.ndarray,
     so: DrakeSolverOptions,
     tracker: _Tracker,
-) -> tuple[Any, bool]:
-    """Solve with the tracker installed as visualization callback; (result, interrupted)."""
+) -> tuple[Any, float]:
+    """Solve with the tracker installed as visualization callback: (Drake's result, None
+    when interrupted; wall time [s])."""
+    t0 = time.perf_counter()
     binding = prog.AddVisualizationCallback(tracker, prog.decision_variables())
-    interrupted = False
     result = None
     try:
         tracker.monitor.start()
@@ -177,61 +192,40 @@ def _run(
             raise
         if isinstance(exc, KeyboardInterrupt):
             tracker.monitor.request_stop("interrupted")
-        interrupted = True
     finally:
         prog.RemoveVisualizationCallback(binding)
-    return result, interrupted
+    return result, time.perf_counter() - t0
+
+
+def _build(
+    prog: MathematicalProgram,
+    monitor: SolveMonitor,
+    parsed: list[IterationRecord],
+    wall: float,
+    **fields: Any,
+) -> SolveResult:
+    """:func:`build_result` with the history ``parsed`` from the log, timed by ``monitor``."""
+    hist = _history_with_times(parsed, monitor.history, wall) if monitor.keep_history else []
+    return build_result(prog, wall_time_s=wall, history=hist, **fields)
 
 
 def solve_drake_ipopt(
     prog: MathematicalProgram, x0: np.ndarray, options: SolverOptions, monitor: SolveMonitor
 ) -> SolveResult:
-    """Solve with Drake's ``IpoptSolver``.
-
-    Args:
-        prog: the program.
-        x0: initial guess (num_vars,).
-        options: settings (``options.ipopt_options("ipopt")`` are passed as Drake
-            ``SolverOptions``; ``spral_scaling="none"`` by default).
-        monitor: progress/history/stop bookkeeping.
-
-    Returns:
-        A :class:`SolveResult` (status mapped to IPOPT's ApplicationReturnStatus names).
-    """
-    solver = IpoptSolver()
-    if not (solver.available() and solver.enabled()):
-        raise RuntimeError("Drake's IpoptSolver is not available in this drake build")
+    """Solve with Drake's ``IpoptSolver``: ``options.ipopt_options("ipopt")`` passed as Drake
+    ``SolverOptions`` (``spral_scaling="none"`` by default); ``status`` is IPOPT's
+    ApplicationReturnStatus name."""
+    solver = _available(IpoptSolver())
     opts = options.ipopt_options("ipopt")
-    tmpdir = None
-    if "output_file" not in opts:
-        tmpdir = tempfile.TemporaryDirectory(prefix="runmad_ipopt_")
-        opts["output_file"] = os.path.join(tmpdir.name, "ipopt.out")
-    opts.setdefault("file_print_level", 5)
-    logpath = str(opts["output_file"])
-    if os.path.exists(logpath):
-        os.remove(logpath)
-    so = DrakeSolverOptions()
-    _set_options(so, solver.solver_id(), opts)
-    follower = _LogFollower(logpath, parse_ipopt_iterations)
-    tracker = _Tracker(monitor, follower, x0, None)
-    try:
-        t0 = time.perf_counter()
-        result, interrupted = _run(prog, solver, x0, so, tracker)
-        wall = time.perf_counter() - t0
+    with SolverLog.for_ipopt(opts, "runmad_ipopt_") as log:
+        tracker = _Tracker(monitor, _LogFollower(log.path, parse_ipopt_iterations), x0, None)
+        result, wall = _run(prog, solver, x0, _drake_options(solver, opts), tracker)
         tracker.poll()
-        try:
-            with open(logpath, errors="replace") as fh:
-                log = fh.read()
-        except OSError:
-            log = ""
-    finally:
-        if tmpdir is not None:
-            tmpdir.cleanup()
-    report = parse_ipopt_output(log)
-    parsed = parse_ipopt_iterations(log)
-    hist = _history_with_times(parsed, monitor.history, wall) if monitor.keep_history else []
+        text = log.read()
+    report = parse_ipopt_output(text)
+    parsed = parse_ipopt_iterations(text)
     details: dict[str, Any] = {}
-    if interrupted or result is None:
+    if result is None:
         x = tracker.last_iterate
         status, success = monitor.stop_reason, False
         iterations = max(len(parsed) - 1, 0)
@@ -247,19 +241,20 @@ def solve_drake_ipopt(
             drake_status_string=det.ConvertStatusToString(),
             drake_solution_result=str(result.get_solution_result()),
         )
-    return build_result(
+    return _build(
         prog,
-        x,
+        monitor,
+        parsed,
+        wall,
+        x=x,
         success=success,
         status=status,
         iterations=max(int(iterations), 0),
-        wall_time_s=wall,
-        history=hist,
         solver="ipopt",
         options=options,
-        solver_options=opts if tmpdir is None else {**opts, "output_file": "<temporary>"},
+        solver_options=log.recorded_options(opts),
         ipopt_report=report,
-        log=log,
+        log=text,
         details=details,
     )
 
@@ -318,44 +313,21 @@ def parse_snopt_print(text: str) -> tuple[list[IterationRecord], int | None, str
 def solve_drake_snopt(
     prog: MathematicalProgram, x0: np.ndarray, options: SolverOptions, monitor: SolveMonitor
 ) -> SolveResult:
-    """Solve with Drake's ``SnoptSolver`` (raises RuntimeError if SNOPT is unavailable).
-
-    Args:
-        prog: the program.
-        x0: initial guess (num_vars,).
-        options: settings (``options.snopt_options()``).
-        monitor: progress/history/stop bookkeeping.
-
-    Returns:
-        A :class:`SolveResult`; ``status`` is ``"SNOPT <info>: <message>"``, ``iterations``
-        the number of major iterations.
-    """
-    solver = SnoptSolver()
-    if not (solver.available() and solver.enabled()):
-        raise RuntimeError("Drake's SnoptSolver is not available in this drake build")
+    """Solve with Drake's ``SnoptSolver`` (``options.snopt_options()``; RuntimeError if SNOPT
+    is unavailable); ``status`` is ``"SNOPT <info>: <message>"``, ``iterations`` the number
+    of major iterations."""
+    solver = _available(SnoptSolver())
     opts = options.snopt_options()
-    tmpdir = tempfile.TemporaryDirectory(prefix="runmad_snopt_")
-    logpath = os.path.join(tmpdir.name, "snopt.out")
-    so = DrakeSolverOptions()
-    _set_options(so, solver.solver_id(), opts)
-    so.SetOption(CommonSolverOption.kPrintFileName, logpath)
-    follower = _LogFollower(logpath, _parse_snopt_lines)
-    tracker = _Tracker(monitor, follower, x0, options.max_wall_time_s)
-    try:
-        t0 = time.perf_counter()
-        result, interrupted = _run(prog, solver, x0, so, tracker)
-        wall = time.perf_counter() - t0
-        try:
-            with open(logpath, errors="replace") as fh:
-                log = fh.read()
-        except OSError:
-            log = ""
-    finally:
-        tmpdir.cleanup()
-    parsed, majors, info = parse_snopt_print(log)
-    hist = _history_with_times(parsed, monitor.history, wall) if monitor.keep_history else []
+    with SolverLog("runmad_snopt_", "snopt.out") as log:
+        so = _drake_options(solver, opts)
+        so.SetOption(CommonSolverOption.kPrintFileName, log.path)
+        follower = _LogFollower(log.path, _parse_snopt_lines)
+        tracker = _Tracker(monitor, follower, x0, options.max_wall_time_s)
+        result, wall = _run(prog, solver, x0, so, tracker)
+        text = log.read()
+    parsed, majors, info = parse_snopt_print(text)
     details: dict[str, Any] = {}
-    if interrupted or result is None:
+    if result is None:
         x = tracker.last_iterate if tracker.prev_x is None else tracker.prev_x
         status, success = monitor.stop_reason, False
         iterations = parsed[-1].iter if parsed else 0
@@ -366,17 +338,18 @@ def solve_drake_snopt(
         success = bool(result.is_success())
         iterations = majors if majors is not None else (parsed[-1].iter if parsed else 0)
         details.update(snopt_info=code, drake_solution_result=str(result.get_solution_result()))
-    return build_result(
+    return _build(
         prog,
-        x,
+        monitor,
+        parsed,
+        wall,
+        x=x,
         success=success,
         status=status,
         iterations=iterations,
-        wall_time_s=wall,
-        history=hist,
         solver="snopt",
         options=options,
         solver_options=opts,
-        log=log,
+        log=text,
         details=details,
     )

@@ -11,8 +11,6 @@ callback gets no dual infeasibility); the final history uses IPOPT's own per-ite
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from typing import Any
 
@@ -24,7 +22,7 @@ from .blas import blas_in_use, use_scipy_openblas
 from .monitor import SolveMonitor
 from .nlp import AssembledNLP
 from .options import SolverOptions
-from .result import IterationRecord, SolveResult, build_result, parse_ipopt_output
+from .result import IterationRecord, SolveResult, SolverLog, build_result, parse_ipopt_output
 
 __all__ = ["solve_ipopt_mumps"]
 
@@ -224,44 +222,29 @@ def solve_ipopt_mumps(
         use_scipy_openblas(options.mumps_blas_threads)
     nlp = AssembledNLP(prog)
     opts = options.ipopt_options("ipopt-mumps")
-    tmpdir = None
-    if "output_file" not in opts:
-        tmpdir = tempfile.TemporaryDirectory(prefix="runmad_ipopt_mumps_")
-        opts["output_file"] = os.path.join(tmpdir.name, "ipopt.out")
-    opts.setdefault("file_print_level", 5)
-    opts.setdefault("sb", "yes")
-    logpath = str(opts["output_file"])
-    if os.path.exists(logpath):
-        os.remove(logpath)
-    fcb = _make_callbacks(ca, nlp)
-    icb = _make_iteration_callback(ca, nlp, monitor)
-    X = ca.MX.sym("x", nlp.n)
-    out = fcb(X)
-    solver = ca.nlpsol(
-        "runmad_ipopt",
-        "ipopt",
-        {"x": X, "f": out[0], "g": out[1]},
-        {
-            "ipopt": opts,
-            "print_time": False,
-            "iteration_callback": icb,
-            "iteration_callback_ignore_errors": False,
-        },
-    )
-    setup_s = time.perf_counter() - t_setup
-    try:
+    with SolverLog.for_ipopt(opts, "runmad_ipopt_mumps_") as logfile:
+        opts.setdefault("sb", "yes")
+        fcb = _make_callbacks(ca, nlp)
+        icb = _make_iteration_callback(ca, nlp, monitor)
+        X = ca.MX.sym("x", nlp.n)
+        out = fcb(X)
+        solver = ca.nlpsol(
+            "runmad_ipopt",
+            "ipopt",
+            {"x": X, "f": out[0], "g": out[1]},
+            {
+                "ipopt": opts,
+                "print_time": False,
+                "iteration_callback": icb,
+                "iteration_callback_ignore_errors": False,
+            },
+        )
+        setup_s = time.perf_counter() - t_setup
         monitor.start()
         t0 = time.perf_counter()
         sol = solver(x0=x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.ipopt_lbg, ubg=nlp.ipopt_ubg)
         wall = time.perf_counter() - t0
-        try:
-            with open(logpath, errors="replace") as fh:
-                log = fh.read()
-        except OSError:
-            log = ""
-    finally:
-        if tmpdir is not None:
-            tmpdir.cleanup()
+        log = logfile.read()
     st = solver.stats()
     x = np.asarray(sol["x"], dtype=float).ravel()
     status = str(st.get("return_status", "unknown"))
@@ -312,7 +295,7 @@ def solve_ipopt_mumps(
         history=hist,
         solver="ipopt-mumps",
         options=options,
-        solver_options=opts if tmpdir is None else {**opts, "output_file": "<temporary>"},
+        solver_options=logfile.recorded_options(opts),
         ipopt_report=parse_ipopt_output(log),
         log=log,
         details=details,

@@ -18,8 +18,7 @@ for derivatives; both are cached on ``x``. Registered sparse constraints that sh
 evaluator object with ``batch_value_and_jacobian`` (and optionally ``batch_value``), such
 as the collocation defects of all intervals, are evaluated in one batched call per point;
 so are registered costs sharing a batch-capable evaluator (same sums, same order).
-(pydrake holds the GIL in ``CalcInverseDynamics``, so a thread pool would not help; see
-``benchmarks/bench_residual.py``.)
+(pydrake holds the GIL in ``CalcInverseDynamics``, so a thread pool would not help.)
 
 Unsupported bindings (Lorentz cones, PSD/LMI, exponential cones, complementarity, L2-norm
 costs, binary variables) raise ``NotImplementedError`` naming the type.
@@ -538,8 +537,8 @@ class AssembledNLP:
     def _select_ipopt_rows(self) -> None:
         """Rows IPOPT sees: all but the *free* ones (both bounds infinite, e.g. the joint
         rows of a soft-dynamics first stage). A free row constrains nothing, but IPOPT would
-        keep it as an inequality with an unbounded slack: a larger KKT system (measured at
-        N = 50 with 1350 free rows: +64 % linear-solver time per iteration) and line-search
+        keep it as an inequality with an unbounded slack: a larger KKT system (+64 %
+        linear-solver time per iteration with 1350 free rows at N = 50) and line-search
         infeasibility from ``g(x) − s`` on trial points."""
         free = ~(np.isfinite(self.lbg) | np.isfinite(self.ubg))
         #: Indices of the rows passed to IPOPT (``ipopt_m`` of them).

@@ -101,55 +101,38 @@ class SolverOptions:
         limited_memory_aug_solver: how IPOPT solves with the L-BFGS low-rank term,
             ``"sherman-morrison"`` (extra back-solves per iteration) or ``"extended"`` (the
             low-rank vectors become extra rows of one factorised system); None = IPOPT's
-            default, sherman-morrison (kept). Measured at N = 50, 40 iterations each:
-            ``"extended"`` takes 16 % (soft stage) and 7 % (exact problem) less time per
-            iteration on straight running. It changes the iterates, and the three random
-            starts tried with it went worse: standing (seed 4, with ``mumps_pivtol``
-            1e-10) stalled at 3000 iterations (651 to converge with the defaults); straight
-            and curved running (seed 0, with ``mumps_pivot_order`` 5) stalled in their
-            soft stages at objectives 2900 and 2e6 (the defaults: 207 and 45.7).
+            default, sherman-morrison, kept: ``"extended"`` makes an iteration 7-16 %
+            cheaper but changes the iterates, and random starts stall with it
+            (``docs/performance.md``).
         mu_strategy: barrier update, ``"monotone"`` (IPOPT default) or ``"adaptive"``.
         nlp_scaling_method: ``"gradient-based"`` (IPOPT default), ``"none"``,
             ``"equilibration-based"`` or ``"user-scaling"``.
         linear_solver: IPOPT ``linear_solver``; None = backend default (``"mumps"`` for
             ``ipopt-mumps``; Drake's IPOPT supports only ``"spral"``).
-        spral_scaling: Drake IPOPT (SPRAL) ``spral_scaling``; ``"none"`` was measured
-            1.7x faster per iteration than SPRAL's default on our structure.
+        spral_scaling: Drake IPOPT (SPRAL) ``spral_scaling``; ``"none"`` (default) is 1.7x
+            faster per iteration than SPRAL's default on our structure.
         mumps_pivot_order: MUMPS ``ICNTL(7)`` ordering, 0..7 (0 AMD, 2 AMF, 4 PORD,
-            5 METIS, 6 QAMD, 7 automatic).  Default 4 (PORD): measured 2.5x faster per
-            iteration than automatic (which picks AMF) at N = 50 on our structure. For
-            N = 50 the log of the casadi wheel's MUMPS reports "pivot_order 5" (METIS)
-            with 4 and 5 alike, with the same factor size; on the one-node standing
-            problem 4 and 5 give different iterates (seed 4: 651 iterations to the
-            optimum with 4, stalled at 6000 with 5), so 4 stays the default. The casadi
-            wheel's MUMPS is built without PORD: with 4 its log says "PORD not
-            available. Ordering set to default" and MUMPS chooses for itself (METIS at
-            N = 50).
+            5 METIS, 6 QAMD, 7 automatic).  Default 4 (PORD): 2.5x faster per iteration
+            than automatic (which picks AMF) at N = 50. The casadi wheel's MUMPS is built
+            without PORD, so with 4 it chooses for itself (METIS at N = 50, the factor of
+            5); on the one-node standing problem 4 and 5 give different iterates, and 5
+            can stall where 4 converges.
         mumps_mem_percent: MUMPS workspace increase in percent (IPOPT default 1000), >= 0.
         mumps_permuting_scaling: MUMPS ``ICNTL(6)``, 0..7: the maximum-weight matching
             (column permutation) MUMPS computes at the analysis; by MUMPS's manual, for a
             symmetric matrix it also feeds the fill-reducing ordering, and the automatic
             scaling (IPOPT's ``mumps_scaling``, left at its automatic 77) depends on it.
-            0 = none, 7 = automatic (IPOPT's default, kept). Measured at N = 50 from the
-            data guess (first factorisation, MUMPS ``INFO(9)``): curved running's factor
-            has 4.63 million entries with 0 against 6.39 million with 7 (5: 6.39, 3:
-            6.61, 6: 6.82), and 40 iterations took 12.5 s instead of 18.0 s in the
-            linear solver; straight running's (free duration) is unchanged (10.5 against
-            10.1 s). It changes the iterates. Curved running's exact problem uses 0
-            (``problems.curved.MUMPS_PERMUTING_SCALING``), its soft stage 7: with 0 in
-            both stages, the random start from seed 0 was stopped by the 900 s stage
-            limit at objective 245, not a running gait; with 0 in the exact stage only it
-            converged in 582 instead of 636 exact iterations (61.67 instead of 62.14).
+            0 = none, 7 = automatic (IPOPT's default, kept). 0 changes the iterates and
+            makes curved running's factor 27 % smaller (straight running's is unchanged),
+            so curved running's exact problem uses 0
+            (``problems.curved.MUMPS_PERMUTING_SCALING``) and its soft stage 7 (0 there too
+            keeps random starts from running gaits, ``docs/performance.md``).
         mumps_pivtol: MUMPS pivot tolerance ``CNTL(1)`` in (0, 1) (IPOPT's default
             1e-6, kept): a pivot smaller than this times its column's largest entry is
             delayed, which adds fill; IPOPT raises it (up to ``mumps_pivtolmax``, 0.1) when
-            a solve is inaccurate. Measured on straight running from a random guess
-            (N = 50): with 1e-6 the soft stage's factor grows from 1.87 to 2.3-3.3 million
-            entries after iteration 450, with 1e-10 it stays at 1.87 million (35 % less
-            time per iteration there) -- but the accepted tiny pivots spoil the inertia
-            MUMPS reports: IPOPT regularised 65 of 808 soft iterations (none with 1e-6)
-            and about 320 of the next 734 exact ones, and both running problems' exact
-            stages went astray (objective 700 and 560 where 7 and 42 were reached).
+            a solve is inaccurate. 1e-10 keeps the factor from growing (up to 35 %
+            cheaper iterations) but its tiny pivots spoil the inertia MUMPS reports, and
+            random starts end in worse optima (``docs/performance.md``).
         print_timing_statistics: ask IPOPT to print its timing statistics (output file).
         retain_freed_memory: ``ipopt-mumps`` only: before solving, tell glibc's malloc to
             keep freed memory for reuse (:func:`runmad_drake.solvers.allocator.
@@ -162,12 +145,11 @@ class SolverOptions:
             permanent; where it cannot swap, e.g. without the compiled forwarding library
             or once casadi's IPOPT is loaded, it keeps casadi's BLAS and says why in
             ``SolveResult.details["blas"]``). ``"casadi"``: the casadi wheel's own
-            OpenBLAS (Core 2 kernels): the fallback where scipy-openblas32 misbehaves,
-            and the baseline of ``benchmarks/bench_mumps_blas.py``. The tuned kernels
-            spend 24-46 % less time in the linear solver
+            OpenBLAS (Core 2 kernels): the fallback where scipy-openblas32 misbehaves.
+            The tuned kernels spend 24-46 % less time in the linear solver
             (``benchmarks/results/mumps_blas.md``).
         mumps_blas_threads: OpenBLAS threads for ``mumps_blas="scipy-openblas"`` (>= 1;
-            default 1, as the benchmark's ``OPENBLAS_NUM_THREADS=1`` for casadi's BLAS).
+            default 1: a second thread makes one solve slower, ``docs/performance.md``).
         extra: further IPOPT options passed through verbatim (override the above).
 
     SNOPT fields:

@@ -1,4 +1,5 @@
-"""Solve results, per-iteration records, IPOPT output parsing and our own violation check.
+"""Solve results, per-iteration records, the solvers' log files, IPOPT output parsing and
+our own violation check.
 
 The constraint violation in :class:`SolveResult` is computed by :func:`constraint_violation`
 from the program's constraints at the returned ``x`` -- the same code for every backend --
@@ -7,7 +8,9 @@ so results of different solvers are comparable.
 
 from __future__ import annotations
 
+import os
 import re
+import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +21,7 @@ __all__ = [
     "IterationRecord",
     "SolveResult",
     "IpoptReport",
+    "SolverLog",
     "parse_ipopt_output",
     "parse_ipopt_iterations",
     "constraint_violation",
@@ -160,6 +164,63 @@ def parse_ipopt_iterations(text: str) -> list[IterationRecord]:
             )
         )
     return out
+
+
+# --------------------------------------------------------------------------- log files
+class SolverLog:
+    """The file a backend has its solver write its log to, as a context manager.
+
+    Args:
+        prefix: prefix of the temporary directory that holds the file when ``path`` is None
+            (the directory is removed on leaving the ``with`` block).
+        name: the file's name in that directory.
+        path: a file of the caller's choosing instead (kept).
+    """
+
+    def __init__(self, prefix: str, name: str, path: Any = None) -> None:
+        self._tmpdir: tempfile.TemporaryDirectory | None = None
+        if path is None:
+            self._tmpdir = tempfile.TemporaryDirectory(prefix=prefix)
+            path = os.path.join(self._tmpdir.name, name)
+        self.path = str(path)
+
+    @classmethod
+    def for_ipopt(cls, opts: dict[str, Any], prefix: str) -> SolverLog:
+        """IPOPT's ``output_file`` of ``opts``: set to a temporary ``ipopt.out`` unless given,
+        ``file_print_level`` 5 unless given (the level :func:`parse_ipopt_output` needs);
+        an existing file of that name is removed, so the text is this solve's alone."""
+        log = cls(prefix, "ipopt.out", opts.get("output_file"))
+        if log.temporary:
+            opts["output_file"] = log.path
+        opts.setdefault("file_print_level", 5)
+        if os.path.exists(log.path):
+            os.remove(log.path)
+        return log
+
+    @property
+    def temporary(self) -> bool:
+        """True for a file in a temporary directory."""
+        return self._tmpdir is not None
+
+    def read(self) -> str:
+        """The text written so far ("" if there is no file)."""
+        try:
+            with open(self.path, errors="replace") as fh:
+                return fh.read()
+        except OSError:
+            return ""
+
+    def recorded_options(self, opts: dict[str, Any]) -> dict[str, Any]:
+        """``opts`` as a result records them: a temporary ``output_file`` as
+        ``"<temporary>"`` (its path is gone after the solve)."""
+        return {**opts, "output_file": "<temporary>"} if self.temporary else opts
+
+    def __enter__(self) -> SolverLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._tmpdir is not None:
+            self._tmpdir.cleanup()
 
 
 # --------------------------------------------------------------------------- evaluation

@@ -75,11 +75,10 @@ def add_periodicity(
 
 #: Description of the impulse-band constraints (with ``_r`` / ``_l`` for one foot).
 IMPULSE_BAND = "vertical_impulse_band"
-#: Bands [BW] that ``runmad run`` and the examples use by default (cold starts need them:
-#: measured from random and standing starts at N = 50, without the total band the
-#: solutions floated, without the per-foot band they hopped on one leg; with both, running
-#: gaits). Both feet: 1 BW ± 2 % (the issue's check). Each foot: 0.4–0.6 BW (the measured
-#: data: 0.46–0.48 BW per foot).
+#: Bands [BW] that ``runmad run`` uses by default: without the total band cold starts
+#: floated, without the per-foot band they hopped on one leg (docs/performance.md). Both
+#: feet: 1 BW ± 2 % (the running checks' tolerance); each foot: 0.4–0.6 BW (the data:
+#: 0.46–0.48 BW per foot).
 RECOMMENDED_IMPULSE_BAND = (0.98, 1.02)
 RECOMMENDED_FOOT_IMPULSE_BAND = (0.4, 0.6)
 #: Rows of the two feet's vertical GRF in ``dynamics.grf``'s ``(6,)`` (right, left).

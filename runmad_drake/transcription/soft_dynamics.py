@@ -44,12 +44,10 @@ ROW_SETS = {"joints": SOFT_ROWS, "all": slice(ROW_MB, ROW_ACT)}
 #: (:class:`OutsideBandPenalty`, weight :data:`BAND_PENALTY_WEIGHT`): the vertical impulse
 #: bands of both feet and of each foot
 #: (:func:`~runmad_drake.transcription.constraints.add_vertical_impulse_band`). They rule out
-#: floating (limb motion standing in for ground force) and hopping on one leg. The soft
-#: stage needs that even more than the exact problem (with the joint rows free, fast limb
-#: motion costs little). Measured at N = 50: as a hard constraint in the soft stage the
-#: band held IPOPT back (violation 24 after 940 iterations); left out of it, the exact
-#: stage started from a floating soft solution and climbed out slowly (violation 0.6
-#: after 500–1000 iterations); as this penalty, random and standing starts converged.
+#: floating (limb motion standing in for ground force) and hopping on one leg, which the
+#: soft stage needs even more than the exact problem (with the joint rows free, fast limb
+#: motion costs little); as hard constraints there they held IPOPT back, left out the exact
+#: stage started from a floating solution.
 EXACT_STAGE_CONSTRAINTS = (
     IMPULSE_BAND,
     f"{IMPULSE_BAND}_r",

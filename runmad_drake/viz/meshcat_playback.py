@@ -392,6 +392,18 @@ def _show_frame(
     _draw_overlays(viewer.meshcat, frames, k, contact_points, t_rec)
 
 
+def _open_scene(meshcat: Meshcat, frames: PlaybackFrames, contact_points: bool) -> _Viewer:
+    """A viewer on ``meshcat`` with the scene set up, the first frame shown and the camera
+    at the runner's right side."""
+    viewer = _Viewer(meshcat)
+    viewer.publish(frames.q_full[0])
+    _setup_scene(meshcat, frames, contact_points)
+    _show_frame(viewer, frames, 0, contact_points)
+    camera, target = side_camera(frames)
+    meshcat.SetCameraPose(camera, target)
+    return viewer
+
+
 # --------------------------------------------------------------------------- public API
 def play(
     model: RunmadModel,
@@ -437,12 +449,7 @@ def play(
     frames = compute_frames(model, time, q, fps=fps, grf=grf, cop=cop, grf_scale=grf_scale)
     if meshcat is None:
         meshcat = StartMeshcat()
-    viewer = _Viewer(meshcat)
-    viewer.publish(frames.q_full[0])
-    _setup_scene(meshcat, frames, contact_points)
-    _show_frame(viewer, frames, 0, contact_points)
-    camera, target = side_camera(frames)
-    meshcat.SetCameraPose(camera, target)
+    viewer = _open_scene(meshcat, frames, contact_points)
     slider, button = "playback rate", "Stop playback"
     if controls:
         meshcat.AddSlider(slider, 0.05, 3.0, 0.05, float(np.clip(rate, 0.05, 3.0)))
@@ -517,12 +524,7 @@ def export_html(
     mc = meshcat if meshcat is not None else Meshcat()
     mc.Delete()
     mc.DeleteRecording()
-    viewer = _Viewer(mc)
-    viewer.publish(frames.q_full[0])
-    _setup_scene(mc, frames, contact_points)
-    _show_frame(viewer, frames, 0, contact_points)
-    camera, target_pt = side_camera(frames)
-    mc.SetCameraPose(camera, target_pt)
+    viewer = _open_scene(mc, frames, contact_points)
     mc.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
     t0 = frames.time[0]
     for k in range(frames.n_frames):

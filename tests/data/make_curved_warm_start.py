@@ -1,4 +1,4 @@
-"""Make ``curved_predict_N8.npz``: the warm start of tests/test_curved_problem.py.
+"""Make ``curved_predict_N8.npz``: the warm start of tests/integration/test_curved_problem.py.
 
 Solves the reduced predicted curved running (N = 8, default CurvedSettings: straight
 data tracked on the 3.734 m circle, 2.733 m/s, T = 0.733 s, clearance on) from the data

@@ -2,7 +2,7 @@
 default (``pytest -m slow`` runs them; several minutes each on two cores).
 
 They check what a user of ``runmad run --init data`` is promised: the solve converges to a
-running gait whose cycle, speed and ground reactions are those of the tracked data.
+running gait whose cycle and speed are those of the tracked data.
 """
 
 from __future__ import annotations
@@ -13,13 +13,22 @@ from runmad_drake.analysis.checks import physical_checks, running_check_failures
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems import RunningSettings, build_running
+from runmad_drake.transcription.constraints import (
+    RECOMMENDED_FOOT_IMPULSE_BAND,
+    RECOMMENDED_IMPULSE_BAND,
+)
 
 pytestmark = pytest.mark.slow
 
 
 def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
     data = load_bundled("straight")
-    problem = build_running(model, dyn, data, RunningSettings(n_intervals=50))
+    settings = RunningSettings(
+        n_intervals=50,
+        vertical_impulse_band=RECOMMENDED_IMPULSE_BAND,
+        foot_impulse_band=RECOMMENDED_FOOT_IMPULSE_BAND,
+    )  # as `runmad run`
+    problem = build_running(model, dyn, data, settings)
     result, sr = solve_problem(problem, JobSettings(init="data", progress=False))
     assert sr.success, sr.status
     checks = physical_checks(result, model, dyn)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_sparse_jacobian_matches_central_differences
 
 from runmad_drake.analysis.clearance import min_leg_distance
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.transcription import clearance as C
 
-FD_STEP = 1e-6
 #: g is a smooth polynomial of sines/cosines of q with |∂g/∂q| ≲ 1 m²: central FD error
 #: ≲ 1e-10 (measured 2e-10); tolerance 1e-8.
 FD_TOL = 1e-8
@@ -21,29 +21,10 @@ def ev(model):
     return C.ClearanceEvaluator(kin, C.default_pairs(kin.spheres), C.DEFAULT_CLEARANCE)
 
 
-def check_jacobian_fd(ev, q: np.ndarray, tol: float) -> np.ndarray:
-    """``ev``'s sparse Jacobian at ``q`` against central differences (step
-    :data:`FD_STEP`) within ``tol``, and no FD entry above ``tol`` outside its sparsity;
-    returns the dense Jacobian."""
-    _, data = ev.value_and_jacobian(q)
-    J = np.zeros((ev.num_outputs, 33))
-    np.add.at(J, ev.sparsity, data)
-    Jfd = np.zeros_like(J)
-    for k in range(33):
-        e = np.zeros(33)
-        e[k] = FD_STEP
-        Jfd[:, k] = (ev.value(q + e) - ev.value(q - e)) / (2 * FD_STEP)
-    assert np.abs(J - Jfd).max() < tol
-    mask = np.zeros_like(J, dtype=bool)
-    mask[ev.sparsity] = True
-    assert np.abs(Jfd[~mask]).max() < tol
-    return J
-
-
 def test_jacobian_fd(model, ev):
     rng = np.random.default_rng(0)
     q = model.dofs.default + 0.3 * rng.standard_normal(33)
-    J = check_jacobian_fd(ev, q, FD_TOL)
+    J = assert_sparse_jacobian_matches_central_differences(ev, q, FD_TOL)
     # the knee angle moves the shank spheres through the knee translations (G map)
     assert np.abs(J[:, model.dof_names.index("knee_angle_r")]).max() > 1e-3
 

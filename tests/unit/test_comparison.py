@@ -18,7 +18,6 @@ from runmad_drake.analysis.comparison import (
     PELVIS_DOFS,
     chord_frame,
     comparison_series,
-    moment_comparison,
     moment_unit_factor,
     summarize_comparison,
 )
@@ -98,7 +97,7 @@ OFFSETS = {"knee_angle_r": 12.0, "ankle_angle_l": -7.0, "hip_flexion_r": 3.0, "p
 def test_moment_comparison_known_offsets(model, result):
     delta, beta = 0.05, 0.7
     data = _synthetic_data(result, model, OFFSETS, delta, beta)
-    out = moment_comparison(result, model, data)
+    out = summarize_comparison(comparison_series(result, model, data))
     assert set(out["moments"]) == {"knee_angle_r", "ankle_angle_l", "hip_flexion_r"}
     for name, c in OFFSETS.items():
         if name in PELVIS_DOFS:
@@ -124,14 +123,14 @@ def test_moment_comparison_known_offsets(model, result):
     # the lab rotation beta is undone by the chord frames
     assert out["data_heading_rad"] - out["sim_heading_rad"] == pytest.approx(beta)
     # without alignment the rotated lab path does not match
-    raw = moment_comparison(result, model, data, align_heading=False)
+    raw = summarize_comparison(comparison_series(result, model, data, align_heading=False))
     assert raw["translations"]["pelvis_tx"]["rms_m"] > 0.1
     json.dumps(out)  # JSON-serialisable
 
 
 def test_moment_comparison_against_direct_computation(model, result, curved):
     """Real curved data: RMS from np.interp of the raw table and joint_moments().total."""
-    out = moment_comparison(result, model, curved)
+    out = summarize_comparison(comparison_series(result, model, curved))
     N = result.n_nodes - 1
     tau = joint_moments(model, result.x, result.u).total[:N]
     ph = np.append(curved.phase, 1.0)
@@ -178,7 +177,7 @@ def test_moment_unit_factor():
 def test_static_result_rejected(model, result, curved):
     static = Result(time=[0.0], x=result.x[:1], u=result.u[:1], duration=0.0)
     with pytest.raises(ValueError, match="cycle"):
-        moment_comparison(static, model, curved)
+        summarize_comparison(comparison_series(static, model, curved))
 
 
 def test_figures(model, result, curved):

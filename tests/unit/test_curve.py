@@ -6,30 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from helpers import assert_sparse_jacobian_matches_central_differences
 from pydrake.solvers import MathematicalProgram
 
 from runmad_drake.transcription import curve
 
-FD_STEP = 1e-6
 #: Central FD of smooth trigonometric rows: truncation O(h²) ≈ 1e-12 times the third
 #: derivative, round-off ≈ 1e-16 / 1e-6; 1e-7 absolute is a safe bound for |J| ≲ 10.
 FD_TOL = 1e-7
-
-
-def _fd_check(ev, z):
-    _, data = ev.value_and_jacobian(z)
-    J = np.zeros((ev.num_outputs, ev.num_inputs))
-    np.add.at(J, ev.sparsity, data)
-    Jfd = np.zeros_like(J)
-    for k in range(ev.num_inputs):
-        e = np.zeros_like(z)
-        e[k] = FD_STEP
-        Jfd[:, k] = (ev.value(z + e) - ev.value(z - e)) / (2 * FD_STEP)
-    assert np.abs(J - Jfd).max() < FD_TOL
-    # nothing outside the declared pattern
-    mask = np.zeros_like(J, dtype=bool)
-    mask[ev.sparsity] = True
-    assert np.abs(Jfd[~mask]).max(initial=0.0) < FD_TOL
 
 
 @pytest.mark.parametrize("turn", ["left", "right"])
@@ -49,7 +33,7 @@ def test_curve_jacobian_fd(turn, free_T, free_v):
         z[ev.off_T] = 0.7
     if free_v:
         z[ev.off_v : ev.off_v + 2] = (2.6, 0.5)
-    _fd_check(ev, z)
+    assert_sparse_jacobian_matches_central_differences(ev, z, FD_TOL)
 
 
 def test_straight_jacobian_and_value():
@@ -57,7 +41,7 @@ def test_straight_jacobian_and_value():
     rng = np.random.default_rng(2)
     z = rng.normal(size=ev.num_inputs)
     z[ev.off_T] = 0.8
-    _fd_check(ev, z)
+    assert_sparse_jacobian_matches_central_differences(ev, z, FD_TOL)
     # feasible straight point: x shifted by v T, everything else equal
     v = np.array([4.0, 0.1])
     T = 0.77

@@ -16,6 +16,7 @@ from pydrake.multibody.tree import JointIndex
 from pydrake.systems.analysis import Simulator
 
 from runmad_drake.constants import BODY_MASS, BODY_WEIGHT, GRAVITY
+from runmad_drake.data.names import DOF_NAMES
 from runmad_drake.model import load_runmad
 from runmad_drake.model.paths import (
     OSIM_COPY_PATH,
@@ -64,15 +65,9 @@ def test_dofs_match_osim(model):
     np.testing.assert_array_equal(model.dofs.osim_range, [[c[2], c[3]] for c in unlocked])
     assert [c[0] for c in coords if c[4]] == model.sidecar["locked_coordinates"]
     d = {n: i for i, n in enumerate(model.dof_names)}
+    # the toolbox state order that the data and the file formats use (pelvis first)
+    assert model.dof_names == list(DOF_NAMES)
     # facts from the paper
-    assert model.dof_names[:6] == [
-        "pelvis_rotation",
-        "pelvis_obliquity",
-        "pelvis_tilt",
-        "pelvis_tx",
-        "pelvis_ty",
-        "pelvis_tz",
-    ]
     from runmad_drake import layout
 
     for name, index in (("pelvis_rotation", layout.I_ROT), ("pelvis_tx", layout.I_TX),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import central_differences, declared_jacobian
 
 from runmad_drake.solvers import SolverOptions, solve
 from runmad_drake.transcription.collocation import (
@@ -21,7 +22,6 @@ from runmad_drake.transcription.costs import (
 from runmad_drake.transcription.initial_guess import random_guess, resample_nodes
 from runmad_drake.transcription.static import StaticEquilibriumEvaluator
 
-FD_STEP = 1e-6
 FD_RTOL = 1e-6  # relative to max(1, |J|) per entry
 
 
@@ -66,28 +66,9 @@ class Pendulum:
         return f, jac
 
 
-def dense(ev, z):
-    _, data = ev.value_and_jacobian(z)
-    J = np.zeros((ev.num_outputs, ev.num_inputs))
-    r, c = ev.sparsity
-    np.add.at(J, (r, c), data)
-    return J
-
-
-def central_fd(fun, z, step=FD_STEP):
-    f0 = np.atleast_1d(fun(z))
-    J = np.zeros((f0.size, z.size))
-    for j in range(z.size):
-        zp, zm = z.copy(), z.copy()
-        zp[j] += step
-        zm[j] -= step
-        J[:, j] = (np.atleast_1d(fun(zp)) - np.atleast_1d(fun(zm))) / (2 * step)
-    return J
-
-
 def assert_fd(ev, z):
-    J = dense(ev, z)
-    Jfd = central_fd(ev.value, z)
+    J = declared_jacobian(ev, z)
+    Jfd = central_differences(ev.value, z)
     np.testing.assert_allclose(J, Jfd, rtol=0, atol=FD_RTOL * max(1.0, np.abs(Jfd).max()))
     # entries outside the declared pattern are zero
     mask = np.zeros_like(J, dtype=bool)

@@ -5,7 +5,7 @@ The screenshot is kept as a test artefact under ``tests/artifacts/`` (gitignored
 
 Run as a script to regenerate the README picture of the default pose::
 
-    python tests/test_browser_animation.py --readme-image   # -> docs/images/runner.png
+    python tests/validation/test_browser_animation.py --readme-image   # -> docs/images/runner.png
 """
 
 from __future__ import annotations
