@@ -150,7 +150,7 @@ def run_one(
     ``max_wall_time`` for each stage (a stage that reaches it ends with
     ``Maximum_WallTime_Exceeded`` and its last iterate). ``mumps_blas``:
     ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default)."""
-    from runmad_drake.analysis.checks import physical_checks, running_check_failures
+    from runmad_drake.analysis.acceptance import running_verdict
     from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, solve_problem
@@ -191,8 +191,8 @@ def run_one(
     if save_to is not None:
         result.save(save_to, protect_success=False)
     gait = None
-    if name in RUNNING_PROBLEMS and staged:
-        failures = running_check_failures(physical_checks(result, model, dyn))
+    if name in RUNNING_PROBLEMS and staged:  # the verdict of `runmad run` / `runmad curve`
+        failures = running_verdict(result, model, dyn, problem.data).failures
         gait = "; ".join(failures) if failures else "pass"
     row = {
         "problem": name,
@@ -679,6 +679,20 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="ipopt-mumps: SolverOptions.mumps_blas (default: the package's, scipy-openblas)",
     )
+    ap.add_argument(
+        "--init",
+        choices=("random", "data"),
+        default="random",
+        help="start of the running problems: random (the paper's robustness case, default) "
+        "or data (the default route of `runmad run` / `runmad curve`); standing always "
+        "starts random (its multi-start)",
+    )
+    ap.add_argument(
+        "--keep-results",
+        default=None,
+        metavar="DIR",
+        help="save every solve's result.npz in DIR (named problem_init_seed.npz)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -741,7 +755,8 @@ def main(argv: list[str] | None = None) -> int:
     groups: list[dict] = []  # one per (solver, seed) run side by side
     problems = args.problems.split(",")
     tag = args.tag or "solve_times"
-    title = f"Solve times from random initial guesses, N = {args.nodes}"
+    start = "random initial guesses" if args.init == "random" else "the tracked data"
+    title = f"Solve times from {start}, N = {args.nodes}"
     with tempfile.TemporaryDirectory(prefix="runmad_bench_") as tmp:
         for solver in args.solvers.split(","):
             capped = solver in caps
@@ -756,7 +771,8 @@ def main(argv: list[str] | None = None) -> int:
                     max_iter = min(args.max_iter, caps.get(solver, args.max_iter))
                     spec = {
                         "name": name, "solver": solver, "nodes": args.nodes, "seed": seed,
-                        "max_iter": max_iter, "staged": not capped, "init": "random",
+                        "max_iter": max_iter, "staged": not capped,
+                        "init": "random" if name == "standing" else args.init,
                         "coarse_nodes": None if capped else (args.coarse_nodes or None),
                         "multibody": args.multibody,
                         **(bands if name in band_problems else {}),
@@ -765,6 +781,11 @@ def main(argv: list[str] | None = None) -> int:
                         spec["stage_wall_limit_s"] = args.stage_wall_limit
                     if solver == "ipopt-mumps" and args.mumps_blas is not None:
                         spec["mumps_blas"] = args.mumps_blas
+                    if args.keep_results is not None:
+                        os.makedirs(args.keep_results, exist_ok=True)
+                        spec["save_to"] = os.path.join(
+                            args.keep_results, f"{name}_{spec['init']}_{seed}_{solver}.npz"
+                        )
                     if chain and name == "straight":
                         spec["save_to"] = saved
                     specs.append(spec)

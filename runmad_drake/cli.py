@@ -3,7 +3,7 @@
 Subcommands::
 
     runmad standing [--seed S] [--out DIR]            static standing from a random guess
-    runmad run      [--nodes N] [--init random|data|standing|FILE]
+    runmad run      [--nodes N] [--init data|random|standing|FILE]
                     [--track-data F] [--track-grf F]
     runmad curve    --radius R --speed V [--turn left|right] [--mode predict|track]
     runmad show     RESULT                            play in meshcat (browser)
@@ -11,9 +11,11 @@ Subcommands::
     runmad plot     RESULT [--to DIR]                 figures (PNG + PDF)
 
 Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline.outputs`) and ends
-with a one-line summary. User mistakes (bad arguments, missing or malformed files) end
-with a one-line ``runmad: error: …`` and exit status 2, never a traceback (set
-``RUNMAD_DEBUG=1`` to see one).
+with a one-line summary and, for a running cycle, the verdict: "accepted running gait" (exit
+status 0) or "converged, but not an accepted running gait: …" (exit status 1, as a solve
+that did not converge). User mistakes (bad arguments, missing or malformed files) end with
+a one-line ``runmad: error: …`` and exit status 2, never a traceback (set ``RUNMAD_DEBUG=1``
+to see one).
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ import sys
 from pathlib import Path
 
 EXIT_USAGE = 2
+#: Exit status of a solve that did not converge, or converged to a result that is not an
+#: accepted running gait (:func:`runmad_drake.analysis.acceptance.running_verdict`).
+EXIT_NOT_ACCEPTED = 1
 #: Whether ``runmad curve`` adds the impulse bands by default (``run`` does). Off: from
 #: random guesses curved running with them converged to poor optima (docs/performance.md).
 CURVE_BANDS_BY_DEFAULT = False
@@ -173,9 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--init",
-        default="random",
-        help="initial guess: random (uniform within the bounds, the paper's), data (the "
-        "tracked data), standing (solve standing first) or a result .npz",
+        default="data",
+        help="initial guess: data (the tracked data, default), random (uniform within the "
+        "bounds: the paper's robustness case), standing (solve standing first) or a result "
+        ".npz",
     )
     p.add_argument(
         "--duration",
@@ -215,7 +221,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="solve at this N first, then warm-start --nodes from it",
     )
-    p.add_argument("--init", default="random", help="random, data or a result .npz")
+    p.add_argument(
+        "--init",
+        default="data",
+        help="initial guess: data (the tracked data placed on the circle, default), random, "
+        "or a straight or curved result .npz (re-placed on this circle)",
+    )
     p.add_argument("--track-data", type=_existing_file, default=None)
     p.add_argument("--track-grf", type=_existing_file, default=None)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
@@ -296,9 +307,18 @@ def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
         tried = ", ".join(f"{a['seed']}: {a['status']}" for a in start["attempts"])
         print(f"random start: kept seed {start['seed']} of {len(start['attempts'])} ({tried})")
     summary = json.loads((out / "summary.json").read_text())
-    for failure in summary.get("check_failures", []):
-        print(f"warning: not a running gait: {failure} (summary.json 'checks')")
-    return 0 if s.success else 1
+    verdict = summary.get("acceptance")
+    if verdict is None or not s.success:  # a static pose, or no converged solution
+        return 0 if s.success else EXIT_NOT_ACCEPTED
+    if verdict["accepted"]:
+        print(f"accepted running gait: every one of {len(verdict['checks'])} checks passed")
+        return 0
+    print(
+        "converged, but not an accepted running gait: "
+        + "; ".join(verdict["failures"])
+        + " (summary.json 'acceptance')"
+    )
+    return EXIT_NOT_ACCEPTED
 
 
 def cmd_standing(args) -> int:

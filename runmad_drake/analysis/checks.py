@@ -1,5 +1,6 @@
-"""Is a solution the motion it should be? Physics of a result (ground reaction vs body
-weight, speed, stance), the running-gait checks, and tracking quality against data."""
+"""What a result is: its physics (ground reaction against body weight, speed, stance) and
+how well it tracks data. Whether it is an accepted running gait:
+:mod:`runmad_drake.analysis.acceptance`."""
 
 from __future__ import annotations
 
@@ -47,45 +48,11 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     return out
 
 
-#: Limits of :func:`running_check_failures`: mean vertical GRF 1 BW ± 2 % (the issue's
-#: check at N = 50) and each foot's stance fraction (the issue's "roughly 25–40 %").
+#: Limits of the running-gait checks (:mod:`runmad_drake.analysis.acceptance`): mean
+#: vertical GRF 1 BW ± 2 % (a periodic cycle carries the body weight exactly) and each
+#: foot's stance fraction (running at 3–5 m/s: about 25–40 % of the cycle, with margin).
 RUNNING_GRF_TOLERANCE_BW = 0.02
 RUNNING_STANCE_RANGE = (0.2, 0.45)
-
-
-def running_check_failures(checks: dict[str, Any]) -> list[str]:
-    """Which running-gait checks a cycle's :func:`physical_checks` fail, as sentences
-    (empty: a running gait; also empty for a static result, which has no such checks).
-
-    Converged solutions of the transcribed problem can be something else than running
-    (measured: floating at 0.19 BW, hopping on one leg, a foot on the ground 80 % of the
-    cycle); IPOPT cannot tell, these checks do.
-    """
-    if "stance_fraction" not in checks:
-        return []
-    out = []
-    grf = checks["mean_vertical_grf_bw"]
-    if abs(grf - 1.0) > RUNNING_GRF_TOLERANCE_BW:
-        out.append(
-            f"mean vertical GRF {grf:.3f} BW is not within 1 ± {RUNNING_GRF_TOLERANCE_BW} BW"
-        )
-    lo, hi = RUNNING_STANCE_RANGE
-    for foot, fraction in checks["stance_fraction"].items():
-        if not lo <= fraction <= hi:
-            out.append(
-                f"stance of the {'right' if foot == 'r' else 'left'} foot {100 * fraction:.0f} %"
-                f" of the cycle is not within {100 * lo:.0f}–{100 * hi:.0f} %"
-            )
-    return out
-
-
-def is_running_gait(problem, result) -> bool:
-    """``Problem.accept_random_start`` of the running problems: True when the cycle
-    ``result`` (a :class:`~runmad_drake.io.results.Result` of ``problem``) passes
-    :func:`running_check_failures` (mean vertical GRF 1 BW ± 2 %, each foot on the ground
-    20-45 % of the cycle)."""
-    dynamics = problem.dynamics
-    return not running_check_failures(physical_checks(result, dynamics.model, dynamics))
 
 
 def tracking_quality(result: Result, model, dynamics, data) -> dict[str, Any]:

@@ -14,7 +14,8 @@ iteration limits). :func:`solve_problem` runs it and returns a
 
     model = load_runmad()
     dynamics = RunmadDynamics(model)
-    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(50))
+    bands = dict(vertical_impulse_band=(0.98, 1.02), foot_impulse_band=(0.4, 0.6))
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(50, **bands))
     result, _ = solve_problem(problem, JobSettings(init="data"))
     write_outputs(result, model, dynamics, "out/running", tracking=problem.data)
 
@@ -34,7 +35,8 @@ What :func:`solve_problem` does, in order (:mod:`.stages`):
    exact problem, restarted once from its last iterate when it stalls feasibly at
    ``max_iter``. Iterations and times of all stages and attempts are summed.
 4. **Result** (:mod:`.packaging`): states, controls, duration, settings, solver status,
-   history and the model hash.
+   history and the model hash. Converged is not accepted: the verdict on a running cycle
+   is :func:`~runmad_drake.analysis.acceptance.running_verdict`.
 
 :func:`write_outputs` (:mod:`.outputs`) saves the result (atomically; a failed solve
 never replaces a successful ``result.npz``), the OpenSim files, ``summary.json`` with the

@@ -9,8 +9,9 @@ Output folder layout (stable; documented in the README):
 ``controls.sto``      excitations and arm torques
 ``grf.mot``           ground reaction forces per foot (ExternalLoads layout)
 ``external_loads.xml`` OpenSim ExternalLoads referencing ``grf.mot``
-``summary.json``      status, iterations, wall time, objective terms, checks and the
-                      running checks they fail (``check_failures``)
+``summary.json``      status, iterations, wall time, objective terms, physical checks,
+                      the verdict (``acceptance``: each check's value and bound) and
+                      the sentences of the failed checks (``check_failures``)
 ``figures/``          PNG + PDF plots
 ``animation.html``    self-contained 3D animation (meshcat)
 ====================  ======================================================
@@ -37,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from runmad_drake import constants, layout
-from runmad_drake.analysis.checks import physical_checks, running_check_failures, tracking_quality
+from runmad_drake.analysis.acceptance import running_verdict
+from runmad_drake.analysis.checks import physical_checks, tracking_quality
 from runmad_drake.analysis.clearance import min_leg_distance
 from runmad_drake.analysis.comparison import comparison_series, summarize_comparison
 from runmad_drake.analysis.loads import ground_reactions, joint_moments
@@ -141,7 +143,10 @@ def write_outputs(
         "package_version": result.package_version,
         "model_hash": result.model_hash,
     }
-    summary["check_failures"] = running_check_failures(summary["checks"])
+    verdict = running_verdict(result, model, dynamics, tracking)
+    if result.n_nodes > 1:  # a running cycle: is it an accepted running gait?
+        summary["acceptance"] = verdict.to_json()
+    summary["check_failures"] = verdict.failures
     if "random_start" in result.problem:  # a multi-start: the seeds tried and their outcomes
         summary["random_start"] = result.problem["random_start"]
     if tracking is not None and result.n_nodes > 1 and result.problem.get("name") == "running":

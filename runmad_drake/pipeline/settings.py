@@ -91,8 +91,8 @@ class JobSettings:
             of all attempts together, the seeds and outcomes are in
             ``details["random_attempts"]``. An integer >= 1 or ``"auto"`` (default): the
             problem's ``random_attempts`` (standing 8; straight and curved running 2,
-            accepted when the cycle passes the running-gait checks,
-            :func:`~runmad_drake.analysis.checks.is_running_gait`).
+            accepted when the cycle is an accepted running gait,
+            :func:`~runmad_drake.analysis.acceptance.is_running_gait`).
         first_stage_options: :class:`~runmad_drake.solvers.SolverOptions` fields for the
             first stages (coarse N, soft dynamics; default
             :data:`FIRST_STAGE_IPOPT_OPTIONS`); ``options`` given by the user win.

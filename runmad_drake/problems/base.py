@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from runmad_drake import layout
-from runmad_drake.analysis.checks import is_running_gait
+from runmad_drake.analysis.acceptance import is_running_gait
 from runmad_drake.constants import MIN_ANGLE_VARIANCE, MIN_GRF_VARIANCE
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import Trajectory
@@ -145,7 +145,7 @@ def running_problem(cls, name: str, traj, dynamics, bounds, costs, settings, spe
     """A running problem of class ``cls`` (:class:`Problem` or a subclass) with what both
     running problems share: the settings' ``solver_defaults``, and up to
     :data:`RUNNING_RANDOM_ATTEMPTS` random starts, accepted when the cycle is a running gait
-    (:func:`~runmad_drake.analysis.checks.is_running_gait`); ``hooks``: further fields."""
+    (:func:`~runmad_drake.analysis.acceptance.is_running_gait`); ``hooks``: further fields."""
     return cls(
         name, traj, dynamics, bounds, costs, settings, dict(settings.solver_defaults), speed, data,
         random_attempts=RUNNING_RANDOM_ATTEMPTS, accept_random_start=is_running_gait, **hooks,

@@ -261,8 +261,9 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
 
 @pytest.mark.parametrize("command", ["run", "curve"])
 def test_init_reaches_the_job(monkeypatch, tmp_path, command):
-    """``--init data`` becomes ``JobSettings.init`` with no initial result; ``--init random``
-    is the default; the removed ``random-smooth`` start is refused naming ``--init``."""
+    """A start from the tracked data is the default (``JobSettings.init = "data"``, no
+    initial result); ``--init random`` is the paper's random start; the removed
+    ``random-smooth`` start is refused naming ``--init``."""
     import runmad_drake.pipeline as pipeline
 
     seen = []
@@ -275,8 +276,35 @@ def test_init_reaches_the_job(monkeypatch, tmp_path, command):
     argv = [command, "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
     if command == "curve":
         argv += ["--radius", "5", "--speed", "3"]
-    for extra, expected in (([], "random"), (["--init", "data"], "data")):
+    for extra, expected in (([], "data"), (["--init", "random"], "random")):
         with pytest.raises(SystemExit):
             main([*argv, *extra])
         assert seen[-1] == (expected, None)
     assert main([*argv, "--init", "random-smooth"]) == 2
+
+
+def test_a_converged_cycle_that_is_not_a_running_gait_exits_1(monkeypatch, tmp_path, capsys):
+    """The CLI's verdict on a converged result: the checked-in N = 10 cycle (converged, but
+    1.044 BW on average) is written, the last line says why it is not accepted, and the
+    exit status is 1; the data-started N = 50 optimum is accepted with status 0. The solve
+    is replaced by loading the result: only the verdict is under test."""
+    import runmad_drake.pipeline as pipeline
+    from runmad_drake.io.results import Result
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    for name, status, last in (
+        ("straight_N10.npz", 1, "converged, but not an accepted running gait: mean vertical GRF"),
+        ("straight_N50.npz", 0, "accepted running gait: every one of"),
+    ):
+        result = Result.load(data / name)
+        monkeypatch.setattr(pipeline, "solve_problem", lambda *a, r=result, **k: (r, None))
+        out = tmp_path / name
+        argv = ["run", "--nodes", "4", "--quiet", "--no-figures", "--no-animation"]
+        assert main([*argv, "--out", str(out)]) == status
+        assert result.solver.success
+        lines = capsys.readouterr().out.strip().splitlines()
+        assert lines[-1].startswith(last), lines[-1]
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["acceptance"]["accepted"] is (status == 0)
+        assert summary["check_failures"] == summary["acceptance"]["failures"]
+        assert (out / "result.npz").is_file()

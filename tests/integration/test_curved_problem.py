@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from runmad_drake import layout
-from runmad_drake.analysis.checks import is_running_gait
+from runmad_drake.analysis.acceptance import is_running_gait
 from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_report, data_guess
 
 WARM_START = Path(__file__).resolve().parents[1] / "data" / "curved_predict_N8.npz"

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-from runmad_drake.analysis.checks import physical_checks, running_check_failures
+from runmad_drake.analysis.acceptance import running_verdict
+from runmad_drake.analysis.checks import physical_checks
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems import RunningSettings, build_running
@@ -32,7 +33,8 @@ def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
     result, sr = solve_problem(problem, JobSettings(init="data", progress=False))
     assert sr.success, sr.status
     checks = physical_checks(result, model, dyn)
-    assert running_check_failures(checks) == []
+    verdict = running_verdict(result, model, dyn, data)
+    assert verdict.accepted, verdict.failures
     # the cycle of the data (0.771 s) within 10 %, at the data's speed
     assert result.duration == pytest.approx(data.duration, rel=0.10)
     assert checks["mean_pelvis_speed_m_s"] == pytest.approx(float(data.speed[0]), rel=1e-3)

@@ -14,7 +14,8 @@ from helpers import (
 )
 
 from runmad_drake import layout
-from runmad_drake.analysis.checks import is_running_gait, physical_checks
+from runmad_drake.analysis.acceptance import is_running_gait
+from runmad_drake.analysis.checks import physical_checks
 from runmad_drake.analysis.loads import ground_reactions
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.io.results import Result
@@ -104,7 +105,7 @@ def test_reduced_running_with_impulse_bands(model, dyn):
 def test_running_multi_start_accepts_only_running_gaits(model, dyn):
     """Straight running tries a second seed (``Problem.random_attempts``) when the first
     random start is not a running gait. The checked-in N = 10 warm start is not one by
-    the checks (its mean vertical GRF is 1.044 BW, the bands' test above), nor is the
+    the verdict (its mean vertical GRF is 1.044 BW, the bands' test above), nor is the
     same cycle lifted 0.3 m off the ground (below 1 % BW of smooth contact force)."""
     problem = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=10))
     assert problem.random_attempts == 2 and problem.accept_random_start is is_running_gait
@@ -243,23 +244,3 @@ def test_foot_impulse_bands_split_the_total(model, dynamics):
         from runmad_drake.transcription.constraints import add_vertical_impulse_band
 
         add_vertical_impulse_band(problem.traj, dynamics, 0.4, 0.6, foot="x")
-
-
-def test_running_check_failures_name_what_is_not_running():
-    """The verdicts on the three non-running optima measured at N = 50 (floating,
-    hopping, a foot down 80 % of the cycle) and on a running gait (numbers from those
-    runs' summary.json); a static result has no running checks."""
-    from runmad_drake.analysis.checks import running_check_failures
-
-    def checks(grf, r, left):
-        return {"mean_vertical_grf_bw": grf, "stance_fraction": {"r": r, "l": left}}
-
-    assert running_check_failures(checks(1.0035, 0.24, 0.28)) == []
-    (floating, *_) = running_check_failures(checks(0.188, 0.02, 0.14))
-    assert "mean vertical GRF 0.188 BW" in floating
-    assert running_check_failures(checks(1.0027, 0.30, 0.0)) == [
-        "stance of the left foot 0 % of the cycle is not within 20–45 %"
-    ]
-    (down,) = running_check_failures(checks(1.0000, 0.80, 0.32))
-    assert "right foot 80 %" in down
-    assert running_check_failures({"vertical_grf_bw": 1.0}) == []
