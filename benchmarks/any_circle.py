@@ -441,9 +441,19 @@ def write_report(rows: list[dict[str, Any]], args: argparse.Namespace) -> None:
 # ------------------------------------------------------------------------ main
 def _write(result, model, dynamics, out_dir: Path, tracking, label: str) -> None:
     """``write_outputs`` of one radius, without animation."""
+    from runmad_drake.data.tracking import load_bundled
     from runmad_drake.pipeline import write_outputs
 
-    write_outputs(result, model, dynamics, out_dir, animation=False, tracking=tracking)
+    curved = "radius" in result.problem  # a result on a circle: the paper's Fig. S2 too
+    write_outputs(
+        result,
+        model,
+        dynamics,
+        out_dir,
+        animation=False,
+        tracking=tracking,
+        compare_with=load_bundled("curved") if curved else None,
+    )
 
 
 def curved_settings(args: argparse.Namespace, radius: float):

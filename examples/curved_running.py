@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics import RunmadDynamics
 from runmad_drake.io.results import Result
 from runmad_drake.model import load_runmad
@@ -114,7 +115,14 @@ def main(argv: list[str] | None = None) -> int:
         f"constraint violation {res.constraint_violation:.2e}"
     )
     z = res.x
-    write_outputs(result, model, problem.dynamics, args.out, tracking=problem.data)
+    write_outputs(
+        result,
+        model,
+        problem.dynamics,
+        args.out,
+        tracking=problem.data,
+        compare_with=load_bundled("curved"),  # the paper's Fig. S2
+    )
     report = curve_report(problem, z)
     (args.out / "curve_report.json").write_text(json.dumps(_jsonable(report), indent=1))
     print(json.dumps(_jsonable(report), indent=1))

@@ -10,12 +10,13 @@ Subcommands::
     runmad export   RESULT --to DIR                   OpenSim files
     runmad plot     RESULT [--to DIR]                 figures (PNG + PDF)
 
-Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline.outputs`) and ends
-with a one-line summary and, for a running cycle, the verdict: "accepted running gait" (exit
-status 0) or "converged, but not an accepted running gait: …" (exit status 1, as a solve
-that did not converge). User mistakes (bad arguments, missing or malformed files) end with
-a one-line ``runmad: error: …`` and exit status 2, never a traceback (set ``RUNMAD_DEBUG=1``
-to see one).
+Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline.outputs`) and
+ends with a one-line summary and, for a running cycle, the verdict: "accepted running gait"
+(exit status 0) or "converged, but not an accepted running gait: …" (exit status 1, as a
+solve that did not converge); a solve stopped by Ctrl-C writes its last iterate and exits
+130. User mistakes (bad arguments, missing or malformed files) end with a one-line
+``runmad: error: …`` and exit status 2, never a traceback (set ``RUNMAD_DEBUG=1`` to see
+one).
 """
 
 from __future__ import annotations
@@ -25,12 +26,15 @@ import json
 import math
 import os
 import sys
+import threading
 from pathlib import Path
 
 EXIT_USAGE = 2
 #: Exit status of a solve that did not converge, or converged to a result that is not an
 #: accepted running gait (:func:`runmad_drake.analysis.acceptance.running_verdict`).
 EXIT_NOT_ACCEPTED = 1
+#: Exit status of a solve stopped by Ctrl-C (after its last iterate is written).
+EXIT_INTERRUPTED = 130
 #: Whether ``runmad curve`` adds the impulse bands by default (``run`` does). Off: from
 #: random guesses curved running with them converged to poor optima (docs/performance.md).
 CURVE_BANDS_BY_DEFAULT = False
@@ -38,6 +42,14 @@ CURVE_BANDS_BY_DEFAULT = False
 
 class UserError(Exception):
     """A mistake in the user's input (reported in one line, exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the package's error format: one line ``runmad: error: …`` and exit
+    status 2 (no usage block; ``runmad CMD --help`` shows it)."""
+
+    def error(self, message: str):  # noqa: D102 (argparse's hook)
+        self.exit(EXIT_USAGE, f"runmad: error: {message} (see: {self.prog} --help)\n")
 
 
 def band_argument(flag: str):
@@ -107,7 +119,12 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         default="ipopt-mumps",
         help="NLP solver backend (default ipopt-mumps)",
     )
-    p.add_argument("--max-iter", type=_positive_int("--max-iter", 1), default=None)
+    p.add_argument(
+        "--max-iter",
+        type=_positive_int("--max-iter", 1),
+        default=None,
+        help="IPOPT's iteration limit (default: per problem)",
+    )
     p.add_argument(
         "--random-attempts",
         type=_positive_int("--random-attempts", 1),
@@ -157,7 +174,7 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``runmad``."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="runmad",
         description="Predict and track human running with the runMaD 3D musculoskeletal "
         "model on Drake.",
@@ -212,9 +229,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="circle radius [m] (inf = straight)",
     )
     p.add_argument("--speed", type=_float("--speed", 0.0), required=True, help="speed [m/s]")
-    p.add_argument("--turn", choices=["left", "right"], default="left")
-    p.add_argument("--mode", choices=["predict", "track"], default="predict")
-    p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50)
+    p.add_argument("--turn", choices=["left", "right"], default="left", help="(default left)")
+    p.add_argument(
+        "--mode",
+        choices=["predict", "track"],
+        default="predict",
+        help="predict: track the straight data, heading-relative (the paper's); track: the "
+        "measured curved data (default predict)",
+    )
+    p.add_argument(
+        "--nodes", type=_positive_int("--nodes", 2), default=50, help="N intervals (default 50)"
+    )
     p.add_argument(
         "--coarse-nodes",
         type=_positive_int("--coarse-nodes", 2),
@@ -225,17 +250,39 @@ def build_parser() -> argparse.ArgumentParser:
         "--init",
         default="data",
         help="initial guess: data (the tracked data placed on the circle, default), random, "
-        "or a straight or curved result .npz (re-placed on this circle)",
+        "standing (solve standing first) or a straight or curved result .npz (re-placed on "
+        "this circle)",
     )
-    p.add_argument("--track-data", type=_existing_file, default=None)
-    p.add_argument("--track-grf", type=_existing_file, default=None)
+    p.add_argument(
+        "--track-data",
+        type=_existing_file,
+        default=None,
+        help="kinematics .mot/.sto to track (default: the bundled data of --mode)",
+    )
+    p.add_argument(
+        "--track-grf", type=_existing_file, default=None, help="ground reaction forces .mot"
+    )
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
     _add_impulse_band(p, on_by_default=CURVE_BANDS_BY_DEFAULT)
 
     p = sub.add_parser("show", help="play a result in meshcat")
     p.add_argument("result", type=_existing_file)
     p.add_argument("--rate", type=_float("--rate", 0.0), default=1.0, help="playback speed")
-    p.add_argument("--loops", type=_positive_int("--loops", 1), default=None)
+    p.add_argument(
+        "--host",
+        default="localhost",
+        help="address the viewer listens on (default localhost: this machine only; "
+        "0.0.0.0 or a name to share it on purpose)",
+    )
+    p.add_argument(
+        "--port", type=_positive_int("--port", 1), default=None, help="(default: the first free)"
+    )
+    p.add_argument(
+        "--loops",
+        type=_positive_int("--loops", 1),
+        default=None,
+        help="stop after this many passes (default: until Ctrl-C)",
+    )
 
     p = sub.add_parser("export", help="write OpenSim files of a result")
     p.add_argument("result", type=_existing_file)
@@ -245,6 +292,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("result", type=_existing_file)
     p.add_argument("--to", default=None, help="folder (default: <result folder>/figures)")
     return parser
+
+
+def output_folder(text: str, flag: str, run: bool = False) -> Path:
+    """The folder a command writes to, checked before any work: not empty, not an
+    existing file, not below a file, and creatable or writable; with ``run`` (a solve's
+    folder, :mod:`runmad_drake.io.folders`) also empty, new or an earlier run's folder.
+
+    Raises:
+        UserError: naming ``flag`` and what is wrong with ``text``.
+    """
+    if not str(text).strip():
+        raise UserError(f"{flag} must name a folder, got an empty string")
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{flag} names a file, not a folder: {text}")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"{flag} is below a file, not a folder: {existing} (in {text})")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UserError(f"{flag}: no permission to write in {existing} (for {text})")
+    from runmad_drake.io.folders import holds_other_files
+
+    if run and holds_other_files(path):
+        raise UserError(
+            f"{flag} holds files that are not a runmad run: {text} (choose a new or empty "
+            "folder, or an earlier run's)"
+        )
+    return path
 
 
 # ------------------------------------------------------------------------- commands
@@ -278,23 +355,34 @@ def _solver_options(args) -> dict:
 
 
 def _load_result(path: Path):
+    import numpy as np
+
     from runmad_drake.io.results import Result
     from runmad_drake.model.paths import model_hash
 
-    return Result.load(path, expected_model_hash=model_hash())
+    result = Result.load(path, expected_model_hash=model_hash())
+    bad = ~(np.isfinite(result.x).all(axis=1) & np.isfinite(result.u).all(axis=1))
+    if bad.any():
+        raise UserError(
+            f"{path}: states or controls are not finite (NaN or inf) at {int(bad.sum())} of "
+            f"{bad.size} nodes (first: node {int(np.argmax(bad))}); nothing to show or write"
+        )
+    return result
 
 
-def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
+def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=None) -> int:
     from runmad_drake.pipeline import write_outputs
 
-    write_outputs(
+    target = out
+    out = write_outputs(
         result,
         model,
         dyn,
-        out,
+        target,
         figures=not args.no_figures,
         animation=not args.no_animation,
         tracking=tracking,
+        compare_with=compare_with,
     )
     s = result.solver
     print(
@@ -302,10 +390,17 @@ def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
         f"iterations, objective {s.objective:.6g}, max violation {s.constraint_violation:.1e} "
         f"-> {out}/"
     )
+    if out != target:
+        print(f"not converged: written to {out}/, beside the converged run kept in {target}/")
+    elif (out / "previous").is_dir():
+        print(f"the run that was in {out}/ is kept in {out}/previous/")
     start = result.problem.get("random_start")
     if start and len(start["attempts"]) > 1:
         tried = ", ".join(f"{a['seed']}: {a['status']}" for a in start["attempts"])
         print(f"random start: kept seed {start['seed']} of {len(start['attempts'])} ({tried})")
+    if s.status == "interrupted":
+        print(f"interrupted: the last iterate is written to {out}/ (not a solution)")
+        return EXIT_INTERRUPTED
     summary = json.loads((out / "summary.json").read_text())
     verdict = summary.get("acceptance")
     if verdict is None or not s.success:  # a static pose, or no converged solution
@@ -322,6 +417,7 @@ def _finish(result, out: Path, args, model, dyn, tracking=None) -> int:
 
 
 def cmd_standing(args) -> int:
+    out = output_folder(args.out, "--out", run=True)
     from runmad_drake.pipeline import solve_problem
     from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 
@@ -330,7 +426,7 @@ def cmd_standing(args) -> int:
     model, dyn = _model_and_dynamics()
     problem = build_standing(model, dyn)
     result, _ = solve_problem(problem, _job(args))
-    return _finish(result, Path(args.out), args, model, dyn)
+    return _finish(result, out, args, model, dyn)
 
 
 def _tracking_data(args):
@@ -352,10 +448,11 @@ def _initial_result(args, model, dyn):
         from runmad_drake.pipeline import JobSettings
         from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 
-        job = JobSettings(
+        job = JobSettings(  # its own iteration limit; --random-attempts for its multi-start
             solver=args.solver,
-            seed=DEFAULT_SEED,
+            seed=DEFAULT_SEED if args.seed is None else args.seed,
             progress=not args.quiet,
+            random_attempts="auto" if args.random_attempts is None else args.random_attempts,
             options=_solver_options(args),
         )
         standing, _ = solve_problem(build_standing(model, dyn), job)
@@ -371,7 +468,36 @@ def _initial_result(args, model, dyn):
     return _load_result(path)
 
 
+def _check_coarse_nodes(args) -> None:
+    if args.coarse_nodes is not None and args.coarse_nodes >= args.nodes:
+        raise UserError(
+            f"--coarse-nodes must be less than --nodes ({args.nodes}), got {args.coarse_nodes}"
+        )
+
+
+def _with_standing_stage(result, init, solved_here: bool):
+    """``result`` with the standing solve that started it (``--init standing``,
+    ``solved_here``) counted in its iterations and wall time and recorded in
+    ``problem["standing_start"]``."""
+    import dataclasses
+
+    if not solved_here or init is None:
+        return result
+    stage = init.solver
+    result.solver = dataclasses.replace(
+        result.solver,
+        iterations=result.solver.iterations + stage.iterations,
+        wall_time=result.solver.wall_time + stage.wall_time,
+    )
+    result.problem["standing_start"] = {
+        "status": stage.status, "iterations": stage.iterations, "wall_time_s": stage.wall_time,
+    }  # fmt: skip
+    return result
+
+
 def cmd_run(args) -> int:
+    out = output_folder(args.out, "--out", run=True)
+    _check_coarse_nodes(args)
     from runmad_drake.pipeline import solve_problem
     from runmad_drake.problems.running import RunningSettings, build_running
 
@@ -386,10 +512,13 @@ def cmd_run(args) -> int:
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
     result, _ = solve_problem(problem, _job(args), initial_result=init)
-    return _finish(result, Path(args.out), args, model, dyn, tracking=data)
+    result = _with_standing_stage(result, init, args.init == "standing")
+    return _finish(result, out, args, model, dyn, tracking=data)
 
 
 def cmd_curve(args) -> int:
+    out = output_folder(args.out, "--out", run=True)
+    _check_coarse_nodes(args)
     from runmad_drake.pipeline import solve_problem
     from runmad_drake.problems.curved import CurvedSettings, build_curved
 
@@ -410,33 +539,39 @@ def cmd_curve(args) -> int:
     problem = build_curved(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
     result, _ = solve_problem(problem, _job(args), initial_result=init)
-    return _finish(result, Path(args.out), args, model, dyn, tracking=problem.data)
+    result = _with_standing_stage(result, init, args.init == "standing")
+    from runmad_drake.data.tracking import load_bundled
+
+    # the paper's Fig. S2: the prediction against the measured curved running
+    measured = load_bundled("curved")
+    return _finish(result, out, args, model, dyn, tracking=problem.data, compare_with=measured)
 
 
 def cmd_show(args) -> int:
+    import numpy as np
+
     from runmad_drake import layout
     from runmad_drake.analysis.loads import ground_reactions
-    from runmad_drake.viz.meshcat_playback import play
+    from runmad_drake.viz.meshcat_playback import play, start_meshcat
 
     model, _ = _model_and_dynamics()
     result = _load_result(args.result)
-    play(
-        model,
-        result.time,
-        result.x[:, layout.Q],
-        grf=ground_reactions(model, result.x).grf_bw,
-        rate=args.rate,
-        max_loops=args.loops,
-    )
+    t, q = result.time, result.x[:, layout.Q]
+    grf = ground_reactions(model, result.x).grf_bw
+    if result.n_nodes == 1:  # a static pose: shown as a one-second motion, looped
+        t, q, grf = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(grf, 2, 0)
+    meshcat = start_meshcat(args.host, args.port)
+    play(model, t, q, meshcat=meshcat, grf=grf, rate=args.rate, max_loops=args.loops)
     return 0
 
 
 def cmd_export(args) -> int:
     from runmad_drake.pipeline.outputs import export_opensim
 
+    out = output_folder(args.to, "--to")
     model, dyn = _model_and_dynamics()
     result = _load_result(args.result)
-    paths = export_opensim(result, model, dyn, args.to)
+    paths = export_opensim(result, model, dyn, out)
     print(f"wrote {len(paths)} files to {args.to}/")
     return 0
 
@@ -445,9 +580,9 @@ def cmd_plot(args) -> int:
     from runmad_drake.analysis.loads import ground_reactions
     from runmad_drake.viz.plots import figures_for_result, save_figure
 
+    out = output_folder(args.to, "--to") if args.to is not None else args.result.parent / "figures"
     model, _ = _model_and_dynamics()
     result = _load_result(args.result)
-    out = Path(args.to) if args.to else args.result.parent / "figures"
     out.mkdir(parents=True, exist_ok=True)
     grf = ground_reactions(model, result.x).grf_bw
     figs = figures_for_result(result, muscle_names=model.muscle_names, grf=grf)
@@ -468,15 +603,27 @@ COMMANDS = {
 }
 
 
+def _stop_signals_interrupt() -> None:
+    """SIGTERM and SIGHUP act as Ctrl-C for the whole command (a solve stops at its next
+    iteration and its last iterate is written; elsewhere the command ends with 130)."""
+    import signal
+
+    if threading.current_thread() is threading.main_thread():
+        for name in ("SIGTERM", "SIGHUP"):
+            if hasattr(signal, name):
+                signal.signal(getattr(signal, name), signal.default_int_handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``runmad``; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _stop_signals_interrupt()
     from runmad_drake.io.results import ResultFileError
 
     try:
         return COMMANDS[args.command](args)
-    except (UserError, ResultFileError, FileNotFoundError, ValueError, KeyError) as exc:
+    except (UserError, ResultFileError, OSError, ValueError, KeyError) as exc:
         if os.environ.get("RUNMAD_DEBUG"):
             raise
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
@@ -484,7 +631,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("runmad: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -21,8 +21,8 @@ BODY_MASS = 74.9646
 BODY_WEIGHT = BODY_MASS * GRAVITY
 
 # --- Contact model (paper S16-S19) -------------------------------------------------------
-#: Vertical GRF of one foot above which the foot is in stance [BW] (gait metrics, the
-#: running-gait checks, the stance bands' indicator).
+#: Vertical GRF of one foot above which the foot is in stance [BW] (the one stance
+#: definition: ``analysis.gait.stance_phases``).
 STANCE_THRESHOLD_BW = 0.05
 #: Ground stiffness [BW/m].
 CONTACT_STIFFNESS_BW_PER_M = 100.0

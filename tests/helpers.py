@@ -3,9 +3,16 @@ against central differences with a stated tolerance)."""
 
 from __future__ import annotations
 
+import csv
+import json
+import math
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 import numpy as np
+import pytest
+
+from runmad_drake.model.paths import SHARED_RUNMAD_DIR, SIDECAR_PATH
 
 #: Central-difference step.
 FD_STEP = 1e-6
@@ -85,3 +92,37 @@ def assert_sparse_jacobian_matches_central_differences(
     mask[ev.sparsity] = True
     assert np.abs(Jfd[~mask]).max(initial=0.0) < (tol if outside_tol is None else outside_tol)
     return J
+
+
+def _number(text: str):
+    try:
+        v = float(text)
+    except ValueError:
+        return text
+    if math.isnan(v):
+        return None
+    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def sidecar_records() -> tuple[list[dict], list[dict]]:
+    """(dof records, muscle records) in the sidecar format: from ``models/runmad.json``, or
+    else from the reference tables in ``../shared/runmad`` (the test skips without both)."""
+    if SIDECAR_PATH.exists():
+        data = json.loads(SIDECAR_PATH.read_text())
+        return data["dofs"], data["muscles"]
+    if not (SHARED_RUNMAD_DIR / "muscles.csv").exists():
+        pytest.skip("neither models/runmad.json nor ../shared/runmad is available")
+    dofs = _read_csv(SHARED_RUNMAD_DIR / "dofs.csv")
+    poly = json.loads((SHARED_RUNMAD_DIR / "muscle_polynomials.json").read_text())
+    paths = {m["name"]: m for m in poly["muscles"]}
+    muscles = _read_csv(SHARED_RUNMAD_DIR / "muscles.csv")
+    for rec in muscles:
+        rec["dof_names"] = str(rec["dof_names"]).split(";")
+        p = paths[rec["name"]]
+        rec["path"] = {k: p[k] for k in ("dof_names", "exponents", "coefficients_m")}
+    return dofs, muscles

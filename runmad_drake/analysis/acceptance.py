@@ -6,8 +6,10 @@ IPOPT converging is not enough: converged optima of the running problems include
 and gaits that pass all of those and still are not running at the tracked speed (a 1.21 s
 cycle against the data's 0.771 s, 7 BW contact spikes). :func:`running_verdict` checks:
 
-* **always** (every running cycle): converged; mean vertical GRF 1 BW ± 2 % (a periodic
-  cycle carries the body weight exactly); each foot on the ground 20–45 % of the cycle
+* **always** (every running cycle): converged; mean vertical GRF 1 BW ± 2 % (over a
+  periodic cycle the vertical ground impulse is m g T for the continuous dynamics; the
+  discretised one can trade limb motion for ground force, which the band rules out); each
+  foot on the ground 20–45 % of the cycle
   (:data:`~runmad_drake.analysis.checks.RUNNING_STANCE_RANGE`); exactly one stance phase
   per foot per cycle (:func:`~runmad_drake.analysis.gait.stance_phases`); each foot's
   peak vertical GRF at most :data:`PEAK_GRF_FACTOR` times the data's peak plus two SDs
@@ -21,6 +23,8 @@ cycle against the data's 0.771 s, 7 BW contact spikes). :func:`running_verdict` 
   SD (RMS / SD per angle, averaged). A prediction (curved running's ``mode = "predict"``)
   tracks the straight data only loosely, heading-relative and at another speed, so it is
   judged by the checks that need no data, and the lean. The
+  duration is judged only where it was free (a fixed ``--duration`` is the user's), the
+  timing only where both the result and the data have one stance phase per foot. The
   GRF is judged by its timing and its peak, not by a plain RMS, which punishes a small
   timing shift: a good gait whose contact comes 4 % of the cycle late has a vertical-GRF
   RMS of 52 % BW on that foot;
@@ -30,7 +34,7 @@ cycle against the data's 0.771 s, 7 BW contact spikes). :func:`running_verdict` 
 Derivation of the bounds from the data's own variability (the bundled straight running:
 T = 0.771 s, SD 0.017 s; stance 28.5 % per foot; vertical GRF peaks 2.68 / 2.71 BW, SD
 0.07 / 0.06 BW; angle SDs 2.1° on average, floored at 2° as the tracking cost does):
-10 % of the duration is six of its SDs; 10 % of the cycle is 77 ms, a third of a stance;
+10 % of the duration is 4.5 of its SDs; 10 % of the cycle is 77 ms, a third of a stance;
 1.5 times the peak plus two SDs is 4.2 BW, above every measured running peak at 4 m/s
 (≈ 2.5–3 BW) and far below the contact spikes of non-running optima; 2.5 SDs on average
 keeps the data-started optima (1.6 at N = 50, 2.0 at N = 10) inside.
@@ -215,6 +219,8 @@ def running_verdict(result, model, dynamics, data=None) -> Verdict:
         if len(data_stance["phases"]) != 1:
             continue
         mine, theirs = stance["phases"][0], data_stance["phases"][0]
+        if None in (mine["touchdown_s"], theirs["touchdown_s"]):
+            continue  # a foot on the ground all cycle: its stance fraction check fails
         timing = TIMING_TOLERANCE + 1.0 / N
         for event, key in (("touchdown", "touchdown_s"), ("toe_off", "toe_off_s")):
             offset = _cycle_offset(mine[key] / T, theirs[key] / data.duration)
@@ -229,7 +235,7 @@ def running_verdict(result, model, dynamics, data=None) -> Verdict:
             )
         ours, data_fraction = mine["duration_s"] / T, theirs["duration_s"] / data.duration
         rel = ours / data_fraction - 1.0
-        allowed = STANCE_DURATION_TOLERANCE + 2.0 / N
+        allowed = STANCE_DURATION_TOLERANCE + (2.0 / N) / data_fraction  # + two intervals
         _check(
             out,
             f"stance_duration_{foot}_relative",

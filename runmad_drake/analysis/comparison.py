@@ -98,7 +98,6 @@ PELVIS_DOFS = DOF_NAMES[:6]
 #: The pelvis translations in DOF order.
 TRANSLATION_NAMES = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 
-_I_TX, _I_TY, _I_TZ = 3, 4, 5
 _PHASE_TOL = 1e-6
 
 
@@ -293,11 +292,11 @@ def comparison_series(
         m_sd[dof] = f * np.sqrt(v.var)
 
     q = x[:, layout.Q]
-    p_sim = q[:, [_I_TX, _I_TY, _I_TZ]]
+    p_sim = q[:, [layout.I_TX, layout.I_TY, layout.I_TZ]]
     if has_end:
         chord_sim = p_sim[-1, [0, 2]] - p_sim[0, [0, 2]]
     else:
-        chord_sim = x[:N, layout.QDOT][:, [_I_TX, _I_TZ]].mean(axis=0) * T
+        chord_sim = x[:N, layout.QDOT][:, [layout.I_TX, layout.I_TZ]].mean(axis=0) * T
     if not align_heading:
         chord_sim = np.zeros(2)
     trans, _, psi_sim = chord_frame(p_sim, chord_sim)

@@ -218,16 +218,16 @@ def gait_metrics(result, model, dynamics, turn: str = "left") -> dict[str, Any]:
       chord = ‖v‖ T); ``pelvis_path_speed_m_s`` [m/s]: the mean over the nodes of the
       horizontal pelvis speed ``√(ṫx² + ṫz²)``.
     * ``legs[side]["stance"]`` (side ``"r"``/``"l"``): :func:`stance_phases` of the foot's
-      vertical GRF (``dynamics.grf``, [BW]): ``time_s`` [s] (interpolated crossings),
-      ``fraction`` [-], node count ``nodes`` and ``fraction_nodes`` (``nodes / N``) and
-      the phases (stance phases that wrap around the cycle end are one phase).
+      vertical GRF (:func:`~runmad_drake.analysis.loads.ground_reactions`, [BW]):
+      ``time_s`` [s] (interpolated crossings), ``fraction`` [-], node count ``nodes``
+      and ``fraction_nodes`` (``nodes / N``) and the phases (stance phases that wrap
+      around the cycle end are one phase).
     * ``legs[side]["position_m"]`` [m]: the foot's cycle-averaged centre of pressure
       coordinate: the mean of its contact points' radial distance ``ρ`` (curve) or
       lateral coordinate ``ℓ`` (straight), each point weighted by its own vertical
-      contact force ``max(F_y, 0)`` [N] (``dynamics.contact_forces``), over the foot's
-      stance nodes (``dynamics.contact_kinematics(q, q̇).p``, points
-      ``dynamics.right_points`` / ``dynamics.left_points``). For points on the ground
-      this is the force-weighted time mean of the foot's centre of pressure.
+      contact force ``max(F_y, 0)`` [N] (the same ground reactions), over the foot's
+      stance nodes. For points on the ground this is the force-weighted time mean of the
+      foot's centre of pressure.
     * ``step_width_m`` [m]: curve: ``ρ_outside − ρ_inside``; straight: ``ℓ_r − ℓ_l``
       (lateral distance right minus left). Both equal ``ℓ_r − ℓ_l`` (module docstring),
       so the value is continuous from a large radius to ``r = ∞`` for a left turn.
@@ -273,7 +273,7 @@ def gait_metrics(result, model, dynamics, turn: str = "left") -> dict[str, Any]:
     Raises:
         ValueError: unknown ``turn``, a curve run the other way, or not a running cycle.
     """
-    from runmad_drake.analysis.loads import joint_moments
+    from runmad_drake.analysis.loads import ground_reactions, joint_moments
 
     s = turn_sign(turn)
     N = cycle_node_count(result)
@@ -308,16 +308,11 @@ def gait_metrics(result, model, dynamics, turn: str = "left") -> dict[str, Any]:
             return p @ e_right
 
     # ---------------------------------------------------------------- ground contact
-    grf = np.array([dynamics.grf(q[k], qd[k]) for k in range(N)])  # (N, 6) [BW]
-    pts = np.empty((N, dynamics.n_contacts, 3))
-    fpt = np.empty((N, dynamics.n_contacts, 3))
-    for k in range(N):
-        ck = dynamics.contact_kinematics(q[k], qd[k])
-        pts[k] = ck.p
-        fpt[k] = dynamics.contact_forces(q[k], qd[k])
-    ell = lateral(pts)  # (N, 16)
-    fy_pt = np.maximum(fpt[..., 1], 0.0)  # (N, 16) [N]
-    point_idx = {"r": np.asarray(dynamics.right_points), "l": np.asarray(dynamics.left_points)}
+    loads = ground_reactions(model, X)
+    grf = loads.grf_bw  # (N, 6) [BW]
+    ell = lateral(loads.points)  # (N, 16)
+    fy_pt = np.maximum(loads.point_forces[..., 1], 0.0)  # (N, 16) [N]
+    point_idx = dict(zip(_SIDES, loads.foot_points, strict=True))
     jm = joint_moments(model, X, np.asarray(result.u, dtype=float)[:N]).total  # (N, 33)
     legs: dict[str, dict[str, Any]] = {}
     w_all = np.zeros_like(fy_pt)

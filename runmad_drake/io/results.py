@@ -270,10 +270,16 @@ class Result:
         p = Path(path)
         if not p.is_file():
             raise FileNotFoundError(f"result file not found: {str(p)!r}")
+        with open(p, "rb") as fh:
+            magic = fh.read(4)
+        if magic != b"PK\x03\x04":  # every .npz is a zip archive
+            raise ResultFileError(f"{p}: not a runmad_drake result file (not an .npz archive)")
         try:
             npz = np.load(p, allow_pickle=False)
         except Exception as exc:
-            raise ResultFileError(f"{p}: not a readable .npz result file ({exc})") from None
+            raise ResultFileError(
+                f"{p}: not a runmad_drake result file (unreadable .npz: {exc})"
+            ) from None
         with npz:
             if "metadata" not in npz.files:
                 raise ResultFileError(f"{p}: not a runmad_drake result file (no metadata entry)")

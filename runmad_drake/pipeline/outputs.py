@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -43,9 +44,9 @@ from runmad_drake.analysis.checks import physical_checks, tracking_quality
 from runmad_drake.analysis.clearance import min_leg_distance
 from runmad_drake.analysis.comparison import comparison_series, summarize_comparison
 from runmad_drake.analysis.loads import ground_reactions, joint_moments
-from runmad_drake.data.tracking import load_bundled
 from runmad_drake.dynamics import muscles as muscle_model
 from runmad_drake.io.atomic import atomic_write_text
+from runmad_drake.io.folders import holds_other_files, publish_run, staging_folder
 from runmad_drake.io.opensim_files import (
     write_external_loads_xml,
     write_grf_mot,
@@ -116,15 +117,51 @@ def write_outputs(
     figures: bool = True,
     animation: bool = True,
     tracking=None,
+    compare_with=None,
     extra_summary: dict | None = None,
 ) -> Path:
     """Write the output folder of one solve (see the module docstring for the layout).
 
-    The result is saved first (atomically; a failed solve never replaces a successful
-    ``result.npz``: it goes to ``result.failed.npz``), then the exports.
+    The whole folder is written aside and published in one rename
+    (:mod:`runmad_drake.io.folders`): files of two runs never mix; an earlier run in
+    ``out_dir`` moves to ``out_dir/previous/`` when this run converged, and an unconverged
+    run beside an earlier converged one goes to ``<out_dir>.failed/`` instead.
+
+    Args:
+        result, model, dynamics: the solution, its model and dynamics.
+        out_dir: the folder.
+        figures, animation: write ``figures/`` and ``animation.html``.
+        tracking: the :class:`~runmad_drake.data.tracking.TrackingData` the problem
+            tracked (the verdict's comparisons, the figures' bands and, for a straight
+            cycle, ``summary["tracking"]``), or None.
+        compare_with: measured data to compare a cycle with as the paper's Fig. S2 does
+            (joint moments and the pelvis path; e.g. ``load_bundled("curved")`` for a
+            curved prediction): ``summary["measured_curved_comparison"]`` and its figures.
+        extra_summary: further ``summary.json`` entries.
+
+    Returns:
+        The folder the run is in (``out_dir``, or ``<out_dir>.failed``).
+
+    Raises:
+        FileExistsError: ``out_dir`` is a non-empty folder that is not a run folder.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(out_dir)
+    if holds_other_files(final):
+        raise FileExistsError(f"{final} holds files that are not a runmad run; not replaced")
+    out = staging_folder(final)
+    try:
+        _write_run(result, model, dynamics, out, figures, animation, tracking, compare_with,
+                   extra_summary)  # fmt: skip
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    return publish_run(out, final, bool(result.solver.success))
+
+
+def _write_run(
+    result, model, dynamics, out: Path, figures, animation, tracking, compare_with, extra_summary
+) -> None:
+    """The files of :func:`write_outputs` in the (staging) folder ``out``."""
     saved = result.save(out / "result.npz")
     export_opensim(result, model, dynamics, out)
     q = result.x[:, layout.Q]
@@ -149,7 +186,8 @@ def write_outputs(
     summary["check_failures"] = verdict.failures
     if "random_start" in result.problem:  # a multi-start: the seeds tried and their outcomes
         summary["random_start"] = result.problem["random_start"]
-    if tracking is not None and result.n_nodes > 1 and result.problem.get("name") == "running":
+    if tracking is not None and result.n_nodes > 1 and "radius" not in result.problem:
+        # a straight cycle tracks the data in the world frame (on a circle: heading-relative)
         summary["tracking"] = tracking_quality(result, model, dynamics, tracking)
     moments = None
     comparison = None
@@ -161,11 +199,9 @@ def write_outputs(
             "node": legs["node"],
             "pair": list(legs["pair"]),
         }
-        if str(result.problem.get("name", "")).startswith("curved"):
-            # the paper's Fig. S2: against the *measured curved* running (moments, pelvis)
-            measured = load_bundled("curved")
-            series = comparison_series(result, model, measured, moments=moments)
-            comparison = (series, measured, summarize_comparison(series))
+        if compare_with is not None:  # the paper's Fig. S2 (moments, pelvis path)
+            series = comparison_series(result, model, compare_with, moments=moments)
+            comparison = (series, compare_with, summarize_comparison(series))
             summary["measured_curved_comparison"] = comparison[2]
     if extra_summary:
         summary.update(extra_summary)
@@ -202,4 +238,3 @@ def write_outputs(
             t, qa, gr = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(gr, 2, 0)
         export_html(model, t, qa, out / "animation.html", grf=gr)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
-    return out

@@ -14,7 +14,7 @@ from runmad_drake.model.paths import model_hash
 
 #: ``SolveResult.details`` entries that are totals over a solve (summed over stages).
 _SUMMED_DETAILS = ("eval_time_s", "jacobian_time_s", "num_evaluations", "num_jacobian_evaluations")
-#: ``details`` keys under which :func:`_two_stages` records a first stage.
+#: ``details`` keys under which a two-stage solve (``pipeline.stages``) records its first stage.
 _STAGE_LABELS = ("coarse", "soft_start")
 
 

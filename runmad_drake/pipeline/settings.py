@@ -12,7 +12,7 @@ from runmad_drake.problems.base import (
     DEFAULT_SOFT_START_MAX_ITER,
     DEFAULT_SOFT_START_MU_STRATEGY,
 )
-from runmad_drake.solvers.options import MU_STRATEGIES
+from runmad_drake.solvers.options import MU_STRATEGIES, SOLVER_NAMES
 
 #: ``JobSettings.soft_start_weight`` / ``soft_start_rows`` / ``soft_start_max_iter`` /
 #: ``soft_start_nodes`` / ``soft_start_mu_strategy`` / ``random_attempts`` value meaning
@@ -45,7 +45,8 @@ class JobSettings:
             a good start; measured at N = 10 straight running: default 1500 iterations
             without convergence, warm barrier 302 iterations to Solve_Succeeded. Not for
             a standing result starting a running problem (that start is far from the
-            solution; IPOPT's default barrier is used, see :func:`guess_from_static_pose`).
+            solution; IPOPT's default barrier is used, see
+            :func:`~runmad_drake.transcription.initial_guess.guess_from_static_pose`).
         restart_when_stalled: if IPOPT stops at ``max_iter`` at a feasible point, restart
             once from that iterate with the warm-start barrier options (measured at N = 10:
             a run stalled at objective 10.93 after 3000 iterations converged in 302 more).
@@ -120,6 +121,28 @@ class JobSettings:
         default_factory=lambda: copy.deepcopy(FIRST_STAGE_IPOPT_OPTIONS)
     )
     options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Check the fields (``ValueError`` naming the field and its range)."""
+        if self.solver not in SOLVER_NAMES:
+            raise ValueError(
+                f"JobSettings.solver must be one of {SOLVER_NAMES}, got {self.solver!r}"
+            )
+        if not isinstance(self.init, str) or not self.init:
+            raise ValueError(
+                f"JobSettings.init must be {NAMED_INITS} or a result file, got {self.init!r}"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"JobSettings.seed must be an integer >= 0, got {self.seed!r}")
+        m = self.max_iter
+        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
+            raise ValueError(f"JobSettings.max_iter must be an integer >= 1 or None, got {m!r}")
+        t = self.tol
+        if t is not None and not (isinstance(t, int | float) and math.isfinite(t) and t > 0):
+            raise ValueError(f"JobSettings.tol must be a finite number > 0 or None, got {t!r}")
+        c = self.coarse_nodes
+        if c is not None and (isinstance(c, bool) or not isinstance(c, int) or c < 2):
+            raise ValueError(f"JobSettings.coarse_nodes must be an integer >= 2 or None, got {c!r}")
 
 
 #: IPOPT settings of first stages (coarse N, soft dynamics): also stop at IPOPT's

@@ -102,8 +102,6 @@ def _solve_stages(
     problem itself (with one restart when it stalls feasibly at ``max_iter``)."""
     coarse = settings.coarse_nodes
     if coarse is not None and problem.rebuild is not None and problem.traj.n_intervals > coarse:
-        if coarse < 2:
-            raise ValueError(f"JobSettings.coarse_nodes must be >= 2, got {coarse}")
         rest = replace(settings, coarse_nodes=None)
         # the coarse problem's own soft stage runs at the coarse N unless a node count is
         # given (the problem's node fraction applies to the problem's own N only)

@@ -4,6 +4,7 @@ soft-start recipe), the effort terms, and the running problems' tracking weights
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,7 +13,7 @@ from runmad_drake import layout
 from runmad_drake.analysis.acceptance import is_running_gait
 from runmad_drake.constants import MIN_ANGLE_VARIANCE, MIN_GRF_VARIANCE
 from runmad_drake.transcription import bounds as bounds_mod
-from runmad_drake.transcription.collocation import Trajectory
+from runmad_drake.transcription.collocation import SCHEMES, Trajectory
 from runmad_drake.transcription.constraints import check_band
 from runmad_drake.transcription.costs import add_power_sum_cost, add_regularization_cost
 
@@ -127,16 +128,81 @@ OBJECTIVE_WEIGHTS = (
 )
 
 
+#: Peak memory of a running solve, estimated as ``BASE + PER_INTERVAL · N`` [MiB]: measured
+#: 276 / 328 / 430 MiB at N = 25 / 50 / 100 from the data guess, 419–461 MiB at N = 50 from
+#: random guesses (benchmarks/results/scaling.md, solve_times_n50.md); twice the measured
+#: slope covers the factor's growth in a random start's exact stage.
+MEMORY_BASE_MIB = 250.0
+MEMORY_PER_INTERVAL_MIB = 4.0
+
+
+def available_memory_mib() -> float | None:
+    """The memory the kernel can give a new process now [MiB] (``MemAvailable`` of
+    ``/proc/meminfo``), or None where that is unknown."""
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def check_problem_size(n_intervals: int) -> None:
+    """Refuse an ``n_intervals`` whose estimated peak memory
+    (:data:`MEMORY_BASE_MIB` + :data:`MEMORY_PER_INTERVAL_MIB` · N) exceeds the memory
+    available now, before anything is built; raises ``ValueError`` naming ``n_intervals``
+    with the estimate."""
+    need = MEMORY_BASE_MIB + MEMORY_PER_INTERVAL_MIB * n_intervals
+    have = available_memory_mib()
+    if have is not None and need > have:
+        raise ValueError(
+            f"n_intervals = {n_intervals} needs about {need / 1024:.1f} GiB of memory "
+            f"({MEMORY_BASE_MIB:.0f} MiB + {MEMORY_PER_INTERVAL_MIB:.0f} MiB per interval), "
+            f"but {have / 1024:.1f} GiB are available"
+        )
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
 def check_running_settings(settings) -> None:
     """The checks both running problems' settings share; raises ``ValueError`` naming the
-    field: ``n_intervals`` an integer >= 2, the :data:`OBJECTIVE_WEIGHTS` >= 0, the impulse
+    field: ``n_intervals`` an integer >= 2 that fits in memory (:func:`check_problem_size`),
+    the :data:`OBJECTIVE_WEIGHTS` finite and >= 0, ``speed`` None or a pair ``(v_x, v_z)``
+    of finite m/s, ``scheme`` a collocation scheme, ``tracked_angles`` None or a sequence
+    of DOF names, ``duration_bounds`` None or finite ``0 < lo <= hi`` [s], the impulse
     bands valid (:func:`~runmad_drake.transcription.constraints.check_band`)."""
     n = settings.n_intervals
-    if int(n) != n or n < 2:
-        raise ValueError(f"n_intervals must be an integer >= 2, got {n}")
+    if not _is_number(n) or int(n) != n or n < 2:
+        raise ValueError(f"n_intervals must be an integer >= 2, got {n!r}")
+    check_problem_size(int(n))
     for name in OBJECTIVE_WEIGHTS:
-        if not getattr(settings, name) >= 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(settings, name)}")
+        v = getattr(settings, name)
+        if not (_is_number(v) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    speed = settings.speed
+    if speed is not None:
+        ok = isinstance(speed, tuple | list) and len(speed) == 2
+        if not (ok and all(_is_number(v) and math.isfinite(v) for v in speed)):
+            raise ValueError(
+                f"speed must be None or a pair (v_x, v_z) of finite m/s, got {speed!r}"
+            )
+    if settings.scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}, got {settings.scheme!r}")
+    angles = getattr(settings, "tracked_angles", None)
+    if angles is not None and (
+        isinstance(angles, str) or not all(isinstance(a, str) for a in angles)
+    ):
+        raise ValueError(f"tracked_angles must be None or a sequence of DOF names, got {angles!r}")
+    bounds = settings.duration_bounds
+    if bounds is not None:
+        ok = isinstance(bounds, tuple | list) and len(bounds) == 2
+        if not (ok and all(_is_number(v) and math.isfinite(v) for v in bounds)):
+            raise ValueError(f"duration_bounds must be two finite numbers [s], got {bounds!r}")
+        if not 0 < bounds[0] <= bounds[1]:
+            raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi [s], got {bounds!r}")
     check_band("vertical_impulse_band", settings.vertical_impulse_band)
     check_band("foot_impulse_band", settings.foot_impulse_band)
 

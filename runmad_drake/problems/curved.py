@@ -168,6 +168,7 @@ class CurvedSettings:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the field and its allowed range."""
+        check_running_settings(self)
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.turn not in curve_mod.TURNS:
@@ -185,7 +186,6 @@ class CurvedSettings:
                 raise ValueError(f"speed must be a pair (v_x, v_z) of finite m/s, got {sp!r}")
             if not 0.5 <= math.hypot(*sp) <= 10.0:
                 raise ValueError(f"speed norm must be in [0.5, 10] m/s, got {math.hypot(*sp):g}")
-        check_running_settings(self)
         d = self.duration
         if isinstance(d, str):
             if d != "data":

@@ -1,6 +1,6 @@
 """Per-solve bookkeeping the backends share: iteration history, progress output, and
-stop requests (Ctrl-C: the first SIGINT asks the solve to stop at the next iteration, the
-second raises ``KeyboardInterrupt``)."""
+stop requests (Ctrl-C, SIGTERM or SIGHUP: the first asks the solve to stop at the next
+iteration, the second raises ``KeyboardInterrupt``)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,13 @@ from typing import Any
 
 from .result import IterationRecord
 
-__all__ = ["ProgressCallback", "SolveInterrupted", "SolveMonitor", "print_progress"]
+__all__ = ["STOP_SIGNALS", "ProgressCallback", "SolveInterrupted", "SolveMonitor", "print_progress"]
+
+#: Signals that stop a solve at its next iteration with the last iterate kept: Ctrl-C and
+#: what job schedulers (SLURM, ``timeout``, container stops) send.
+STOP_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
 
 #: ``progress(record)`` is called once per iteration; raise KeyboardInterrupt to stop.
 ProgressCallback = Callable[[IterationRecord], Any]
@@ -84,21 +90,25 @@ class SolveMonitor:
                 self.request_stop("interrupted")
 
     @contextlib.contextmanager
-    def sigint_guard(self) -> Iterator[None]:
-        """Within the block, the first SIGINT only requests a stop; the second raises."""
+    def signal_guard(self) -> Iterator[None]:
+        """Within the block, the first of :data:`STOP_SIGNALS` (Ctrl-C, or a scheduler's
+        SIGTERM / SIGHUP) only requests a stop; the second raises ``KeyboardInterrupt``."""
         if threading.current_thread() is not threading.main_thread():
             yield
             return
-        old = signal.getsignal(signal.SIGINT)
+        old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
 
         def handler(signum: int, frame: Any) -> None:
             if self.stop_requested:
-                signal.signal(signal.SIGINT, old)
+                for s, h in old.items():
+                    signal.signal(s, h)
                 raise KeyboardInterrupt
             self.request_stop("interrupted")
 
-        signal.signal(signal.SIGINT, handler)
+        for s in STOP_SIGNALS:
+            signal.signal(s, handler)
         try:
             yield
         finally:
-            signal.signal(signal.SIGINT, old)
+            for s, h in old.items():
+                signal.signal(s, h)

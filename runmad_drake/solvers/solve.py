@@ -101,5 +101,5 @@ def solve(
         from .drake_backends import solve_drake_ipopt as backend
     else:
         from .drake_backends import solve_drake_snopt as backend
-    with monitor.sigint_guard():
+    with monitor.signal_guard():
         return backend(prog, x0, options, monitor)

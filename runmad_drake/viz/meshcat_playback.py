@@ -37,12 +37,12 @@ from pydrake.geometry import (
     Meshcat,
     MeshcatAnimation,
     MeshcatCone,
+    MeshcatParams,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     Rgba,
     Role,
     Sphere,
-    StartMeshcat,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
@@ -392,6 +392,19 @@ def _show_frame(
     _draw_overlays(viewer.meshcat, frames, k, contact_points, t_rec)
 
 
+#: Where a viewer listens unless told otherwise: this machine only (``runmad show --host``
+#: to share it on purpose).
+DEFAULT_HOST = "localhost"
+
+
+def start_meshcat(host: str = DEFAULT_HOST, port: int | None = None) -> Meshcat:
+    """A Meshcat server listening on ``host`` only (default: this machine), with its URL
+    printed (Drake's own ``StartMeshcat`` listens on every interface)."""
+    meshcat = Meshcat(MeshcatParams(host=host, port=port))
+    print(f"meshcat listening at {meshcat.web_url()}", flush=True)
+    return meshcat
+
+
 def _open_scene(meshcat: Meshcat, frames: PlaybackFrames, contact_points: bool) -> _Viewer:
     """A viewer on ``meshcat`` with the scene set up, the first frame shown and the camera
     at the runner's right side."""
@@ -431,7 +444,7 @@ def play(
     Args:
         model: the loaded model (its tables; the viewer has its own plant).
         time: (n,) node times [s]; q: (n, 33) coordinates [rad | m].
-        meshcat: viewer to use (default: ``StartMeshcat()``, which prints its URL).
+        meshcat: viewer to use (default: :func:`start_meshcat`, on this machine only).
         loop: repeat the motion (until Ctrl-C, the Stop button or ``max_loops``).
         rate: playback speed factor (1 = real time, 0.5 = half speed), > 0.
         grf, cop: ground reaction forces [BW] / centres of pressure [m], see
@@ -448,7 +461,7 @@ def play(
         raise ValueError(f"rate must be a positive finite number, got {rate}")
     frames = compute_frames(model, time, q, fps=fps, grf=grf, cop=cop, grf_scale=grf_scale)
     if meshcat is None:
-        meshcat = StartMeshcat()
+        meshcat = start_meshcat()
     viewer = _open_scene(meshcat, frames, contact_points)
     slider, button = "playback rate", "Stop playback"
     if controls:
@@ -521,7 +534,8 @@ def export_html(
     frames = compute_frames(model, time, q, fps=fps, grf=grf, cop=cop, grf_scale=grf_scale)
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    mc = meshcat if meshcat is not None else Meshcat()
+    # recorded and written to a file; the server only listens on this machine meanwhile
+    mc = meshcat if meshcat is not None else Meshcat(MeshcatParams(host=DEFAULT_HOST))
     mc.Delete()
     mc.DeleteRecording()
     viewer = _open_scene(mc, frames, contact_points)

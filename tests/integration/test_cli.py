@@ -308,3 +308,139 @@ def test_a_converged_cycle_that_is_not_a_running_gait_exits_1(monkeypatch, tmp_p
         assert summary["acceptance"]["accepted"] is (status == 0)
         assert summary["check_failures"] == summary["acceptance"]["failures"]
         assert (out / "result.npz").is_file()
+
+
+def test_an_interrupted_solve_exits_130_after_writing(monkeypatch, tmp_path, capsys):
+    """A solve stopped by Ctrl-C (status "interrupted") writes its last iterate and exits
+    130, with a last line that says so (the solve is replaced: only the ending is tested)."""
+    import dataclasses
+
+    import runmad_drake.pipeline as pipeline
+    from runmad_drake.io.results import Result
+
+    result = Result.load(Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz")
+    result.solver = dataclasses.replace(result.solver, status="interrupted", success=False)
+    monkeypatch.setattr(pipeline, "solve_problem", lambda *a, **k: (result, None))
+    out = tmp_path / "o"
+    argv = ["run", "--nodes", "4", "--quiet", "--no-figures", "--no-animation", "--out", str(out)]
+    assert main(argv) == 130
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith("interrupted: the last")
+    assert (out / "result.failed.npz").is_file() or (out / "result.npz").is_file()
+
+
+@pytest.mark.parametrize(
+    ("command", "flag", "target", "fragment"),
+    [
+        ("standing", "--out", "file", "names a file, not a folder"),
+        ("standing", "--out", "file/sub", "is below a file"),
+        ("run", "--out", "", "must name a folder"),
+        ("export", "--to", "file", "names a file, not a folder"),
+        ("plot", "--to", "file", "names a file, not a folder"),
+    ],
+)
+def test_a_bad_output_folder_is_refused_before_any_work(tmp_path, command, flag, target, fragment):
+    """The output location is checked first: one line naming the option, exit status 2,
+    and the file that was in the way is untouched."""
+    blocker = tmp_path / "file"
+    blocker.write_text("keep me")
+    path = "" if target == "" else str(tmp_path / target)
+    result = Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz"
+    args = [command, str(result)] if command in ("export", "plot") else [command]
+    proc = run_cli(*args, flag, path)
+    assert_user_error(proc, flag, fragment)
+    assert blocker.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGHUP"])
+def test_a_scheduler_signal_stops_the_solve_and_keeps_the_last_iterate(tmp_path, signal_name):
+    """A real ``runmad run`` process gets SIGTERM (as SLURM or ``timeout`` send) or SIGHUP
+    in the middle of its iterations: it stops at the next iteration, writes the last
+    iterate as an interrupted result, says so and exits 130."""
+    import signal
+    import time
+
+    from runmad_drake.io.results import Result
+
+    out = tmp_path / "out"
+    argv = ["run", "--nodes", "6", "--init", "random", "--random-attempts", "1"]
+    argv += ["--max-iter", "3000", "--no-figures", "--no-animation", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "runmad_drake.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 300
+    try:
+        for line in proc.stdout:  # progress: one line per iteration
+            if line.startswith("iter") and int(line.split()[1].rstrip("r")) >= 5:
+                proc.send_signal(getattr(signal, signal_name))
+                break
+            assert time.monotonic() < deadline, "no iterations within 300 s"
+        rest, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (proc.returncode, err[-2000:])
+    assert "Traceback" not in err
+    assert rest.strip().splitlines()[-1].startswith("interrupted: the last iterate is written")
+    assert Result.load(out / "result.npz").solver.status == "interrupted"
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (("run", "--nodes", "5", "--coarse-nodes", "10"), "--coarse-nodes must be less than"),
+        (
+            ("curve", "--radius", "5", "--speed", "3", "--nodes", "4", "--coarse-nodes", "4"),
+            "--coarse-nodes must be less than",
+        ),  # fmt: skip
+        (("run", "--nodes", "1000000", "--max-iter", "3"), "GiB of memory"),
+        (("run", "--nodes", "x"), "--nodes must be an integer"),
+        (("curve", "--speed", "3"), "required: --radius"),
+    ],
+)
+def test_what_would_be_ignored_or_run_out_of_memory_is_refused(tmp_path, args, fragment):
+    """A coarse stage that would be skipped, a problem too large for the machine's memory
+    (refused from the estimate before anything is built) and argparse's own errors: one
+    line, exit status 2."""
+    proc = run_cli(*args, "--out", str(tmp_path / "o"))
+    assert_user_error(proc, fragment)
+    assert "usage:" not in proc.stderr
+
+
+def test_init_standing_counts_the_standing_solve(tmp_path):
+    """``--init standing`` solves standing first (with ``--random-attempts``) and reports
+    its iterations and time in the run's totals and in ``problem["standing_start"]``."""
+    from runmad_drake.io.results import Result
+
+    out = tmp_path / "o"
+    argv = ["run", "--nodes", "4", "--init", "standing", "--random-attempts", "1"]
+    argv += ["--max-iter", "3", "--quiet", "--no-figures", "--no-animation", "--out", str(out)]
+    assert main(argv) in (0, 1)
+    found = [p for p in (out, tmp_path / "o.failed") if (p / "result.npz").is_file()]
+    result = Result.load(found[0] / "result.npz")
+    standing = result.problem["standing_start"]
+    assert standing["iterations"] > 0 and standing["status"] in (
+        "Solve_Succeeded", "Solved_To_Acceptable_Level")  # fmt: skip
+    assert result.solver.iterations >= standing["iterations"] + 1
+    assert result.solver.wall_time >= standing["wall_time_s"]
+
+
+def test_results_that_cannot_be_used_are_named(tmp_path):
+    """A result with NaN states is refused by ``plot`` (not a raw Drake failure), a text
+    file given to ``--init`` is "not a runmad_drake result file" (not numpy's pickle hint)."""
+    from runmad_drake.io.results import Result
+
+    good = Result.load(Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz")
+    x = good.x.copy()
+    x[3, 5] = np.nan
+    bad = Result(time=good.time, x=x, u=good.u, duration=good.duration, speed=good.speed,
+                 problem=good.problem, solver=good.solver, periodic=good.periodic,
+                 model_hash=good.model_hash)  # fmt: skip
+    bad.save(tmp_path / "nan.npz", protect_success=False)
+    proc = run_cli("plot", str(tmp_path / "nan.npz"), "--to", str(tmp_path / "fig"))
+    assert_user_error(proc, "not finite", "node 3")
+    (tmp_path / "notes.txt").write_text("not a result")
+    proc = run_cli("run", "--init", str(tmp_path / "notes.txt"), "--out", str(tmp_path / "o"))
+    assert_user_error(proc, "not a runmad_drake result file")

@@ -93,6 +93,27 @@ def test_a_contact_spike_is_rejected(model, dyn, good, straight):
     assert check.value > limit and check.bound.endswith(f"{limit:.2f} BW")
 
 
+def test_a_foot_that_never_lifts_is_rejected_without_a_crash(
+    model, dyn, good, straight, monkeypatch
+):
+    """A right foot with load at every node (its vertical GRF raised by 0.5 BW throughout;
+    the ground reactions are replaced, the rest of the verdict is the real one): a stance
+    over the whole cycle has no touchdown to compare; the stance checks say what is wrong."""
+    N = good.n_nodes - 1
+    real = ground_reactions(model, good.x[:N])
+    grf = real.grf_bw.copy()
+    grf[:, 1] += 0.5
+
+    class Loaded:
+        grf_bw = grf
+
+    monkeypatch.setattr(acceptance, "ground_reactions", lambda model, x: Loaded)
+    verdict = running_verdict(good, model, dyn, straight)
+    assert {"stance_fraction_r", "mean_vertical_grf_bw"} <= _failed(verdict)
+    assert "touchdown_r_offset" not in {c.name for c in verdict.checks}
+    assert "stance of the right foot 100 % of the cycle" in " ".join(verdict.failures)
+
+
 def test_without_data_only_the_physics_are_judged(model, dyn, good):
     verdict = running_verdict(good, model, dyn, None)
     assert verdict.accepted

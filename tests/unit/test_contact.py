@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import FD_STEP
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 
 from runmad_drake.dynamics.contact import (
@@ -14,7 +15,6 @@ from runmad_drake.dynamics.contact import (
     penetration_depth,
 )
 
-FD_STEP = 1e-6
 BW = 74.9646 * 9.80665  # toolbox body weight [N] (tali massless)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import FD_STEP
 from pydrake.multibody.tree import JacobianWrtVariable
 from scipy.optimize import brentq
 
@@ -13,7 +14,6 @@ from runmad_drake import constants, layout
 from runmad_drake.dynamics import contact, muscles
 from runmad_drake.dynamics.residual import ROW_ACT, ROW_CON, ROW_MB
 
-FD_STEP = 1e-6
 #: Per-entry tolerance of the Jacobian: |J - J_fd| <= REL_TOL * max(1, |J_fd|).
 REL_TOL = 1e-5
 #: Largest central difference allowed outside the declared pattern, relative to

@@ -220,8 +220,11 @@ def test_result_load_errors(tmp_path: Path) -> None:
     with pytest.raises(ResultFileError, match="not a runmad_drake result file"):
         Result.load(tmp_path / "other.npz")
     (tmp_path / "junk.npz").write_text("junk")
-    with pytest.raises(ResultFileError, match="not a readable"):
+    with pytest.raises(ResultFileError, match="not a runmad_drake result file .not an .npz"):
         Result.load(tmp_path / "junk.npz")
+    (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04 and then nothing")
+    with pytest.raises(ResultFileError, match="not a runmad_drake result file .unreadable"):
+        Result.load(tmp_path / "broken.npz")
     with pytest.raises(FileNotFoundError):
         Result.load(tmp_path / "none.npz")
 

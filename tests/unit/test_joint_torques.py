@@ -2,39 +2,19 @@
 
 from __future__ import annotations
 
-import csv
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import FD_STEP, sidecar_records
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 
 from runmad_drake.dynamics.joint_torques import ArmTorques, PassiveJointMoments
 
-REPO = Path(__file__).resolve().parents[2]
-SIDECAR = REPO / "models" / "runmad.json"
-SHARED = REPO.parent / "shared" / "runmad"
-FD_STEP = 1e-6
-
-
-def _number(text: str):
-    try:
-        v = float(text)
-    except ValueError:
-        return text if text != "" else None
-    return None if math.isnan(v) else v
-
 
 def load_dofs() -> list[dict]:
-    """DOF records in the sidecar format (sidecar if present, else ../shared dofs.csv)."""
-    if SIDECAR.exists():
-        return json.loads(SIDECAR.read_text())["dofs"]
-    if not (SHARED / "dofs.csv").exists():
-        pytest.skip("neither models/runmad.json nor ../shared/runmad is available")
-    with open(SHARED / "dofs.csv", newline="") as fh:
-        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    """DOF records in the sidecar format."""
+    return sidecar_records()[0]
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from helpers import FD_STEP
 from pydrake.multibody.tree import JointIndex
 from pydrake.systems.analysis import Simulator
 
@@ -26,7 +27,6 @@ from runmad_drake.model.paths import (
     SIDECAR_PATH,
 )
 
-FD_STEP = 1e-6
 FD_TOL = 1e-7  # central differences with h = 1e-6: truncation O(h²·f''') + round-off O(eps/h)
 
 

@@ -9,56 +9,18 @@ Data: the sidecar ``models/runmad.json`` when it exists, otherwise the reference
 
 from __future__ import annotations
 
-import csv
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import FD_STEP, sidecar_records
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from scipy.optimize import brentq
 
 from runmad_drake.dynamics import muscles as mus
 from runmad_drake.dynamics.muscles import MuscleParameters, MusclePaths
-
-REPO = Path(__file__).resolve().parents[2]
-SIDECAR = REPO / "models" / "runmad.json"
-SHARED = REPO.parent / "shared" / "runmad"
-FD_STEP = 1e-6
-
-
-def _number(text: str):
-    try:
-        v = float(text)
-    except ValueError:
-        return text
-    if math.isnan(v):
-        return None
-    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
-
-
-def _read_csv(path: Path) -> list[dict]:
-    with open(path, newline="") as fh:
-        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-
-
-def load_records() -> tuple[list[dict], list[dict]]:
-    """(dof records, muscle records) in the sidecar format."""
-    if SIDECAR.exists():
-        data = json.loads(SIDECAR.read_text())
-        return data["dofs"], data["muscles"]
-    if not (SHARED / "muscles.csv").exists():
-        pytest.skip("neither models/runmad.json nor ../shared/runmad is available")
-    dofs = _read_csv(SHARED / "dofs.csv")
-    poly = json.loads((SHARED / "muscle_polynomials.json").read_text())
-    paths = {m["name"]: m for m in poly["muscles"]}
-    muscles = _read_csv(SHARED / "muscles.csv")
-    for rec in muscles:
-        rec["dof_names"] = str(rec["dof_names"]).split(";")
-        p = paths[rec["name"]]
-        rec["path"] = {k: p[k] for k in ("dof_names", "exponents", "coefficients_m")}
-    return dofs, muscles
+from runmad_drake.model.paths import SHARED_RUNMAD_DIR, SIDECAR_PATH
 
 
 def fit_ranges(dofs: list[dict]) -> dict:
@@ -72,7 +34,7 @@ def fit_ranges(dofs: list[dict]) -> dict:
 
 @pytest.fixture(scope="module")
 def model():
-    dofs, muscles = load_records()
+    dofs, muscles = sidecar_records()
     names = [d["name"] for d in dofs]
     paths = MusclePaths(names, muscles, fit_ranges(dofs))
     params = MuscleParameters.from_records(muscles)
@@ -167,10 +129,12 @@ def test_worked_examples(model):
 def test_all_worked_examples_in_export(model):
     names, _, muscles, paths, _ = model
     mnames = [m["name"] for m in muscles]
-    if SIDECAR.exists():
-        we = json.loads(SIDECAR.read_text())["worked_examples"]
-    elif (SHARED / "muscle_polynomials.json").exists():
-        we = json.loads((SHARED / "muscle_polynomials.json").read_text())["worked_examples"]
+    if SIDECAR_PATH.exists():
+        we = json.loads(SIDECAR_PATH.read_text())["worked_examples"]
+    elif (SHARED_RUNMAD_DIR / "muscle_polynomials.json").exists():
+        we = json.loads((SHARED_RUNMAD_DIR / "muscle_polynomials.json").read_text())[
+            "worked_examples"
+        ]
     else:
         pytest.skip("no worked examples available")
 

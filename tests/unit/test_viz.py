@@ -334,3 +334,37 @@ def test_play_runs_once_headless(model) -> None:
     assert mc.GetSliderNames() == []  # controls removed at the end
     with pytest.raises(ValueError, match="rate"):
         play(model, t, q, meshcat=mc, rate=0.0)
+
+
+def _listening_addresses(port: int) -> list[str]:
+    """The local addresses of the TCP sockets listening on ``port`` (Linux ``/proc/net``):
+    ``"127.0.0.1"``, ``"0.0.0.0"``, ``"::1"``, ``"::"``, ..."""
+    import ipaddress
+
+    out = []
+    for table, size in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 16)):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            address, hex_port = local.split(":")
+            if state != "0A" or int(hex_port, 16) != port:  # 0A: LISTEN
+                continue
+            raw = bytes.fromhex(address)
+            # the kernel prints each 32-bit word in host (little-endian) order
+            raw = b"".join(raw[k : k + 4][::-1] for k in range(0, size, 4))
+            out.append(str(ipaddress.ip_address(raw)))
+    return out
+
+
+def test_the_viewer_listens_on_this_machine_only():
+    """``start_meshcat`` (``runmad show``, and the HTML export's server) listens on the
+    loopback address only: every listening socket of its port is bound to 127.0.0.1."""
+    from runmad_drake.viz.meshcat_playback import start_meshcat
+
+    meshcat = start_meshcat()
+    assert meshcat.web_url().startswith("http://localhost:")
+    addresses = _listening_addresses(meshcat.port())
+    assert addresses and all(a in ("127.0.0.1", "::1") for a in addresses), addresses
