@@ -147,6 +147,27 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
+def _add_user_data(p: argparse.ArgumentParser) -> None:
+    """The options of a user's own tracking data (``runmad_drake.data.user``)."""
+    from runmad_drake.constants import BODY_MASS
+
+    p.add_argument(
+        "--body-mass",
+        type=_float("--body-mass", 0.0),
+        default=None,
+        metavar="KG",
+        help="the participant's mass [kg], for GRFs in N (default: a mass= header line, "
+        f"else the model's {BODY_MASS:.2f} kg)",
+    )
+    p.add_argument(
+        "--ignore-columns",
+        default="",
+        metavar="A,B,...",
+        help="columns of --track-data / --track-grf to leave out (the model's locked wrist "
+        "coordinates are left out anyway)",
+    )
+
+
 def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
     from runmad_drake.transcription.constraints import (
         RECOMMENDED_FOOT_IMPULSE_BAND,
@@ -178,6 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="runmad",
         description="Predict and track human running with the runMaD 3D musculoskeletal "
         "model on Drake.",
+        epilog="exit status: 0 converged (running: an accepted gait), 1 not converged or "
+        "not an accepted running gait, 2 bad arguments or files, 130 interrupted (Ctrl-C, "
+        "SIGTERM, SIGHUP; the last iterate is written)",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -218,6 +242,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=_existing_file,
         default=None,
         help="ground reaction forces .mot (N or BW) to track",
+    )
+    _add_user_data(p)
+    p.add_argument(
+        "--speed",
+        type=_float("--speed", 0.0),
+        default=None,
+        help="running speed [m/s] (default: the tracked data's, from pelvis_tx)",
     )
 
     p = sub.add_parser("curve", help="curved running on a circle")
@@ -262,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--track-grf", type=_existing_file, default=None, help="ground reaction forces .mot"
     )
+    _add_user_data(p)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
     _add_impulse_band(p, on_by_default=CURVE_BANDS_BY_DEFAULT)
 
@@ -312,8 +344,15 @@ def output_folder(text: str, flag: str, run: bool = False) -> Path:
         existing = existing.parent
     if not existing.is_dir():
         raise UserError(f"{flag} is below a file, not a folder: {existing} (in {text})")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise UserError(f"{flag}: no permission to write in {existing} (for {text})")
+    import tempfile
+
+    try:  # root passes every permission check: try a file where the folder will go
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise UserError(
+            f"{flag}: cannot write in {existing} (for {text}): {exc.strerror}"
+        ) from None
     from runmad_drake.io.folders import holds_other_files
 
     if run and holds_other_files(path):
@@ -436,7 +475,18 @@ def _tracking_data(args):
         return load_bundled("straight")
     from runmad_drake.data.user import load_user_tracking
 
-    return load_user_tracking(kinematics=args.track_data, grf=args.track_grf)
+    ignore = [c.strip() for c in args.ignore_columns.split(",") if c.strip()]
+    data = load_user_tracking(
+        kinematics=args.track_data,
+        grf=args.track_grf,
+        body_mass=args.body_mass,
+        ignore_columns=ignore,
+    )
+    for note in data.metadata.get("notes", []):
+        print(f"note: {note}", flush=True)
+    if args.track_data is not None and args.track_grf is None:
+        print("note: no --track-grf: the ground reaction forces are not tracked", flush=True)
+    return data
 
 
 def _initial_result(args, model, dyn):
@@ -503,11 +553,15 @@ def cmd_run(args) -> int:
 
     model, dyn = _model_and_dynamics()
     data = _tracking_data(args)
+    if args.speed is None and data.speed is None:
+        raise UserError("the tracked data have no pelvis_tx to take the speed from: give --speed")
     settings = RunningSettings(
         n_intervals=args.nodes,
         duration=args.duration,
+        speed=None if args.speed is None else (args.speed, 0.0),
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
+        track_grf=any(k[0] == "GRF" for k in data.variables),
     )
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
@@ -523,6 +577,9 @@ def cmd_curve(args) -> int:
     from runmad_drake.problems.curved import CurvedSettings, build_curved
 
     model, dyn = _model_and_dynamics()
+    data = None
+    if args.track_data is not None or args.track_grf is not None:
+        data = _tracking_data(args)
     settings = CurvedSettings(
         mode=args.mode,
         radius=args.radius,
@@ -532,10 +589,8 @@ def cmd_curve(args) -> int:
         clearance=not args.no_clearance,
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
+        track_grf=data is None or any(k[0] == "GRF" for k in data.variables),
     )
-    data = None
-    if args.track_data is not None or args.track_grf is not None:
-        data = _tracking_data(args)
     problem = build_curved(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
     result, _ = solve_problem(problem, _job(args), initial_result=init)

@@ -59,6 +59,15 @@ from runmad_drake.io.opensim_files import OpenSimTable, read_opensim_table
 
 PathLike = str | os.PathLike[str]
 
+
+def locked_coordinates() -> list[str]:
+    """Coordinates of the runMaD ``.osim`` that the model locks (the wrists): an OpenSim
+    inverse-kinematics file of the model has their columns, and they are not tracked."""
+    from runmad_drake.model.runmad import load_sidecar
+
+    return list(load_sidecar().get("locked_coordinates", []))
+
+
 #: Default standard deviations for single trials, per type, in canonical units.
 DEFAULT_SD: dict[str, float] = {
     "angle": math.radians(2.0),  # rad
@@ -67,6 +76,13 @@ DEFAULT_SD: dict[str, float] = {
     "CoP": 0.01,  # m
     "GRM": 0.005,  # BW m
 }
+
+#: Fewest samples of one cycle a file must have (5 % of the cycle per sample at most).
+MIN_SAMPLES = 20
+#: Plausible running speeds [m/s]: a speed outside says the time column's unit is off.
+SPEED_RANGE = (0.5, 10.0)
+#: A cycle's mean vertical GRF outside this [BW] gets a note (mass, units, not one cycle).
+MEAN_VERTICAL_GRF_RANGE = (0.9, 1.1)
 
 #: Coordinates whose value drifts over a cycle (not periodic) by default.
 DEFAULT_DRIFTING: tuple[str, ...] = ("pelvis_tx", "pelvis_tz")
@@ -105,8 +121,10 @@ def _check_table(table: OpenSimTable) -> np.ndarray:
             f"{r + 1} (of {table.data.shape[0]})"
         )
     t = table.time
-    if t.size < 3:
-        raise ValueError(f"{table.path}: need at least 3 data rows, got {t.size}")
+    if t.size < MIN_SAMPLES:
+        raise ValueError(
+            f"{table.path}: {t.size} data rows; one cycle needs at least {MIN_SAMPLES} samples"
+        )
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.argmax(d <= 0))
@@ -125,11 +143,17 @@ def _collect(
     sd: dict[str, float],
     ignore_unknown: bool,
     expected: str,
+    ignore: Sequence[str] = (),
+    notes: list[str] | None = None,
 ) -> dict[tuple[str, str], TrackingVariable]:
-    """Columns -> raw variables (per row), with unit conversion and default SD."""
+    """Columns -> raw variables (per row), with unit conversion and default SD. Columns in
+    ``ignore`` and the model's locked coordinates (:func:`locked_coordinates`, with a note)
+    are dropped; all other unknown columns are named in one error."""
     parts: dict[tuple[str, str], dict[str, np.ndarray]] = {}
+    locked = set(locked_coordinates())
+    unknown, dropped = [], []
     for lab in table.labels:
-        if lab == table.time_label:
+        if lab == table.time_label or lab in ignore:
             continue
         base, role = _split_suffix(lab)
         key = classify(base)
@@ -137,13 +161,27 @@ def _collect(
             key = classify(lab)
             role = "value"
         if key is None:
-            if ignore_unknown:
-                continue
-            raise ValueError(f"{table.path}: unknown column {lab!r}; expected {expected}")
+            name = _STATE_PATH.match(base)
+            if (name.group(1) if name else base) in locked:
+                dropped.append(lab)
+            elif not ignore_unknown:
+                unknown.append(lab)
+            continue
         roles = parts.setdefault(key, {})
         if role in roles:
             raise ValueError(f"{table.path}: more than one column for {key[1]} ({role})")
         roles[role] = table.column(lab)
+    if unknown:
+        listed = ", ".join(repr(u) for u in unknown)
+        raise ValueError(
+            f"{table.path}: unknown column{'s' if len(unknown) > 1 else ''} {listed}; expected "
+            f"{expected}; to leave them out: --ignore-columns {','.join(unknown)}"
+        )
+    if dropped and notes is not None:
+        notes.append(
+            f"{table.path}: ignored the columns of coordinates locked in the model: "
+            + ", ".join(dropped)
+        )
     out: dict[tuple[str, str], TrackingVariable] = {}
     for (typ, name), roles in parts.items():
         fac = scale(typ, name)
@@ -249,6 +287,7 @@ def load_kinematics(
     translation_sd: float = DEFAULT_SD["translation"],
     drifting: Sequence[str] = DEFAULT_DRIFTING,
     speed: Sequence[float] | None = None,
+    ignore_columns: Sequence[str] = (),
 ) -> TrackingData:
     """Load joint kinematics (single trial or mean/variance table) from a ``.mot``/``.sto``.
 
@@ -264,21 +303,27 @@ def load_kinematics(
             pelvis_rotation for curved running).
         speed: mean velocity (3,) [m/s]; default from the pelvis_tx (and tz, ty) change
             over the cycle if pelvis_tx is present, else None.
+        ignore_columns: column labels to leave out (the model's locked coordinates are
+            left out anyway, with a note in ``metadata["notes"]``).
 
     Returns:
         TrackingData with types ``angle`` [rad] and ``translation`` [m].
 
     Raises:
-        ValueError: naming the file and the unknown column, the NaN (row and column), the
-            non-monotonic time (row), or a missing time column or inDegrees entry.
+        ValueError: naming the file and the unknown columns, the NaN (row and column), the
+            non-monotonic time (row), too few rows, a missing time column or inDegrees
+            entry, rotations too large for radians, or a speed outside
+            :data:`SPEED_RANGE` (a time column in other units than s).
     """
     table = read_opensim_table(path)
     t = _check_table(table)
+    notes: list[str] = []
     deg = table.in_degrees
     if deg is None:
         if in_degrees is None:
             raise ValueError(
-                f"{table.path}: header has no inDegrees=yes|no line; pass in_degrees=True|False"
+                f"{table.path}: the header has no inDegrees=yes|no line; add one (yes: the "
+                "rotations are in degrees)"
             )
         deg = in_degrees
     known = set(DOF_NAMES)
@@ -300,18 +345,33 @@ def load_kinematics(
         lambda typ: "rad" if typ == "angle" else "m",
         {"angle": angle_sd, "translation": translation_sd},
         ignore_unknown=False,
-        expected="a runMaD coordinate name (e.g. hip_flexion_r, pelvis_tx), optionally "
+        expected="runMaD coordinate names (e.g. hip_flexion_r, pelvis_tx), optionally "
         "with suffix _mean/_var/_sd",
+        ignore=ignore_columns,
+        notes=notes,
     )
     if not variables:
         raise ValueError(f"{table.path}: no coordinate columns besides time")
+    rotations = [v.mean for (typ, _), v in variables.items() if typ == "angle"]
+    if rotations:
+        largest = float(max(np.max(np.abs(m)) for m in rotations))
+        if not deg and largest > 2 * math.pi:
+            raise ValueError(
+                f"{table.path}: rotations up to {largest:.4g} with inDegrees=no cannot be "
+                "radians; if they are degrees, set inDegrees=yes in the header"
+            )
+        if deg and largest < math.radians(2 * math.pi):
+            notes.append(
+                f"{table.path}: every rotation is below 2π (degrees, inDegrees=yes), as "
+                "radians would be: if they are radians, set inDegrees=no in the header"
+            )
     ordered = {
         k: variables[k]
         for n in DOF_NAMES
         for k in (("angle", n), ("translation", n))
         if k in variables
     }
-    return _normalise(
+    data = _normalise(
         table.path,
         t,
         ordered,
@@ -321,6 +381,17 @@ def load_kinematics(
         speed=speed,
         kind="kinematics",
     )
+    if data.speed is not None and speed is None:
+        v = float(np.hypot(data.speed[0], data.speed[2]))
+        lo, hi = SPEED_RANGE
+        if not lo <= v <= hi:
+            raise ValueError(
+                f"{table.path}: the pelvis moves {v:.4g} m/s over the cycle of "
+                f"{data.duration:.4g} (time column): not running speed ({lo}–{hi} m/s); is "
+                "the time in seconds?"
+            )
+    data.metadata["notes"] = notes
+    return data
 
 
 def _parse_units(value: str, where: str) -> str:
@@ -353,7 +424,8 @@ def load_grf(
     cop_sd: float = DEFAULT_SD["CoP"],
     grm_sd: float = DEFAULT_SD["GRM"],
     ignore_unknown: bool = False,
-    body_weight: float = constants.BODY_WEIGHT,
+    body_mass: float | None = None,
+    ignore_columns: Sequence[str] = (),
 ) -> TrackingData:
     """Load ground reaction forces of both feet (single trial or mean/variance table).
 
@@ -365,17 +437,22 @@ def load_grf(
         cop_sd: SD for single-trial CoP [m] (default 0.01).
         grm_sd: SD for single-trial torques [BW m] (default 0.005).
         ignore_unknown: skip unrecognised columns instead of raising.
-        body_weight: N per BW (default ``constants.BODY_WEIGHT``).
+        body_mass: the participant's mass [kg] for forces in N (BW = mass · g); None: a
+            ``mass=`` or ``body_mass=`` header line [kg], else the model's
+            (``constants.BODY_MASS``, with a note in ``metadata["notes"]``).
+        ignore_columns: column labels to leave out.
 
     Returns:
         TrackingData with types ``GRF`` [BW], and if present ``CoP`` [m], ``GRM`` [BW m].
 
     Raises:
-        ValueError: naming a missing force column, an unknown column, a bad unit, an
-            implausible magnitude for the unit, a NaN, or a non-monotonic time.
+        ValueError: naming a missing force column, the unknown columns, a bad unit or
+            mass, an implausible magnitude for the unit, a vertical force that pulls on
+            average (upside down), a NaN, or a non-monotonic time.
     """
     table = read_opensim_table(path)
     t = _check_table(table)
+    notes: list[str] = []
     unit = _parse_units(units, f"{table.path}: units argument") if units else _header_units(table)
     names_present = {
         _GRF_LABELS[b] for b in (_split_suffix(lab)[0] for lab in table.labels) if b in _GRF_LABELS
@@ -401,6 +478,28 @@ def load_grf(
         inferred = True
     else:
         inferred = False
+    body_weight = constants.BODY_WEIGHT
+    if unit == "N":
+        mass, source = body_mass, "--body-mass"
+        if mass is None:
+            for key in ("body_mass", "mass"):
+                if table.header_value(key) is not None:
+                    mass, source = table.header_value(key), f"the header's {key}="
+                    break
+        if mass is None:
+            notes.append(
+                f"{table.path}: GRFs in N divided by the model's body weight "
+                f"({constants.BODY_WEIGHT:.1f} N, {constants.BODY_MASS:.2f} kg); give the "
+                "participant's mass with --body-mass KG"
+            )
+        else:
+            try:
+                mass = float(mass)
+            except ValueError:
+                raise ValueError(f"{table.path}: {source}: not a mass in kg: {mass!r}") from None
+            if not (math.isfinite(mass) and 20.0 <= mass <= 250.0):
+                raise ValueError(f"{table.path}: {source} {mass:g} kg is not within 20–250 kg")
+            body_weight = mass * constants.GRAVITY
     fac = 1.0 / body_weight if unit == "N" else 1.0
 
     def scale(typ: str, name: str) -> float:
@@ -415,18 +514,20 @@ def load_grf(
         ignore_unknown=ignore_unknown,
         expected="GRF columns such as ground_force_r_vx, ground_force_r_px, "
         "ground_torque_r_x, r_ground_force_vx or GRF_x_r (optionally _mean/_var/_sd)",
+        ignore=ignore_columns,
+        notes=notes,
     )
     peak_bw = max(float(np.max(np.abs(variables[("GRF", f"GRF_y_{s}")].mean))) for s in "rl")
     how = "inferred" if inferred else "given"
     if peak_bw > 10.0:
         raise ValueError(
             f"{table.path}: peak vertical GRF is {peak_bw:.3g} BW with units {unit} ({how}); "
-            "implausible, are the forces in N? pass units='N'"
+            "implausible: if the forces are in N, add the header line units=N"
         )
     if unit == "N" and 0 < peak_bw * body_weight < 10.0:
         raise ValueError(
             f"{table.path}: peak vertical GRF is {peak_bw * body_weight:.3g} N with units N "
-            f"({how}); implausible, are the forces in BW? pass units='BW'"
+            f"({how}); implausible: if the forces are in BW, add the header line units=BW"
         )
     order = ["GRF", "CoP", "GRM"]
     ordered = dict(
@@ -445,6 +546,22 @@ def load_grf(
         kind="grf",
     )
     data.metadata["grf_units_in_file"] = unit
+    data.metadata["body_weight_N"] = body_weight
+    fy = data[("GRF", "GRF_y_r")].mean + data[("GRF", "GRF_y_l")].mean
+    mean_fy = float(fy.mean())
+    if mean_fy <= 0:
+        raise ValueError(
+            f"{table.path}: the vertical GRF is {mean_fy:.3g} BW on average (pulling): is the "
+            "vertical axis pointing down? The files' y axis must point up"
+        )
+    lo, hi = MEAN_VERTICAL_GRF_RANGE
+    if not lo <= mean_fy <= hi:
+        notes.append(
+            f"{table.path}: the vertical GRF is {mean_fy:.3f} BW on average over the cycle "
+            f"(running: 1 BW); check the participant's mass (--body-mass), the force units "
+            "and that the file holds exactly one cycle"
+        )
+    data.metadata["notes"] = notes
     return data
 
 
@@ -455,11 +572,15 @@ def load_user_tracking(
     n_samples: int | None = None,
     grf_units: str | None = None,
     cycle_end_included: bool = True,
+    body_mass: float | None = None,
+    ignore_columns: Sequence[str] = (),
 ) -> TrackingData:
     """Load the user's kinematics and/or GRF files and merge them into one table.
 
     ``kinematics`` may also be a CSV in our format (``.csv``/``.csv.gz``). The GRF table is
     resampled onto the kinematics' samples; the durations must agree within 5 %.
+    ``body_mass`` [kg] and ``ignore_columns`` as :func:`load_grf` / :func:`load_kinematics`;
+    the loaders' notes are in ``metadata["notes"]``.
 
     Raises:
         ValueError: if neither file is given, or on any loader error.
@@ -473,15 +594,27 @@ def load_user_tracking(
             parts.append(load_tracking_csv(p))
         else:
             parts.append(
-                load_kinematics(p, n_samples=n_samples, cycle_end_included=cycle_end_included)
+                load_kinematics(
+                    p,
+                    n_samples=n_samples,
+                    cycle_end_included=cycle_end_included,
+                    ignore_columns=ignore_columns,
+                )
             )
     if grf is not None:
         parts.append(
             load_grf(
-                grf, units=grf_units, n_samples=n_samples, cycle_end_included=cycle_end_included
+                grf,
+                units=grf_units,
+                n_samples=n_samples,
+                cycle_end_included=cycle_end_included,
+                body_mass=body_mass,
+                ignore_columns=ignore_columns,
             )
         )
+    notes = [n for part in parts for n in part.metadata.get("notes", [])]
     data = parts[0]
     for other in parts[1:]:
         data = data.merged(other)
+    data.metadata["notes"] = notes
     return data

@@ -188,6 +188,13 @@ def read_opensim_table(path: PathLike) -> OpenSimTable:
 
     label_line_no, label_line = body[0]
     labels = split(label_line)
+    if len(labels) == 1:
+        for delimiter, name in ((",", "commas"), (";", "semicolons"), ("|", "bars")):
+            if delimiter in label_line:
+                raise ValueError(
+                    f"{p}: the columns are separated by {name} ({delimiter!r}); OpenSim "
+                    ".mot/.sto files separate them by tabs (or spaces)"
+                )
     if labels and labels[-1] == "":
         labels = labels[:-1]
     if len(set(labels)) != len(labels):

@@ -54,6 +54,7 @@ CLI_CASES = [
     (["run", "--out", "{file}/sub"], 2, "--out is below a file"),
     (["run", "--out", ""], 2, "--out must name a folder"),
     (["run", "--out", "{tmp}"], 2, "holds files that are not a runmad run"),
+    (["run", "--out", "/proc/runmad_test"], 2, "--out: cannot write in /proc"),
     (["run", "--unknown-option"], 2, "unrecognized arguments"),
     (["curve"], 2, "required: --radius, --speed"),
     (["curve", "--radius", "5"], 2, "required: --speed"),

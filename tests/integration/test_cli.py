@@ -60,7 +60,7 @@ def test_missing_file():
 def test_unknown_dof_name_in_data(tmp_path):
     names = list(DOF_NAMES)
     names[9] = "knee_angel_r"  # typo
-    write_mot(tmp_path / "trial.mot", names, np.zeros((11, len(names))))
+    write_mot(tmp_path / "trial.mot", names, np.zeros((21, len(names))))
     proc = run_cli(
         "run",
         "--nodes",
@@ -74,7 +74,7 @@ def test_unknown_dof_name_in_data(tmp_path):
 
 
 def test_nan_in_data(tmp_path):
-    data = np.zeros((11, len(DOF_NAMES)))
+    data = np.zeros((21, len(DOF_NAMES)))
     data[3, 7] = np.nan
     write_mot(tmp_path / "trial.mot", list(DOF_NAMES), data)
     proc = run_cli(

@@ -119,3 +119,24 @@ def test_write_outputs_publishes_whole_runs(model, dyn, tmp_path):
     assert write_outputs(good, model, dyn, out, **kw) == out
     assert _hashes(out / "previous") == before
     assert not list(tmp_path.glob(".out.*"))  # nothing left aside
+
+
+def test_an_interrupt_while_writing_leaves_the_earlier_run_whole(model, dyn, tmp_path, monkeypatch):
+    """A second Ctrl-C or SIGTERM while the files are written (here: while the OpenSim
+    files are exported) ends the write: the earlier run stays bit for bit, nothing of the
+    new run is left aside."""
+    import runmad_drake.pipeline.outputs as outputs
+
+    good = Result.load(DATA / "straight_N10.npz")
+    out = tmp_path / "out"
+    write_outputs(good, model, dyn, out, figures=False, animation=False)
+    before = _hashes(out)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs, "export_opensim", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_outputs(good, model, dyn, out, figures=False, animation=False)
+    assert _hashes(out) == before
+    assert not list(tmp_path.glob(".out.*"))

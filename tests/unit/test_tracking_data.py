@@ -183,7 +183,7 @@ def write(path: Path, header: list[str], labels: list[str], rows: list[list[floa
     return path
 
 
-def kin_rows(n: int = 11, deg: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def kin_rows(n: int = 21, deg: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.linspace(1.0, 2.0, n)  # one cycle, end row included
     ph = (t - 1.0) / 1.0
     knee = -0.5 - 0.4 * np.sin(2 * np.pi * ph)  # rad
@@ -198,7 +198,7 @@ def test_kinematics_degrees_and_radians_agree(tmp_path: Path) -> None:
     f1 = write(tmp_path / "d.mot", ["c", "inDegrees=yes"], labels, np.c_[t, kd, tx].tolist())
     f2 = write(tmp_path / "r.sto", ["c", "inDegrees=no"], labels, np.c_[t, kr, tx].tolist())
     a, b = load_kinematics(f1), load_kinematics(f2)
-    assert a.n_samples == 10 and a.duration == pytest.approx(1.0)
+    assert a.n_samples == 20 and a.duration == pytest.approx(1.0)
     np.testing.assert_allclose(a["angle", "knee_angle_r"].mean, kr[:-1], atol=1e-12)
     np.testing.assert_allclose(b["angle", "knee_angle_r"].mean, kr[:-1], atol=1e-12)
     np.testing.assert_allclose(a["translation", "pelvis_tx"].mean, tx[:-1])  # m, unchanged
@@ -216,7 +216,7 @@ def test_kinematics_degrees_and_radians_agree(tmp_path: Path) -> None:
 
 
 def test_kinematics_resampled_to_n_samples(tmp_path: Path) -> None:
-    t = np.array([0.0, 0.1, 0.3, 0.6, 1.0, 1.2])  # non-uniform, end row at 1.2
+    t = 1.2 * np.linspace(0.0, 1.0, 21) ** 1.5  # non-uniform, end row at 1.2
     knee = 0.5 * t  # rad, linear
     f = write(
         tmp_path / "k.mot", ["k", "inDegrees=no"], ["time", "knee_angle_l"], np.c_[t, knee].tolist()
@@ -248,7 +248,7 @@ def test_kinematics_errors(tmp_path: Path) -> None:
     f = write(tmp_path / "nd.mot", ["x"], ["time", "knee_angle_r", "pelvis_tx"], rows)
     with pytest.raises(ValueError, match="inDegrees"):
         load_kinematics(f)
-    assert load_kinematics(f, in_degrees=True).n_samples == 10
+    assert load_kinematics(f, in_degrees=True).n_samples == 20
     (tmp_path / "noend.mot").write_text("time\tknee_angle_r\n0\t1\n")
     with pytest.raises(ValueError, match="endheader"):
         load_kinematics(tmp_path / "noend.mot")
@@ -257,7 +257,7 @@ def test_kinematics_errors(tmp_path: Path) -> None:
 
 
 def test_kinematics_mean_sd_table(tmp_path: Path) -> None:
-    t = np.linspace(0, 0.8, 9)
+    t = np.linspace(0, 0.8, 21)
     mean = 10.0 + t  # deg
     sd = np.full_like(t, 3.0)  # deg
     var = np.full_like(t, 4.0)  # deg^2
@@ -329,13 +329,13 @@ def test_grf_errors(tmp_path: Path) -> None:
     t, f = grf_rows(newton=True)
     labels = ["time"] + [f"ground_force_{s}_v{c}" for s in "rl" for c in "xyz"]
     p = write(tmp_path / "g.mot", ["grf"], labels, np.c_[t, f].tolist())
-    with pytest.raises(ValueError, match=r"peak vertical GRF is .* BW with units BW .*units='N'"):
+    with pytest.raises(ValueError, match=r"peak vertical GRF is .* BW with units BW .*units=N"):
         load_grf(p, units="BW")
     with pytest.raises(ValueError, match="GRF unit 'kg' not supported"):
         load_grf(p, units="kg")
     _, fbw = grf_rows(newton=False)
     p2 = write(tmp_path / "g_bw.mot", ["grf", "units=N"], labels, np.c_[t, fbw].tolist())
-    with pytest.raises(ValueError, match="units='BW'"):
+    with pytest.raises(ValueError, match="units=BW"):
         load_grf(p2)
     assert load_grf(p2, units="BW").grf().mean[:, 1].max() == pytest.approx(2.5, rel=0.02)
     p3 = write(tmp_path / "g_miss.mot", ["grf"], labels[:-1], np.c_[t, f[:, :-1]].tolist())
@@ -362,7 +362,7 @@ def test_grf_mean_var_table_and_merge(tmp_path: Path) -> None:
         tmp_path / "k.mot",
         ["k", "inDegrees=no"],
         ["time", *DOF_NAMES],
-        np.c_[tk, np.zeros((41, 33))].tolist(),
+        np.c_[tk, np.zeros((41, 3)), 3.0 * tk, np.zeros((41, 29))].tolist(),  # 3 m/s
     )
     both = load_user_tracking(k, p)
     assert both.n_samples == 40
