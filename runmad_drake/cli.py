@@ -147,6 +147,21 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
+def _cycle_argument(text: str) -> str | tuple[float, float]:
+    """argparse type of ``--cycle``: ``"auto"`` or ``"T0,T1"`` [s] with ``T0 < T1``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        t0, t1 = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--cycle must be auto or T0,T1 [s], got {text!r}"
+        ) from None
+    if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+        raise argparse.ArgumentTypeError(f"--cycle needs finite T0 < T1, got {text!r}")
+    return t0, t1
+
+
 def _add_user_data(p: argparse.ArgumentParser) -> None:
     """The options of a user's own tracking data (``runmad_drake.data.user``)."""
     from runmad_drake.constants import BODY_MASS
@@ -158,6 +173,14 @@ def _add_user_data(p: argparse.ArgumentParser) -> None:
         metavar="KG",
         help="the participant's mass [kg], for GRFs in N (default: a mass= header line, "
         f"else the model's {BODY_MASS:.2f} kg)",
+    )
+    p.add_argument(
+        "--cycle",
+        type=_cycle_argument,
+        default=None,
+        metavar="auto|T0,T1",
+        help="the cycle to cut from longer trials: auto (from a right-foot contact to the "
+        "next, found in --track-grf) or T0,T1 [s] (default: each file is one cycle)",
     )
     p.add_argument(
         "--ignore-columns",
@@ -234,14 +257,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--track-data",
         type=_existing_file,
+        action="append",
         default=None,
-        help="kinematics .mot/.sto (or our tracking .csv) to track",
+        help="kinematics .mot/.sto (or our tracking .csv) to track; repeat for several "
+        "trials (mean ± SD over their cycles)",
     )
     p.add_argument(
         "--track-grf",
         type=_existing_file,
+        action="append",
         default=None,
-        help="ground reaction forces .mot (N or BW) to track",
+        help="ground reaction forces .mot (N or BW) to track; repeat for several trials",
     )
     _add_user_data(p)
     p.add_argument(
@@ -287,11 +313,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--track-data",
         type=_existing_file,
+        action="append",
         default=None,
         help="kinematics .mot/.sto to track (default: the bundled data of --mode)",
     )
     p.add_argument(
-        "--track-grf", type=_existing_file, default=None, help="ground reaction forces .mot"
+        "--track-grf",
+        type=_existing_file,
+        action="append",
+        default=None,
+        help="ground reaction forces .mot",
     )
     _add_user_data(p)
     p.add_argument("--no-clearance", action="store_true", help="allow interpenetrating legs")
@@ -481,6 +512,7 @@ def _tracking_data(args):
         grf=args.track_grf,
         body_mass=args.body_mass,
         ignore_columns=ignore,
+        cycle=args.cycle,
     )
     for note in data.metadata.get("notes", []):
         print(f"note: {note}", flush=True)

@@ -135,6 +135,17 @@ def _check_table(table: OpenSimTable) -> np.ndarray:
     return t
 
 
+def _read_cycle(
+    path: PathLike, cycle: tuple[float, float] | None, cycle_end_included: bool
+) -> tuple[OpenSimTable, bool]:
+    """The table of ``path``, cut to ``cycle`` (then its last row is the next cycle's
+    start) when given."""
+    table = read_opensim_table(path)
+    if cycle is None:
+        return table, cycle_end_included
+    return table.window(float(cycle[0]), float(cycle[1])), True
+
+
 def _collect(
     table: OpenSimTable,
     classify: Callable[[str], tuple[str, str] | None],
@@ -288,6 +299,7 @@ def load_kinematics(
     drifting: Sequence[str] = DEFAULT_DRIFTING,
     speed: Sequence[float] | None = None,
     ignore_columns: Sequence[str] = (),
+    cycle: tuple[float, float] | None = None,
 ) -> TrackingData:
     """Load joint kinematics (single trial or mean/variance table) from a ``.mot``/``.sto``.
 
@@ -305,6 +317,8 @@ def load_kinematics(
             over the cycle if pelvis_tx is present, else None.
         ignore_columns: column labels to leave out (the model's locked coordinates are
             left out anyway, with a note in ``metadata["notes"]``).
+        cycle: ``(t0, t1)`` [s]: the cycle to cut from a longer trial (``t1`` is the next
+            cycle's start; see :func:`right_contacts`), or None: the file is one cycle.
 
     Returns:
         TrackingData with types ``angle`` [rad] and ``translation`` [m].
@@ -315,7 +329,7 @@ def load_kinematics(
             entry, rotations too large for radians, or a speed outside
             :data:`SPEED_RANGE` (a time column in other units than s).
     """
-    table = read_opensim_table(path)
+    table, cycle_end_included = _read_cycle(path, cycle, cycle_end_included)
     t = _check_table(table)
     notes: list[str] = []
     deg = table.in_degrees
@@ -426,6 +440,7 @@ def load_grf(
     ignore_unknown: bool = False,
     body_mass: float | None = None,
     ignore_columns: Sequence[str] = (),
+    cycle: tuple[float, float] | None = None,
 ) -> TrackingData:
     """Load ground reaction forces of both feet (single trial or mean/variance table).
 
@@ -441,6 +456,7 @@ def load_grf(
             ``mass=`` or ``body_mass=`` header line [kg], else the model's
             (``constants.BODY_MASS``, with a note in ``metadata["notes"]``).
         ignore_columns: column labels to leave out.
+        cycle: ``(t0, t1)`` [s] to cut from a longer trial, as :func:`load_kinematics`.
 
     Returns:
         TrackingData with types ``GRF`` [BW], and if present ``CoP`` [m], ``GRM`` [BW m].
@@ -450,7 +466,7 @@ def load_grf(
             mass, an implausible magnitude for the unit, a vertical force that pulls on
             average (upside down), a NaN, or a non-monotonic time.
     """
-    table = read_opensim_table(path)
+    table, cycle_end_included = _read_cycle(path, cycle, cycle_end_included)
     t = _check_table(table)
     notes: list[str] = []
     unit = _parse_units(units, f"{table.path}: units argument") if units else _header_units(table)
@@ -565,15 +581,102 @@ def load_grf(
     return data
 
 
+def right_contacts(path: PathLike, body_mass: float | None = None) -> np.ndarray:
+    """Times [s] at which the right foot touches down in a GRF trial: where its vertical
+    force rises through the stance threshold (:data:`~runmad_drake.constants.
+    STANCE_THRESHOLD_BW`, the one stance definition), interpolated between rows. Forces in
+    N (header or inferred as :func:`load_grf` does) are divided by ``body_mass`` · g, or by
+    the model's body weight."""
+    table = read_opensim_table(path)
+    t = _check_table(table)
+    labels = [
+        lab for lab in table.labels if _GRF_LABELS.get(_split_suffix(lab)[0]) == ("GRF", "GRF_y_r")
+    ]
+    if not labels:
+        raise ValueError(f"{table.path}: no right vertical force column (ground_force_r_vy)")
+    fy = table.column(labels[0])
+    unit = _header_units(table) or ("N" if float(np.max(np.abs(fy))) > 10.0 else "BW")
+    if unit == "N":
+        fy = fy / ((body_mass or constants.BODY_MASS) * constants.GRAVITY)
+    f = fy - constants.STANCE_THRESHOLD_BW
+    up = np.flatnonzero((f[:-1] <= 0) & (f[1:] > 0))
+    return t[up] + (t[up + 1] - t[up]) * (-f[up]) / (f[up + 1] - f[up])
+
+
+def first_right_cycle(path: PathLike, body_mass: float | None = None) -> tuple[float, float]:
+    """``(t0, t1)`` [s]: the first full cycle of a GRF trial from a right-foot contact to the
+    next (:func:`right_contacts`).
+
+    Raises:
+        ValueError: naming the file and how many right contacts it has (two are needed).
+    """
+    contacts = right_contacts(path, body_mass)
+    if contacts.size < 2:
+        raise ValueError(
+            f"{path}: --cycle auto needs two right-foot contacts in the trial, found "
+            f"{contacts.size}; cut the cycle with --cycle T0,T1"
+        )
+    return float(contacts[0]), float(contacts[1])
+
+
+def average_trials(trials: Sequence[TrackingData]) -> TrackingData:
+    """Mean ± SD over trials, the form of the bundled data: every trial resampled to the
+    first one's samples (by phase), the mean and the variance over trials of each variable
+    at each sample (``ddof = 1``), the durations, speeds and cycle shifts averaged (the
+    durations' variance in ``duration_var``). One trial is returned as it is.
+
+    Raises:
+        ValueError: for no trials, or trials with different variables.
+    """
+    if not trials:
+        raise ValueError("average_trials needs at least one trial")
+    if len(trials) == 1:
+        return trials[0]
+    first = trials[0]
+    keys = set(first.variables)
+    for k, tr in enumerate(trials[1:], 2):
+        if set(tr.variables) != keys:
+            raise ValueError(f"trial {k} has other variables than trial 1")
+    n = first.n_samples
+    same = [tr.resample(n) for tr in trials]
+    variables = {}
+    for key in first.variables:
+        stack = np.stack([tr[key].mean for tr in same])
+        v = first[key]
+        variables[key] = TrackingVariable(
+            v.type, v.name, v.unit, stack.mean(0), stack.var(0, ddof=1)
+        )
+    durations = np.array([tr.duration for tr in trials])
+    speeds = [tr.speed for tr in trials if tr.speed is not None]
+    shifts = {name: float(np.mean([tr.cycle_shifts.get(name, 0.0) for tr in trials]))
+              for name in first.cycle_shifts}  # fmt: skip
+    return TrackingData(
+        variables=variables,
+        duration=float(durations.mean()),
+        phase=same[0].phase,
+        includes_end=False,
+        speed=np.mean(speeds, axis=0) if len(speeds) == len(trials) else None,
+        speed_var=np.var(speeds, axis=0, ddof=1) if len(speeds) == len(trials) else None,
+        duration_var=float(durations.var(ddof=1)),
+        cycle_shifts=shifts,
+        metadata={
+            "kind": "trials",
+            "n_trials": len(trials),
+            "notes": [n for tr in trials for n in tr.metadata.get("notes", [])],
+        },  # fmt: skip
+    )
+
+
 def load_user_tracking(
-    kinematics: PathLike | None = None,
-    grf: PathLike | None = None,
+    kinematics: PathLike | Sequence[PathLike] | None = None,
+    grf: PathLike | Sequence[PathLike] | None = None,
     *,
     n_samples: int | None = None,
     grf_units: str | None = None,
     cycle_end_included: bool = True,
     body_mass: float | None = None,
     ignore_columns: Sequence[str] = (),
+    cycle: str | tuple[float, float] | None = None,
 ) -> TrackingData:
     """Load the user's kinematics and/or GRF files and merge them into one table.
 
@@ -582,11 +685,55 @@ def load_user_tracking(
     ``body_mass`` [kg] and ``ignore_columns`` as :func:`load_grf` / :func:`load_kinematics`;
     the loaders' notes are in ``metadata["notes"]``.
 
+    Several trials (a sequence of files for ``kinematics`` and/or ``grf``, paired by
+    order) become mean ± SD over their cycles (:func:`average_trials`). ``cycle``: None
+    (each file is one cycle), ``(t0, t1)`` [s] (cut from every trial), or ``"auto"``
+    (each trial's first right-to-right cycle, from its GRFs: :func:`first_right_cycle`;
+    the times cut are in the notes).
+
     Raises:
         ValueError: if neither file is given, or on any loader error.
     """
     if kinematics is None and grf is None:
         raise ValueError("give a kinematics file, a GRF file, or both")
+
+    def files(x) -> list:
+        return [] if x is None else [x] if isinstance(x, str | os.PathLike) else list(x)
+
+    kin_files, grf_files = files(kinematics), files(grf)
+    if kin_files and grf_files and len(kin_files) != len(grf_files):
+        raise ValueError(
+            f"{len(kin_files)} kinematics trials and {len(grf_files)} GRF trials: give both "
+            "for every trial (paired in order), or only one kind"
+        )
+    if cycle == "auto" and not grf_files:
+        raise ValueError("--cycle auto finds the cycle in the GRFs: give --track-grf")
+    if len(kin_files) > 1 or len(grf_files) > 1:
+        n = max(len(kin_files), len(grf_files))
+        trials = [
+            load_user_tracking(
+                kin_files[k] if kin_files else None,
+                grf_files[k] if grf_files else None,
+                n_samples=n_samples,
+                grf_units=grf_units,
+                cycle_end_included=cycle_end_included,
+                body_mass=body_mass,
+                ignore_columns=ignore_columns,
+                cycle=cycle,
+            )  # fmt: skip
+            for k in range(n)
+        ]
+        return average_trials(trials)
+    kinematics = kin_files[0] if kin_files else None
+    grf = grf_files[0] if grf_files else None
+    cut_notes = []
+    if cycle == "auto":
+        cycle = first_right_cycle(grf, body_mass)
+        cut_notes.append(
+            f"{grf}: cut the cycle {cycle[0]:.4f}–{cycle[1]:.4f} s (right contact to right contact)"
+        )
+    elif cycle is not None:
+        cycle = (float(cycle[0]), float(cycle[1]))
     parts: list[TrackingData] = []
     if kinematics is not None:
         p = Path(kinematics)
@@ -599,6 +746,7 @@ def load_user_tracking(
                     n_samples=n_samples,
                     cycle_end_included=cycle_end_included,
                     ignore_columns=ignore_columns,
+                    cycle=cycle,
                 )
             )
     if grf is not None:
@@ -610,9 +758,10 @@ def load_user_tracking(
                 cycle_end_included=cycle_end_included,
                 body_mass=body_mass,
                 ignore_columns=ignore_columns,
+                cycle=cycle,
             )
         )
-    notes = [n for part in parts for n in part.metadata.get("notes", [])]
+    notes = cut_notes + [n for part in parts for n in part.metadata.get("notes", [])]
     data = parts[0]
     for other in parts[1:]:
         data = data.merged(other)

@@ -130,6 +130,29 @@ class OpenSimTable:
         """True if a column with this exact label exists."""
         return label in self._index
 
+    def window(self, t0: float, t1: float) -> OpenSimTable:
+        """The rows between times ``t0`` and ``t1`` [s], with rows at ``t0`` and ``t1``
+        themselves (every column interpolated linearly between its neighbours).
+
+        Raises:
+            ValueError: unless ``time[0] <= t0 < t1 <= time[-1]``.
+        """
+        t = self.time
+        if not (t[0] <= t0 < t1 <= t[-1]):
+            raise ValueError(
+                f"{self.path}: cannot cut {t0:g}–{t1:g} s from a file of {t[0]:g}–{t[-1]:g} s"
+            )
+        inside = (t > t0) & (t < t1)
+        ends = np.array(
+            [
+                [np.interp(te, t, self.data[:, c]) for c in range(self.data.shape[1])]
+                for te in (t0, t1)
+            ]
+        )
+        data = np.vstack([ends[:1], self.data[inside], ends[1:]])
+        return OpenSimTable(self.name, dict(self.header), list(self.header_lines),
+                            list(self.labels), data, self.path)  # fmt: skip
+
     def column(self, label: str) -> np.ndarray:
         """Column by exact label, shape (n_rows,).
 

@@ -191,3 +191,90 @@ def test_the_cli_uses_the_participants_files_and_options(tmp_path, monkeypatch, 
     with pytest.raises(SystemExit):
         main([*argv, "--track-data", str(no_tx), "--speed", "3.5"])
     assert seen[-1].speed == (3.5, 0.0)
+
+
+def trial_files(tmp_path: Path, start_phase=0.3, cycles=2.5, rows_per_cycle=60, knee_offset=0.0,
+                tag="trial"):  # fmt: skip
+    """A longer trial built from the bundled cycle, as OpenSim writes it: ``cycles``
+    cycles starting at ``start_phase`` (not at a contact), kinematics in degrees, GRFs in
+    N of the model's weight; returns (kinematics, grf) paths."""
+    data = load_bundled("straight")
+    T = data.duration
+    n = int(cycles * rows_per_cycle) + 1
+    t = np.linspace(0.0, cycles * T, n)
+    phase = start_phase + t / T
+    base = data.phase
+
+    def periodic(values):
+        return np.interp(phase % 1.0, np.append(base, 1.0), np.append(values, values[0]))
+
+    kin_cols, kin_labels = [t], ["time"]
+    for name in DOF_NAMES:
+        kind = "translation" if name in TRANSLATION_DOFS else "angle"
+        v = periodic(data[(kind, name)].mean)
+        if name in ("pelvis_tx", "pelvis_tz"):
+            v = v + data.cycle_shifts.get(name, 0.0) * np.floor(phase)  # drift over cycles
+        if name == "knee_angle_r":
+            v = v + knee_offset
+        kin_cols.append(np.rad2deg(v) if kind == "angle" else v)
+        kin_labels.append(name)
+    kin = _write(
+        tmp_path / f"{tag}_ik.mot", ["inDegrees=yes"], kin_labels, np.column_stack(kin_cols)
+    )
+    grf_cols, grf_labels = [t], ["time"]
+    for variable in GRF_NAMES:
+        c, s = variable.split("_")[1], variable.split("_")[2]
+        grf_cols.append(periodic(data[("GRF", variable)].mean) * constants.BODY_WEIGHT)
+        grf_labels.append(f"ground_force_{s}_v{c}")
+    grf = _write(tmp_path / f"{tag}_grf.mot", ["units=N"], grf_labels, np.column_stack(grf_cols))
+    return kin, grf
+
+
+def test_cycle_auto_cuts_the_first_right_to_right_cycle(tmp_path):
+    """Two and a half cycles that start mid-cycle: the cut is at the right foot's contact
+    (the bundled data's touchdown phase, from its stance phases) within one sample, and
+    lasts one cycle."""
+    from runmad_drake.analysis.gait import stance_phases
+
+    kin, grf = trial_files(tmp_path)
+    data = load_bundled("straight")
+    T = data.duration
+    (phase_td,) = [
+        p["touchdown_s"] / T for p in stance_phases(data[("GRF", "GRF_y_r")].mean, T)["phases"]
+    ]
+    expected = ((phase_td - 0.3) % 1.0) * T
+    cut = load_user_tracking(kin, grf, cycle="auto")
+    t0, t1 = (
+        float(v)
+        for v in cut.metadata["notes"][0].split("cut the cycle ")[1].split(" s")[0].split("–")
+    )
+    sample = T / 60
+    assert abs(t0 - expected) < sample and abs(t1 - t0 - T) < sample
+    assert cut.duration == pytest.approx(T, abs=sample)
+    # the cut cycle is the bundled one started at the contact, to within one sample's shift
+    bundled = data[("angle", "knee_angle_r")].mean
+    ring_phase, ring = np.append(data.phase, 1.0), np.append(bundled, bundled[0])
+    grid = np.arange(50) / 50
+    expected_knee = np.interp((phase_td + grid) % 1.0, ring_phase, ring)
+    one_sample = np.max(np.abs(np.diff(np.interp(np.arange(61) / 60, ring_phase, ring))))
+    knee = cut.resample(50)[("angle", "knee_angle_r")].mean
+    assert np.max(np.abs(knee - expected_knee)) < one_sample
+
+
+def test_three_trials_make_the_mean_and_sd(tmp_path):
+    """Trials with the right knee 2° above, at and below the bundled mean: the mean is the
+    bundled one, the SD 2° (over three trials, ddof = 1)."""
+    delta = np.deg2rad(2.0)
+    files = [trial_files(tmp_path, knee_offset=o, tag=f"t{k}", cycles=1.0, start_phase=0.0)
+             for k, o in enumerate((delta, 0.0, -delta))]  # fmt: skip
+    mean = load_user_tracking([f[0] for f in files], [f[1] for f in files])
+    one = load_user_tracking(files[1][0], files[1][1])
+    knee = mean[("angle", "knee_angle_r")]
+    np.testing.assert_allclose(knee.mean, one[("angle", "knee_angle_r")].mean, atol=1e-9)
+    np.testing.assert_allclose(np.sqrt(knee.var), delta, rtol=1e-6)
+    np.testing.assert_allclose(mean[("angle", "hip_flexion_r")].var, 0.0, atol=1e-12)
+    assert mean.metadata["n_trials"] == 3
+    with pytest.raises(ValueError, match="3 kinematics trials and 1 GRF"):
+        load_user_tracking([f[0] for f in files], files[0][1])
+    with pytest.raises(ValueError, match="give --track-grf"):
+        load_user_tracking(files[0][0], cycle="auto")
