@@ -134,7 +134,9 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         "a running gait)",
     )
     p.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
-    p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    p.add_argument(
+        "--quiet", action="store_true", help="print only the end (no stage headers, no progress)"
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
     p.add_argument(
@@ -226,6 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
         "not an accepted running gait, 2 bad arguments or files, 130 interrupted (Ctrl-C, "
         "SIGTERM, SIGHUP; the last iterate is written)",
     )
+    from runmad_drake import __version__
+
+    parser.add_argument("--version", action="version", version=f"runmad {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("standing", help="static standing with minimal effort")
@@ -412,7 +417,7 @@ def _job(args):
         init=init if init in NAMED_INITS else "random",
         seed=0 if args.seed is None else args.seed,
         max_iter=args.max_iter,
-        progress=not args.quiet,
+        progress=_progress(args),
         coarse_nodes=getattr(args, "coarse_nodes", None),
         random_attempts="auto" if args.random_attempts is None else args.random_attempts,
         options=_solver_options(args),
@@ -440,6 +445,12 @@ def _load_result(path: Path):
     return result
 
 
+def _progress(args):
+    """The solve's per-iteration callback: the command's reporter (``--quiet``: none)."""
+    reporter = getattr(args, "reporter", None)
+    return False if args.quiet or reporter is None else reporter
+
+
 def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=None) -> int:
     from runmad_drake.pipeline import write_outputs
 
@@ -455,6 +466,24 @@ def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=Non
         compare_with=compare_with,
     )
     s = result.solver
+    if getattr(args, "reporter", None) is not None:
+        args.reporter.end_stage()
+    if not args.quiet:
+        from rich.console import Console
+
+        from runmad_drake.viz.progress import summary_table
+
+        console = Console(highlight=False, soft_wrap=True)
+        console.print(summary_table(json.loads((out / "summary.json").read_text()), str(out)))
+        console.print(f"next: runmad show {out}/result.npz  ·  runmad plot {out}/result.npz")
+    start = result.problem.get("random_start")
+    if start and len(start["attempts"]) > 1:
+        tried = ", ".join(f"{a['seed']}: {a['status']}" for a in start["attempts"])
+        kept = [a["seed"] for a in start["attempts"]].index(start["seed"]) + 1
+        print(
+            f"random start: kept seed {start['seed']}, start {kept} of "
+            f"{len(start['attempts'])} ({tried})"
+        )
     print(
         f"{result.problem.get('name')}: {s.status} in {s.wall_time:.1f} s, {s.iterations} "
         f"iterations, objective {s.objective:.6g}, max violation {s.constraint_violation:.1e} "
@@ -464,10 +493,6 @@ def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=Non
         print(f"not converged: written to {out}/, beside the converged run kept in {target}/")
     elif (out / "previous").is_dir():
         print(f"the run that was in {out}/ is kept in {out}/previous/")
-    start = result.problem.get("random_start")
-    if start and len(start["attempts"]) > 1:
-        tried = ", ".join(f"{a['seed']}: {a['status']}" for a in start["attempts"])
-        print(f"random start: kept seed {start['seed']} of {len(start['attempts'])} ({tried})")
     if s.status == "interrupted":
         print(f"interrupted: the last iterate is written to {out}/ (not a solution)")
         return EXIT_INTERRUPTED
@@ -533,7 +558,7 @@ def _initial_result(args, model, dyn):
         job = JobSettings(  # its own iteration limit; --random-attempts for its multi-start
             solver=args.solver,
             seed=DEFAULT_SEED if args.seed is None else args.seed,
-            progress=not args.quiet,
+            progress=_progress(args),
             random_attempts="auto" if args.random_attempts is None else args.random_attempts,
             options=_solver_options(args),
         )
@@ -709,6 +734,11 @@ def main(argv: list[str] | None = None) -> int:
     from runmad_drake.io.results import ResultFileError
 
     try:
+        if args.command in ("standing", "run", "curve"):
+            from runmad_drake.viz.progress import RunReporter
+
+            with RunReporter(quiet=args.quiet) as args.reporter:
+                return COMMANDS[args.command](args)
         return COMMANDS[args.command](args)
     except (UserError, ResultFileError, OSError, ValueError, KeyError) as exc:
         if os.environ.get("RUNMAD_DEBUG"):

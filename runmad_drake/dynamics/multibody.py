@@ -39,6 +39,7 @@ constructed.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -300,6 +301,10 @@ class SymbolicMultibody:
         lib = cache_directory() / f"runmad_id_{source_key.hexdigest()[:16]}.so"
         try:
             if not lib.exists():
+                logging.getLogger(__name__).info(
+                    "compiling the model's dynamics (once per machine, about 30 s) into %s",
+                    lib.parent,
+                )
                 self._build_library(cc, lib)
         except (OSError, subprocess.CalledProcessError) as exc:
             detail = getattr(exc, "stderr", None) or exc

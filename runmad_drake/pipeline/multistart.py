@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Callable
 from dataclasses import replace
@@ -11,6 +12,8 @@ from typing import Any
 from runmad_drake.io.results import Result
 from runmad_drake.pipeline.packaging import add_earlier_stage, package_result
 from runmad_drake.pipeline.settings import JobSettings
+
+log = logging.getLogger(__name__)
 
 
 def choose_attempt(outcomes: list[dict]) -> int:
@@ -67,17 +70,16 @@ def solve_random_starts(
         )
         if accepted or sr.status == "interrupted":  # Ctrl-C ends the multi-start too
             break
-        if settings.progress and k + 1 < attempts:
+        if k + 1 < attempts:
             why = (
                 "the problem's check rejected it (Problem.accept_random_start)"
                 if ok
                 else "it did not converge"
             )
-            print(
-                f"{problem.name}: random start from seed {trial.seed}: {sr.status}, but {why}; "
-                f"trying seed {trial.seed + 1}",
-                flush=True,
-            )
+            log.info(
+                "%s: random start from seed %d: %s, but %s; trying seed %d (start %d of %d)",
+                problem.name, trial.seed, sr.status, why, trial.seed + 1, k + 2, attempts,
+            )  # fmt: skip
     keep = choose_attempt(outcomes)
     if accept is not None and not any(o["accepted"] for o in outcomes):
         warnings.warn(

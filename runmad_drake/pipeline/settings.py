@@ -37,7 +37,9 @@ class JobSettings:
             contact model's forces are thousands of body weights.
         max_iter: iteration limit (``None``: the problem's default).
         tol: IPOPT tolerance (``None``: the problem's default).
-        progress: print one line per iteration.
+        progress: True: print one line per iteration; False: silent; or a callback
+            ``progress(IterationRecord)`` (``runmad``'s reporter). Stage headers go to the
+            ``runmad_drake`` logger.
         warm_barrier: when starting from a previous result, start IPOPT with a small
             barrier parameter and keep the start (``mu_init = 1e-4``,
             ``bound_push = bound_frac = 1e-6``, see :data:`WARM_START_IPOPT_OPTIONS`). With
@@ -106,7 +108,7 @@ class JobSettings:
     seed: int = 0
     max_iter: int | None = None
     tol: float | None = None
-    progress: bool = True
+    progress: Any = True
     ground_feet: bool = True
     warm_barrier: bool = True
     restart_when_stalled: bool = True

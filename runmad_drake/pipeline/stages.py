@@ -3,6 +3,7 @@ problem, a restart when it stalls; see :mod:`runmad_drake.pipeline` for the work
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 from typing import Any
 
@@ -29,6 +30,15 @@ from runmad_drake.transcription.initial_guess import (
     random_start,
 )
 from runmad_drake.transcription.soft_dynamics import soften_multibody_rows
+
+#: Stage headers for the person following a run (``runmad`` prints them).
+log = logging.getLogger(__name__)
+
+
+def _start_label(problem, settings: JobSettings, initial_result: Result | None) -> str:
+    if initial_result is not None:
+        return "a standing pose" if is_static_start(problem, initial_result) else "a result"
+    return f"random, seed {settings.seed}" if settings.init in RANDOM_INITS else settings.init
 
 
 def initial_guess(problem, settings: JobSettings, initial_result: Result | None = None):
@@ -165,7 +175,13 @@ def _solve_stages(
     defaults.update(user)
     options = SolverOptions(**defaults)
     z0 = initial_guess(problem, settings, initial_result)
-    progress = True if settings.progress else None
+    progress = settings.progress if callable(settings.progress) else (settings.progress or None)
+    N = problem.traj.n_intervals
+    log.info(
+        "%s%s: start from %s, %s, at most %d iterations",
+        problem.name, f", N = {N}" if N else "", _start_label(problem, settings, initial_result),
+        settings.solver, options.max_iter,
+    )  # fmt: skip
     sr = solve(problem.prog, settings.solver, initial_guess=z0, options=options, progress=progress)
     if (
         settings.restart_when_stalled
@@ -176,6 +192,7 @@ def _solve_stages(
         # Feasible but stalled (L-BFGS with a large barrier parameter): restart from the
         # last iterate with the warm-start barrier options.
         extra = {**options.extra, **WARM_START_IPOPT_OPTIONS}
+        log.info("%s: stalled feasibly at the iteration limit; restarting from there", problem.name)
         sr2 = solve(
             problem.prog,
             settings.solver,
@@ -210,11 +227,15 @@ def _two_stages(
     """Solve ``first_problem`` (same variables or another N), then ``problem`` warm-started
     from its solution; iterations, time and history are summed and the first stage is
     recorded under ``details[label]``."""
+    what = {"soft_start": "soft dynamics", "coarse": "coarse N"}.get(label, label)
+    described = ", ".join(f"{k} {v}" for k, v in info.items() if k != "solver_options")
+    log.info("%s: first stage, %s (%s)", problem.name, what, described)
     _, sr1 = solve_problem(first_problem, first_settings, initial_result, knee)
     first = package_result(first_problem, sr1, knee=knee)
     if sr1.status == "interrupted":  # Ctrl-C: stop here with the first stage's iterate
         sr1.details = {**(sr1.details or {}), label: {**info, "status": sr1.status}}
         return first, sr1
+    log.info("%s: the exact problem, from the first stage's solution", problem.name)
     result, sr = solve_problem(problem, settings, first, knee)
     sr.details = {
         **(sr.details or {}),

@@ -23,6 +23,7 @@ display rate and evaluates the forward kinematics and arrow poses; :func:`play` 
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import time as _time
@@ -534,8 +535,18 @@ def export_html(
     frames = compute_frames(model, time, q, fps=fps, grf=grf, cop=cop, grf_scale=grf_scale)
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    # recorded and written to a file; the server only listens on this machine meanwhile
-    mc = meshcat if meshcat is not None else Meshcat(MeshcatParams(host=DEFAULT_HOST))
+    # recorded and written to a file; the server only listens on this machine meanwhile,
+    # and nobody is told to connect to it (Drake logs its address at INFO)
+    if meshcat is None:
+        drake_log = logging.getLogger("drake")
+        level = drake_log.level
+        drake_log.setLevel(logging.WARNING)
+        try:
+            mc = Meshcat(MeshcatParams(host=DEFAULT_HOST))
+        finally:
+            drake_log.setLevel(level)
+    else:
+        mc = meshcat
     mc.Delete()
     mc.DeleteRecording()
     viewer = _open_scene(mc, frames, contact_points)

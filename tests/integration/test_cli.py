@@ -444,3 +444,30 @@ def test_results_that_cannot_be_used_are_named(tmp_path):
     (tmp_path / "notes.txt").write_text("not a result")
     proc = run_cli("run", "--init", str(tmp_path / "notes.txt"), "--out", str(tmp_path / "o"))
     assert_user_error(proc, "not a runmad_drake result file")
+
+
+def test_a_log_of_a_run_says_what_is_happening(tmp_path):
+    """A run's output in a log (no terminal): a header per start, iteration lines at most
+    every 10 s (plus each stage's last), never ``nan``, the closing table with the times
+    and objective terms, the next commands, Drake's meshcat line not shown, and the last
+    line saying what happened and where the files are."""
+    import time
+
+    out = tmp_path / "o"
+    t0 = time.monotonic()
+    proc = run_cli("standing", "--random-attempts", "2", "--no-figures", "--out", str(out))
+    elapsed = time.monotonic() - t0
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stdout.strip().splitlines()
+    headers = [x for x in lines if x.startswith("standing: start from random, seed ")]
+    assert 1 <= len(headers) <= 2
+    iterations = [x for x in lines if x.startswith("iteration ")]
+    assert 1 <= len(iterations) <= 2 * (elapsed / 10 + 2)
+    assert all("nan" not in x for x in lines)
+    assert any("wall time" in x for x in lines) and any("muscle_effort" in x for x in lines)
+    assert any(x.startswith("next: runmad show ") for x in lines)
+    assert "Meshcat listening" not in proc.stdout + proc.stderr
+    assert lines[-1].startswith("standing: Solve") and lines[-1].endswith(f"-> {out}/")
+    quiet = run_cli("standing", "--random-attempts", "1", "--no-figures", "--no-animation",
+                    "--quiet", "--out", str(tmp_path / "q"))  # fmt: skip
+    assert quiet.stdout.strip().count("\n") == 0  # the one closing line

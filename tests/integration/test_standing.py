@@ -140,16 +140,20 @@ def test_random_attempts_keep_the_best_and_count_every_attempt(problem):
     assert result.problem["random_start"]["seed"] == best["seed"]
 
 
-def test_random_attempts_say_why_they_try_the_next_seed(problem, capsys):
-    """With progress on, each rejected attempt but the last names its seed, why it was
-    not kept, and the next seed (two starts capped at 20 iterations: neither converges)."""
-    job = JobSettings(seed=3, max_iter=20, random_attempts=2, progress=True)
-    with pytest.warns(UserWarning, match="none of 2 random starts"):
-        solve_problem(problem, job)
-    lines = [ln for ln in capsys.readouterr().out.splitlines() if "random start from" in ln]
+def test_random_attempts_say_why_they_try_the_next_seed(problem, caplog):
+    """Each rejected attempt but the last names its seed, why it was not kept, and the next
+    seed, in the ``runmad_drake`` log (two starts capped at 20 iterations: neither
+    converges)."""
+    import logging
+
+    job = JobSettings(seed=3, max_iter=20, random_attempts=2, progress=False)
+    with caplog.at_level(logging.INFO, logger="runmad_drake"):
+        with pytest.warns(UserWarning, match="none of 2 random starts"):
+            solve_problem(problem, job)
+    lines = [r.getMessage() for r in caplog.records if "random start from" in r.getMessage()]
     assert len(lines) == 1
     assert "seed 3: Maximum_Iterations_Exceeded, but it did not converge" in lines[0]
-    assert lines[0].endswith("trying seed 4")
+    assert lines[0].endswith("trying seed 4 (start 2 of 2)")
 
 
 def test_choose_attempt_prefers_accepted_then_converged_then_feasible():
