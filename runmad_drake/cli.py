@@ -44,9 +44,29 @@ class UserError(Exception):
     """A mistake in the user's input (reported in one line, exit status 2)."""
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless it already names one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "default" in text
+            or default in (None, False, argparse.SUPPRESS)
+            or not action.option_strings
+        ):
+            return text
+        shown = ",".join(str(v) for v in default) if isinstance(default, tuple) else default
+        return f"{text} (default {shown})".strip()
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with the package's error format: one line ``runmad: error: …`` and exit
     status 2 (no usage block; ``runmad CMD --help`` shows it)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _DefaultsFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D102 (argparse's hook)
         self.exit(EXIT_USAGE, f"runmad: error: {message} (see: {self.prog} --help)\n")
@@ -137,6 +157,7 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument(
         "--quiet", action="store_true", help="print only the end (no stage headers, no progress)"
     )
+    p.add_argument("--verbose", action="store_true", help="also print IPOPT's own output")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
     p.add_argument(
@@ -425,8 +446,11 @@ def _job(args):
 
 
 def _solver_options(args) -> dict:
-    """SolverOptions fields set on the command line (``--mumps-blas``)."""
-    return {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
+    """SolverOptions fields set on the command line (``--mumps-blas``, ``--verbose``)."""
+    options: dict = {} if args.mumps_blas is None else {"mumps_blas": args.mumps_blas}
+    if args.verbose:
+        options["print_level"] = 5  # IPOPT's own iteration table, on the console
+    return options
 
 
 def _load_result(path: Path):
