@@ -52,7 +52,7 @@ class _DefaultsFormatter(argparse.HelpFormatter):
         default = action.default
         if (
             "default" in text
-            or default in (None, False, argparse.SUPPRESS)
+            or default in (None, False, "", argparse.SUPPRESS)
             or not action.option_strings
         ):
             return text
@@ -118,6 +118,13 @@ def _float(name: str, lo: float | None = None, allow_inf: bool = False):
         return v
 
     return parse
+
+
+def _port_argument(text: str) -> int:
+    port = _positive_int("--port", 1)(text)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"--port must be at most 65535, got {port}")
+    return port
 
 
 def _existing_file(text: str) -> Path:
@@ -235,7 +242,7 @@ def _add_impulse_band(p: argparse.ArgumentParser, on_by_default: bool) -> None:
             default=tuple(band) if on_by_default else None,
             metavar="LO,HI",
             help=f"keep {what} within [LO, HI] body weights; 'none' for the paper's problem "
-            "(default: %(default)s)",
+            f"(default: {','.join(map(str, band)) if on_by_default else 'none'})",
         )
 
 
@@ -364,7 +371,10 @@ def build_parser() -> argparse.ArgumentParser:
         "0.0.0.0 or a name to share it on purpose)",
     )
     p.add_argument(
-        "--port", type=_positive_int("--port", 1), default=None, help="(default: the first free)"
+        "--port",
+        type=_port_argument,
+        default=None,
+        help="port of the viewer, 1-65535 (default: the first free from 7000)",
     )
     p.add_argument(
         "--loops",
@@ -393,7 +403,12 @@ def output_folder(text: str, flag: str, run: bool = False) -> Path:
     """
     if not str(text).strip():
         raise UserError(f"{flag} must name a folder, got an empty string")
-    path = Path(text)
+    path = Path(os.path.abspath(text))  # '.', '..' and 'a/..' become the folders they name
+    if run and (path == Path.cwd() or path in Path.cwd().parents or path.parent == path):
+        raise UserError(
+            f"{flag} is the current folder or above it: {text} (give a folder to create or "
+            "an earlier run's, e.g. out/run1)"
+        )
     if path.exists() and not path.is_dir():
         raise UserError(f"{flag} names a file, not a folder: {text}")
     existing = path
@@ -410,13 +425,11 @@ def output_folder(text: str, flag: str, run: bool = False) -> Path:
         raise UserError(
             f"{flag}: cannot write in {existing} (for {text}): {exc.strerror}"
         ) from None
-    from runmad_drake.io.folders import holds_other_files
+    from runmad_drake.io.folders import unusable_target
 
-    if run and holds_other_files(path):
-        raise UserError(
-            f"{flag} holds files that are not a runmad run: {text} (choose a new or empty "
-            "folder, or an earlier run's)"
-        )
+    why = unusable_target(path) if run else None
+    if why is not None:
+        raise UserError(f"{flag}: {why} (choose a new or empty folder, or an earlier run's)")
     return path
 
 
@@ -556,12 +569,14 @@ def _tracking_data(args):
     from runmad_drake.data.user import load_user_tracking
 
     ignore = [c.strip() for c in args.ignore_columns.split(",") if c.strip()]
+    speed = getattr(args, "speed", None)
     data = load_user_tracking(
         kinematics=args.track_data,
         grf=args.track_grf,
         body_mass=args.body_mass,
         ignore_columns=ignore,
         cycle=args.cycle,
+        speed=None if speed is None or not isinstance(speed, float) else (speed, 0.0, 0.0),
     )
     for note in data.metadata.get("notes", []):
         print(f"note: {note}", flush=True)
@@ -587,6 +602,8 @@ def _initial_result(args, model, dyn):
             options=_solver_options(args),
         )
         standing, _ = solve_problem(build_standing(model, dyn), job)
+        if standing.solver.status == "interrupted":
+            raise KeyboardInterrupt  # stopped in the standing solve: nothing to run from
         if not standing.solver.success:
             raise UserError(f"standing (for --init standing) failed: {standing.solver.status}")
         return standing
@@ -696,7 +713,12 @@ def cmd_show(args) -> int:
     grf = ground_reactions(model, result.x).grf_bw
     if result.n_nodes == 1:  # a static pose: shown as a one-second motion, looped
         t, q, grf = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(grf, 2, 0)
-    meshcat = start_meshcat(args.host, args.port)
+    try:
+        meshcat = start_meshcat(args.host, args.port)
+    except RuntimeError as exc:  # Drake's: no free websocket port, or a bad host
+        raise UserError(
+            f"cannot start the viewer on {args.host}:{args.port or 7000}: {exc}"
+        ) from None
     play(model, t, q, meshcat=meshcat, grf=grf, rate=args.rate, max_loops=args.loops)
     return 0
 
@@ -739,22 +761,49 @@ COMMANDS = {
 }
 
 
-def _stop_signals_interrupt() -> None:
+def _stop_signals_interrupt() -> dict:
     """SIGTERM and SIGHUP act as Ctrl-C for the whole command (a solve stops at its next
-    iteration and its last iterate is written; elsewhere the command ends with 130)."""
+    iteration and its last iterate is written; elsewhere the command ends with 130); a
+    signal the caller ignores (``nohup``) stays ignored. Returns the handlers replaced."""
     import signal
 
+    old: dict = {}
     if threading.current_thread() is threading.main_thread():
         for name in ("SIGTERM", "SIGHUP"):
-            if hasattr(signal, name):
-                signal.signal(getattr(signal, name), signal.default_int_handler)
+            number = getattr(signal, name, None)
+            if number is not None and signal.getsignal(number) is not signal.SIG_IGN:
+                old[number] = signal.signal(number, signal.default_int_handler)
+    return old
+
+
+#: Settings fields as the command line names them (errors of the settings' checks are
+#: reported in the user's terms).
+_FIELD_OPTIONS = {
+    "JobSettings.seed": "--seed",
+    "JobSettings.max_iter": "--max-iter",
+    "JobSettings.coarse_nodes": "--coarse-nodes",
+    "n_intervals": "--nodes",
+    "speed norm": "--speed",
+    "vertical_impulse_band": "--impulse-band",
+    "foot_impulse_band": "--foot-impulse-band",
+    "duration": "--duration",
+}
+
+
+def _in_cli_terms(message: str) -> str:
+    """``message`` with the settings' field names replaced by their CLI options."""
+    import re
+
+    for field_name, option in _FIELD_OPTIONS.items():
+        message = re.sub(rf"(?<![\w.-]){re.escape(field_name)}(?![\w-])", option, message)
+    return message
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``runmad``; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    _stop_signals_interrupt()
+    replaced = _stop_signals_interrupt()
     from runmad_drake.io.results import ResultFileError
 
     try:
@@ -768,11 +817,19 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("RUNMAD_DEBUG"):
             raise
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"runmad: error: {msg}", file=sys.stderr)
+        print(f"runmad: error: {_in_cli_terms(str(msg))}", file=sys.stderr)
+        for note in getattr(exc, "__notes__", []):
+            print(f"runmad: {note}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("runmad: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        notes = "; ".join(getattr(exc, "__notes__", []))
+        print(f"runmad: interrupted{': ' + notes if notes else ''}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        import signal
+
+        for number, handler in replaced.items():
+            signal.signal(number, handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

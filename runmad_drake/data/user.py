@@ -143,6 +143,7 @@ def _read_cycle(
     table = read_opensim_table(path)
     if cycle is None:
         return table, cycle_end_included
+    _check_table(table)  # the whole trial's time and values, before cutting
     return table.window(float(cycle[0]), float(cycle[1])), True
 
 
@@ -401,8 +402,8 @@ def load_kinematics(
         if not lo <= v <= hi:
             raise ValueError(
                 f"{table.path}: the pelvis moves {v:.4g} m/s over the cycle of "
-                f"{data.duration:.4g} (time column): not running speed ({lo}–{hi} m/s); is "
-                "the time in seconds?"
+                f"{data.duration:.4g} s (time column): not running speed ({lo}–{hi} m/s); is "
+                "the time in seconds? (a treadmill trial: give the speed with --speed)"
             )
     data.metadata["notes"] = notes
     return data
@@ -584,23 +585,35 @@ def load_grf(
 def right_contacts(path: PathLike, body_mass: float | None = None) -> np.ndarray:
     """Times [s] at which the right foot touches down in a GRF trial: where its vertical
     force rises through the stance threshold (:data:`~runmad_drake.constants.
-    STANCE_THRESHOLD_BW`, the one stance definition), interpolated between rows. Forces in
-    N (header or inferred as :func:`load_grf` does) are divided by ``body_mass`` · g, or by
-    the model's body weight."""
+    STANCE_THRESHOLD_BW`, the one stance definition), interpolated between rows, once the
+    force has been below half the threshold since the last contact (noise around the
+    threshold makes no contacts). Forces in N (header or inferred as :func:`load_grf`
+    does) are divided by ``body_mass`` · g, else a ``mass=`` header line's, else the model's
+    body weight."""
     table = read_opensim_table(path)
     t = _check_table(table)
-    labels = [
-        lab for lab in table.labels if _GRF_LABELS.get(_split_suffix(lab)[0]) == ("GRF", "GRF_y_r")
-    ]
+    labels = [  # the single-trial or _mean column, never a _var/_sd one
+        lab for lab in table.labels
+        if _split_suffix(lab)[1] in ("value", "mean")
+        and _GRF_LABELS.get(_split_suffix(lab)[0]) == ("GRF", "GRF_y_r")
+    ]  # fmt: skip
     if not labels:
         raise ValueError(f"{table.path}: no right vertical force column (ground_force_r_vy)")
     fy = table.column(labels[0])
     unit = _header_units(table) or ("N" if float(np.max(np.abs(fy))) > 10.0 else "BW")
     if unit == "N":
-        fy = fy / ((body_mass or constants.BODY_MASS) * constants.GRAVITY)
-    f = fy - constants.STANCE_THRESHOLD_BW
-    up = np.flatnonzero((f[:-1] <= 0) & (f[1:] > 0))
-    return t[up] + (t[up + 1] - t[up]) * (-f[up]) / (f[up + 1] - f[up])
+        mass = body_mass or table.header_value("body_mass") or table.header_value("mass")
+        fy = fy / (float(mass or constants.BODY_MASS) * constants.GRAVITY)
+    threshold = constants.STANCE_THRESHOLD_BW
+    contacts, armed = [], bool(fy[0] < 0.5 * threshold)
+    for k in range(1, fy.size):
+        if fy[k] < 0.5 * threshold:
+            armed = True
+        elif armed and fy[k - 1] <= threshold < fy[k]:
+            a = (threshold - fy[k - 1]) / (fy[k] - fy[k - 1])
+            contacts.append(t[k - 1] + a * (t[k] - t[k - 1]))
+            armed = False
+    return np.array(contacts)
 
 
 def first_right_cycle(path: PathLike, body_mass: float | None = None) -> tuple[float, float]:
@@ -636,7 +649,11 @@ def average_trials(trials: Sequence[TrackingData]) -> TrackingData:
     keys = set(first.variables)
     for k, tr in enumerate(trials[1:], 2):
         if set(tr.variables) != keys:
-            raise ValueError(f"trial {k} has other variables than trial 1")
+            names = sorted(n for _, n in set(tr.variables) ^ keys)
+            raise ValueError(
+                f"trial {k} ({tr.metadata.get('source_file', '?')}) and trial 1 "
+                f"({first.metadata.get('source_file', '?')}) differ in {', '.join(names)}"
+            )
     n = first.n_samples
     same = [tr.resample(n) for tr in trials]
     variables = {}
@@ -677,12 +694,14 @@ def load_user_tracking(
     body_mass: float | None = None,
     ignore_columns: Sequence[str] = (),
     cycle: str | tuple[float, float] | None = None,
+    speed: Sequence[float] | None = None,
 ) -> TrackingData:
     """Load the user's kinematics and/or GRF files and merge them into one table.
 
     ``kinematics`` may also be a CSV in our format (``.csv``/``.csv.gz``). The GRF table is
     resampled onto the kinematics' samples; the durations must agree within 5 %.
-    ``body_mass`` [kg] and ``ignore_columns`` as :func:`load_grf` / :func:`load_kinematics`;
+    ``body_mass`` [kg], ``ignore_columns`` and ``speed`` (3,) [m/s] (e.g. a treadmill
+    trial, whose pelvis does not advance) as :func:`load_grf` / :func:`load_kinematics`;
     the loaders' notes are in ``metadata["notes"]``.
 
     Several trials (a sequence of files for ``kinematics`` and/or ``grf``, paired by
@@ -720,6 +739,7 @@ def load_user_tracking(
                 body_mass=body_mass,
                 ignore_columns=ignore_columns,
                 cycle=cycle,
+                speed=speed,
             )  # fmt: skip
             for k in range(n)
         ]
@@ -747,6 +767,7 @@ def load_user_tracking(
                     cycle_end_included=cycle_end_included,
                     ignore_columns=ignore_columns,
                     cycle=cycle,
+                    speed=speed,
                 )
             )
     if grf is not None:

@@ -46,7 +46,7 @@ from runmad_drake.analysis.comparison import comparison_series, summarize_compar
 from runmad_drake.analysis.loads import ground_reactions, joint_moments
 from runmad_drake.dynamics import muscles as muscle_model
 from runmad_drake.io.atomic import atomic_write_text
-from runmad_drake.io.folders import holds_other_files, publish_run, staging_folder
+from runmad_drake.io.folders import is_run_folder, publish_run, staging_folder, unusable_target
 from runmad_drake.io.opensim_files import (
     write_external_loads_xml,
     write_grf_mot,
@@ -146,22 +146,38 @@ def write_outputs(
         FileExistsError: ``out_dir`` is a non-empty folder that is not a run folder.
     """
     final = Path(out_dir)
-    if holds_other_files(final):
-        raise FileExistsError(f"{final} holds files that are not a runmad run; not replaced")
+    why = unusable_target(final)
+    if why is not None:
+        raise FileExistsError(f"{why}; not replaced")
     out = staging_folder(final)
     try:
-        _write_run(result, model, dynamics, out, figures, animation, tracking, compare_with,
-                   extra_summary)  # fmt: skip
-    except BaseException:
-        shutil.rmtree(out, ignore_errors=True)
+        accepted = _write_run(result, model, dynamics, out, figures, animation, tracking,
+                              compare_with, extra_summary)  # fmt: skip
+    except BaseException as exc:  # an error or a second signal while writing: keep what is
+        kept = _keep_incomplete(out, final)  # written (the result first), never mix it in
+        exc.add_note(f"the files written so far are in {kept}/ (incomplete)")
         raise
-    return publish_run(out, final, bool(result.solver.success))
+    return publish_run(out, final, bool(result.solver.success) and accepted)
+
+
+def _keep_incomplete(staging: Path, target: Path) -> Path:
+    """Move a staging folder whose writing failed to ``<target>.incomplete`` (replacing an
+    earlier incomplete run there; anything else there is left alone and the staging folder
+    is kept under its own name)."""
+    kept = target.with_name(target.name + ".incomplete")
+    if kept.is_dir() and not kept.is_symlink() and (is_run_folder(kept) or not any(kept.iterdir())):
+        shutil.rmtree(kept)
+    if kept.exists() or kept.is_symlink():
+        return staging
+    staging.rename(kept)
+    return kept
 
 
 def _write_run(
     result, model, dynamics, out: Path, figures, animation, tracking, compare_with, extra_summary
-) -> None:
-    """The files of :func:`write_outputs` in the (staging) folder ``out``."""
+) -> bool:
+    """The files of :func:`write_outputs` in the (staging) folder ``out``; returns whether
+    a running cycle is an accepted gait (True for a static pose)."""
     saved = result.save(out / "result.npz")
     export_opensim(result, model, dynamics, out)
     q = result.x[:, layout.Q]
@@ -238,3 +254,4 @@ def _write_run(
             t, qa, gr = np.array([0.0, 1.0]), np.repeat(q, 2, 0), np.repeat(gr, 2, 0)
         export_html(model, t, qa, out / "animation.html", grf=gr)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
+    return verdict.accepted

@@ -96,7 +96,12 @@ class SolveMonitor:
         if threading.current_thread() is not threading.main_thread():
             yield
             return
-        old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+        # a signal the caller ignores (nohup's SIGHUP) stays ignored
+        old = {
+            s: signal.getsignal(s)
+            for s in STOP_SIGNALS
+            if signal.getsignal(s) is not signal.SIG_IGN
+        }
 
         def handler(signum: int, frame: Any) -> None:
             if self.stop_requested:
@@ -105,7 +110,7 @@ class SolveMonitor:
                 raise KeyboardInterrupt
             self.request_stop("interrupted")
 
-        for s in STOP_SIGNALS:
+        for s in old:
             signal.signal(s, handler)
         try:
             yield

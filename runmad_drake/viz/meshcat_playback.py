@@ -401,7 +401,13 @@ DEFAULT_HOST = "localhost"
 def start_meshcat(host: str = DEFAULT_HOST, port: int | None = None) -> Meshcat:
     """A Meshcat server listening on ``host`` only (default: this machine), with its URL
     printed (Drake's own ``StartMeshcat`` listens on every interface)."""
-    meshcat = Meshcat(MeshcatParams(host=host, port=port))
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)  # its own "listening" line would say it twice
+    try:
+        meshcat = Meshcat(MeshcatParams(host=host, port=port))
+    finally:
+        drake_log.setLevel(level)
     print(f"meshcat listening at {meshcat.web_url()}", flush=True)
     return meshcat
 

@@ -95,13 +95,16 @@ class RunReporter(logging.Handler):
     # ---------------------------------------------------------------- context
     def __enter__(self) -> RunReporter:
         logger = logging.getLogger(LOGGER)
+        self._level = logger.level
         logger.addHandler(self)
         logger.setLevel(logging.INFO)
         return self
 
     def __exit__(self, *exc: Any) -> None:
         self.end_stage()
-        logging.getLogger(LOGGER).removeHandler(self)
+        logger = logging.getLogger(LOGGER)
+        logger.removeHandler(self)
+        logger.setLevel(self._level)
 
 
 def summary_table(summary: dict, folder: str) -> Table:

@@ -30,7 +30,7 @@ CLI_CASES = [
     (["run", "--max-iter", "many"], 2, "--max-iter must be an integer"),
     (["run", "--random-attempts", "0"], 2, "--random-attempts must be >= 1"),
     (["run", "--seed", "s"], 2, "invalid int value"),
-    (["run", "--seed", "-1", "--init", "random"], 2, "seed must be an integer >= 0"),
+    (["run", "--seed", "-1", "--init", "random"], 2, "--seed must be an integer >= 0"),
     (["run", "--solver", "gurobi"], 2, "invalid choice"),
     (["run", "--mumps-blas", "mkl"], 2, "invalid choice"),
     (["run", "--duration", "0"], 2, "--duration must be > 0.0"),
@@ -49,11 +49,15 @@ CLI_CASES = [
     (["run", "--init", "{tmp}/missing.npz"], 2, "--init must be one of"),
     (["run", "--track-data", "{tmp}/missing.mot"], 2, "file not found"),
     (["run", "--track-grf", "{tmp}/missing.mot"], 2, "file not found"),
-    (["run", "--track-data", "{file}"], 2, "error"),
+    (["run", "--track-data", "{file}"], 2, "no 'endheader' line"),
     (["run", "--out", "{file}"], 2, "--out names a file, not a folder"),
     (["run", "--out", "{file}/sub"], 2, "--out is below a file"),
     (["run", "--out", ""], 2, "--out must name a folder"),
-    (["run", "--out", "{tmp}"], 2, "holds files that are not a runmad run"),
+    (["run", "--out", "{tmp}/mine"], 2, "holds files that are not a runmad run"),
+    (["run", "--out", "."], 2, "--out is the current folder or above it"),
+    (["run", "--out", ".."], 2, "--out is the current folder or above it"),
+    (["run", "--out", "{link}"], 2, "is a symbolic link"),
+    (["show", RESULT, "--port", "70000"], 2, "--port must be at most 65535"),
     (["run", "--out", "/proc/runmad_test"], 2, "--out: cannot write in /proc"),
     (["run", "--unknown-option"], 2, "unrecognized arguments"),
     (["curve"], 2, "required: --radius, --speed"),
@@ -64,7 +68,7 @@ CLI_CASES = [
     (["curve", "--radius", "0.5", "--speed", "3"], 2, "radius"),
     (["curve", "--radius", "5", "--speed", "0"], 2, "--speed must be > 0.0"),
     (["curve", "--radius", "5", "--speed", "inf"], 2, "--speed must be finite"),
-    (["curve", "--radius", "5", "--speed", "30"], 2, "speed norm must be in [0.5, 10] m/s"),
+    (["curve", "--radius", "5", "--speed", "30"], 2, "--speed must be in [0.5, 10] m/s"),
     (["curve", "--radius", "5", "--speed", "3", "--turn", "up"], 2, "invalid choice"),
     (["curve", "--radius", "5", "--speed", "3", "--mode", "guess"], 2, "invalid choice"),
     (
@@ -95,11 +99,17 @@ CLI_CASES = [
 
 
 @pytest.mark.parametrize(("argv", "status", "fragment"), CLI_CASES)
-def test_a_bad_command_line_ends_in_one_line(tmp_path, capsys, argv, status, fragment):
+def test_a_bad_command_line_ends_in_one_line(tmp_path, capsys, monkeypatch, argv, status, fragment):
+    """Run in ``tmp_path`` (the default output folders land there): afterwards it holds
+    exactly what it held before."""
+    monkeypatch.chdir(tmp_path)
     plain = tmp_path / "notes.txt"
     plain.write_text("not a result")
-    argv = [a.format(tmp=tmp_path, file=plain) for a in argv]
-    before = sorted(p.name for p in tmp_path.iterdir())
+    (tmp_path / "link").symlink_to(tmp_path / "elsewhere")
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("a user's own file")
+    argv = [a.format(tmp=tmp_path, file=plain, link=tmp_path / "link") for a in argv]
+    before = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse's own errors exit from the parser
@@ -109,7 +119,7 @@ def test_a_bad_command_line_ends_in_one_line(tmp_path, capsys, argv, status, fra
     assert err and "Traceback" not in "\n".join(err)
     assert len(err) == 1 and err[0].startswith("runmad: error: "), err
     assert fragment in err[0], err[0]
-    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == before
 
 
 def _running(**kw):
@@ -168,6 +178,17 @@ def test_bad_settings_raise_a_value_error_naming_the_field(call, field):
         call()
 
 
-def test_the_table_is_long_enough():
-    """The issue's promise: at least 60 bad inputs, through the CLI and the API."""
-    assert len(CLI_CASES) + len(API_CASES) >= 60
+def test_main_leaves_the_signal_handlers_as_it_found_them(tmp_path, monkeypatch):
+    """``main`` makes SIGTERM and SIGHUP stop a solve while it runs and gives them back
+    afterwards; a signal the caller ignores (``nohup``'s SIGHUP) stays ignored."""
+    import signal
+
+    monkeypatch.chdir(tmp_path)
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
+    old_hup = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        assert main(["export", RESULT, "--to", str(tmp_path / "notes")]) == 0
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is before[signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGHUP, old_hup)

@@ -253,7 +253,8 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
     argv = ["run", "--nodes", "4", "--max-iter", "3", "--random-attempts", "1"]
     argv += ["--quiet", "--no-figures"]  # one random start: this test is about the bands
     main([*argv, "--no-animation", "--out", str(out), *extra])
-    saved = out / "result.npz" if (out / "result.npz").is_file() else out / "result.failed.npz"
+    failed = tmp_path / "out.failed" / "result.npz"
+    saved = out / "result.npz" if (out / "result.npz").is_file() else failed
     settings = Result.load(saved).problem["settings"]
     got = (settings["vertical_impulse_band"], settings["foot_impulse_band"])
     assert tuple(None if b is None else tuple(b) for b in got) == expected
@@ -325,7 +326,7 @@ def test_an_interrupted_solve_exits_130_after_writing(monkeypatch, tmp_path, cap
     argv = ["run", "--nodes", "4", "--quiet", "--no-figures", "--no-animation", "--out", str(out)]
     assert main(argv) == 130
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith("interrupted: the last")
-    assert (out / "result.failed.npz").is_file() or (out / "result.npz").is_file()
+    assert Result.load(out / "result.npz").solver.status == "interrupted"
 
 
 @pytest.mark.parametrize(

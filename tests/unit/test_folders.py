@@ -17,6 +17,7 @@ from runmad_drake.io.folders import (
     publish_run,
     run_succeeded,
     staging_folder,
+    unusable_target,
 )
 from runmad_drake.io.results import Result
 from runmad_drake.pipeline.outputs import write_outputs
@@ -35,6 +36,7 @@ def _hashes(folder: Path) -> dict[str, str]:
 def _fake_run(folder: Path, success: bool, extra: str | None = None) -> None:
     folder.mkdir(parents=True)
     (folder / "summary.json").write_text(json.dumps({"success": success}))
+    (folder / "result.npz").write_bytes(b"a result")
     if extra:
         (folder / extra).write_text("from this run")
 
@@ -42,6 +44,7 @@ def _fake_run(folder: Path, success: bool, extra: str | None = None) -> None:
 def _stage(target: Path, success: bool) -> Path:
     staging = staging_folder(target)
     (staging / "summary.json").write_text(json.dumps({"success": success}))
+    (staging / "result.npz").write_bytes(b"the new result")
     return staging
 
 
@@ -93,19 +96,50 @@ def test_a_folder_of_other_files_is_refused(tmp_path):
 
 
 def test_leftovers_of_a_crashed_run_are_removed_by_the_next(tmp_path):
+    """A staging folder of a process that is gone is removed; one of a live process (here
+    this one: another run writing into the same folder) is not."""
     target = tmp_path / "out"
-    crashed = staging_folder(target)
+    crashed = tmp_path / ".out.staging-999999999-abc"  # no such process
+    crashed.mkdir()
     (crashed / "result.npz").write_bytes(b"half")
+    live = staging_folder(target)
     fresh = staging_folder(target)
-    assert not crashed.exists() and fresh.is_dir() and not any(fresh.iterdir())
+    assert not crashed.exists() and live.is_dir() and fresh.is_dir() and fresh != live
+
+
+def test_a_publication_cut_between_its_renames_is_repaired(tmp_path):
+    """If a process died after moving the earlier run aside and before moving the new run
+    in, the next run puts the earlier run back before anything else."""
+    target = tmp_path / "out"
+    _fake_run(target, True, extra="kinematics.mot")
+    before = _hashes(target)
+    aside = tmp_path / ".out.previous-xyz"
+    target.rename(aside)  # the state a kill between the two renames leaves
+    staging_folder(target)
+    assert _hashes(target) == before and not aside.exists()
+
+
+def test_targets_that_cannot_take_a_run_are_named(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (tmp_path / "link").symlink_to(real)
+    assert "symbolic link" in unusable_target(tmp_path / "link")
+    (tmp_path / "out.failed").mkdir()
+    (tmp_path / "out.failed" / "thesis.tex").write_text("mine")
+    assert "out.failed" in unusable_target(tmp_path / "out")
+    with pytest.raises(FileExistsError):
+        publish_run(_stage(tmp_path / "out", False), tmp_path / "out", False)
+    assert (tmp_path / "out.failed" / "thesis.tex").read_text() == "mine"
+    assert unusable_target(tmp_path / "new") is None
 
 
 def test_write_outputs_publishes_whole_runs(model, dyn, tmp_path):
-    """Two real runs into one folder: the converged N = 10 result, then the same result
+    """Two real runs into one folder: the accepted N = 50 result, then the same result
     marked as not converged: the second goes to ``out.failed``, the first stays bit for
-    bit; a third, converged, run keeps the first in ``previous/``."""
-    good = Result.load(DATA / "straight_N10.npz")
-    bad = Result.load(DATA / "straight_N10.npz")
+    bit; a third, good, run keeps the first in ``previous/``; a converged N = 10 cycle
+    that is not an accepted gait goes to ``out.failed`` too."""
+    good = Result.load(DATA / "straight_N50.npz")
+    bad = Result.load(DATA / "straight_N50.npz")
     bad.solver = dataclasses.replace(
         bad.solver, success=False, status="Maximum_Iterations_Exceeded"
     )
@@ -118,6 +152,8 @@ def test_write_outputs_publishes_whole_runs(model, dyn, tmp_path):
     assert _hashes(out) == before
     assert write_outputs(good, model, dyn, out, **kw) == out
     assert _hashes(out / "previous") == before
+    rejected = Result.load(DATA / "straight_N10.npz")  # converged, 1.044 BW on average
+    assert write_outputs(rejected, model, dyn, out, **kw) == tmp_path / "out.failed"
     assert not list(tmp_path.glob(".out.*"))  # nothing left aside
 
 
@@ -127,7 +163,7 @@ def test_an_interrupt_while_writing_leaves_the_earlier_run_whole(model, dyn, tmp
     new run is left aside."""
     import runmad_drake.pipeline.outputs as outputs
 
-    good = Result.load(DATA / "straight_N10.npz")
+    good = Result.load(DATA / "straight_N50.npz")
     out = tmp_path / "out"
     write_outputs(good, model, dyn, out, figures=False, animation=False)
     before = _hashes(out)
@@ -136,7 +172,11 @@ def test_an_interrupt_while_writing_leaves_the_earlier_run_whole(model, dyn, tmp
         raise KeyboardInterrupt
 
     monkeypatch.setattr(outputs, "export_opensim", interrupted)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt) as stopped:
         write_outputs(good, model, dyn, out, figures=False, animation=False)
     assert _hashes(out) == before
     assert not list(tmp_path.glob(".out.*"))
+    # what was written (the result, first) is kept aside, and the exception says where
+    incomplete = tmp_path / "out.incomplete"
+    assert (incomplete / "result.npz").is_file()
+    assert str(incomplete) in " ".join(stopped.value.__notes__)
