@@ -23,6 +23,7 @@ from runmad_drake.pipeline.settings import (
     soft_start_recipe,
 )
 from runmad_drake.solvers import SolverOptions, solve
+from runmad_drake.solvers.monitor import stop_scope
 from runmad_drake.transcription.initial_guess import (
     guess_from_static_pose,
     guess_from_trajectory,
@@ -98,11 +99,12 @@ def solve_problem(
     """
     settings = settings or JobSettings()
     attempts = random_attempts(problem, settings)
-    if attempts > 1 and initial_result is None and settings.init in RANDOM_INITS:
-        return solve_random_starts(
-            problem, settings, attempts, knee, lambda p, s: _solve_stages(p, s, None, knee)
-        )
-    return _solve_stages(problem, settings, initial_result, knee)
+    with stop_scope():  # a stop signal between two stages ends the study, keeping its iterate
+        if attempts > 1 and initial_result is None and settings.init in RANDOM_INITS:
+            return solve_random_starts(
+                problem, settings, attempts, knee, lambda p, s: _solve_stages(p, s, None, knee)
+            )
+        return _solve_stages(problem, settings, initial_result, knee)
 
 
 def _solve_stages(

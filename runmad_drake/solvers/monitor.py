@@ -21,6 +21,44 @@ STOP_SIGNALS = tuple(
     getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
 )
 
+#: Set by a stop signal within a :func:`stop_scope` (one study: all the stages of a solve):
+#: every solve that starts after it stops at its first iteration, so a signal that comes
+#: between two stages still ends the study with its last iterate kept.
+stop_event = threading.Event()
+_scope_depth = 0
+
+
+@contextlib.contextmanager
+def stop_scope() -> Iterator[None]:
+    """Within the block, the first of :data:`STOP_SIGNALS` outside a running solve sets
+    :data:`stop_event` (the next solve stops at once), the second raises
+    ``KeyboardInterrupt``; inside a solve, :meth:`SolveMonitor.signal_guard` handles them.
+    Nested scopes are one scope; the event is cleared when the outermost one ends."""
+    global _scope_depth
+    outermost = _scope_depth == 0
+    old = {}
+    if outermost and threading.current_thread() is threading.main_thread():
+
+        def handler(signum: int, frame: Any) -> None:
+            if stop_event.is_set():
+                raise KeyboardInterrupt
+            stop_event.set()
+
+        old = {s: signal.getsignal(s) for s in STOP_SIGNALS
+               if signal.getsignal(s) is not signal.SIG_IGN}  # fmt: skip
+        for s in old:
+            signal.signal(s, handler)
+    _scope_depth += 1
+    try:
+        yield
+    finally:
+        _scope_depth -= 1
+        if outermost:
+            for s, h in old.items():
+                signal.signal(s, h)
+            stop_event.clear()
+
+
 #: ``progress(record)`` is called once per iteration; raise KeyboardInterrupt to stop.
 ProgressCallback = Callable[[IterationRecord], Any]
 
@@ -70,8 +108,11 @@ class SolveMonitor:
         return time.perf_counter() - self.t0
 
     def start(self) -> None:
-        """Reset the clock (call right before the solver starts)."""
+        """Reset the clock (call right before the solver starts); a stop signal that came
+        earlier in the study (:data:`stop_event`) stops this solve at once."""
         self.t0 = time.perf_counter()
+        if stop_event.is_set():
+            self.request_stop("interrupted")
 
     def request_stop(self, reason: str = "interrupted") -> None:
         """Ask the running solve to stop at the next opportunity."""
@@ -109,6 +150,8 @@ class SolveMonitor:
                     signal.signal(s, h)
                 raise KeyboardInterrupt
             self.request_stop("interrupted")
+            if _scope_depth > 0:  # the study's later stages stop too
+                stop_event.set()
 
         for s in old:
             signal.signal(s, handler)

@@ -441,3 +441,28 @@ def test_curved_running_keeps_mumps_matching_in_its_soft_stage_only(model, dynam
         bad = replace(curved, soft_start_solver_options={key: 1})
         with pytest.raises(ValueError, match="soft_start_solver_options"):
             solve_problem(bad, job)
+
+
+def test_a_stop_signal_between_two_stages_ends_the_study_with_its_iterate(model, dynamics):
+    """A stop signal that comes while no solve runs (here: set during the soft stage, which
+    notices nothing, as one between the stages would) stops the exact stage at its first
+    iteration: the study ends "interrupted" with the soft stage's solution as its iterate,
+    and the next study starts clean."""
+    from runmad_drake.solvers import monitor
+
+    problem = build_running(model, dynamics, load_bundled("straight"), RunningSettings(4))
+    seen = []
+
+    def progress(rec):
+        seen.append(rec.iter)
+        if len(seen) == 2:
+            monitor.stop_event.set()  # what the study's handler does on a signal
+
+    job = JobSettings(seed=1, max_iter=30, soft_start_max_iter=2, progress=progress,
+                      random_attempts=1, restart_when_stalled=False)  # fmt: skip
+    result, sr = solve_problem(problem, job)
+    assert sr.status == "interrupted" and sr.details["soft_start"]["iterations"] == 2
+    assert sr.iterations <= 2 + 2  # the exact stage stopped at once
+    assert not monitor.stop_event.is_set()  # cleared when the study ended
+    _, again = solve_problem(problem, replace(job, progress=False, max_iter=3))
+    assert again.status != "interrupted"
