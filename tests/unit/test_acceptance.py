@@ -1,7 +1,8 @@
 """The verdict on a running cycle (runmad_drake.analysis.acceptance) on checked-in results:
 the data-started N = 50 optimum of straight running is accepted; the same cycle made
 wrong in one way at a time (too long, shifted in phase, a contact spike) is rejected by
-the check for that, with a sentence that says so; a static result has no verdict."""
+the check for that, with a sentence that says so; a converged random-start optimum that
+is not running at the data's cadence is rejected; a static result has no verdict."""
 
 from __future__ import annotations
 
@@ -139,3 +140,20 @@ def test_a_static_result_has_no_verdict(model, dyn, standing_like):
 def test_cycle_offsets_wrap_around_the_cycle_end():
     assert acceptance._cycle_offset(0.98, 0.02) == pytest.approx(0.04)
     assert acceptance._cycle_offset(0.25, 0.75) == pytest.approx(0.5)
+
+
+def test_the_converged_random_optimum_of_seed_1_is_rejected(model, dyn, straight):
+    """Straight running from random seed 1, N = 50, as in ``benchmarks/solve_times.py --init
+    random --seeds 1 --nodes 50 --coarse-nodes 0 --impulse-band 0.98,1.02 --foot-impulse-band
+    0.4,0.6 --keep-results DIR``: IPOPT's Solve_Succeeded with a 1.21 s cycle, three stance
+    phases per foot and a 7 BW contact spike; it passes the mean-GRF and stance-fraction checks
+    and must still be rejected."""
+    bad = Result.load(DATA / "straight_random_seed1_N50.npz")
+    assert bad.solver.status == "Solve_Succeeded"
+    assert bad.duration == pytest.approx(1.214, abs=1e-3)
+    verdict = running_verdict(bad, model, dyn, straight)
+    assert not verdict.accepted
+    failed = _failed(verdict)
+    assert {"mean_vertical_grf_bw", "stance_fraction_r", "stance_fraction_l"}.isdisjoint(failed)
+    assert {"stance_phases_r", "stance_phases_l", "peak_vertical_grf_r_bw",
+            "duration_relative"} <= failed  # fmt: skip
