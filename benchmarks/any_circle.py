@@ -2,7 +2,7 @@
 
 Solves the predicted curved running (straight running data tracked on the circle,
 :func:`runmad_drake.problems.curved.build_curved` in mode ``"predict"``) on each radius of
-``--radii`` in turn, at one speed, warm-starting each radius from the previous converged
+``--radii`` in turn, at one speed, warm-starting each radius from the previous accepted
 result (the first from ``--init``, a straight-running result); the pipeline re-places a
 previous result on the new circle (:func:`runmad_drake.problems.curved.guess_from_result`).
 
@@ -17,14 +17,17 @@ Outputs in ``--out``:
 * ``r<radius>/`` (``rinf``, ``r20``, ...): the output folder of each solve
   (:func:`runmad_drake.pipeline.write_outputs`, no animation);
 * ``any_circle.md`` and ``any_circle.json``, rewritten atomically after every radius: one
-  row per radius (status, iterations, wall time, objective and the gait metrics of
-  :func:`runmad_drake.analysis.gait.gait_metrics`: stance time per leg, step width,
-  pelvis/trunk/whole-body lean, inside/outside hip adduction moment), an optional
-  reference row for ``--straight-result`` and a paragraph that checks, from the numbers,
-  that the metrics vary smoothly with the curvature ``κ = 1/r`` and that ``r = ∞`` agrees
-  with the straight solution (criteria: :data:`TOLERANCES`).
+  row per radius (status, the verdict of
+  :func:`runmad_drake.analysis.acceptance.running_verdict`, iterations, wall time,
+  objective and the gait metrics of :func:`runmad_drake.analysis.gait.gait_metrics`:
+  stance time per leg, step width, pelvis/trunk/whole-body lean, inside/outside hip
+  adduction moment), an optional reference row for ``--straight-result`` and a paragraph
+  that checks, from the numbers, that the metrics vary smoothly with the curvature
+  ``κ = 1/r`` and that ``r = ∞`` agrees with the straight solution (criteria:
+  :data:`TOLERANCES`).
 
-``--resume`` reuses a converged ``r<radius>/result.npz`` instead of solving again.
+``--resume`` reuses an accepted ``r<radius>/result.npz`` instead of solving again. Only
+accepted radii enter the checks; a rejected one is listed with its reasons.
 """
 
 from __future__ import annotations
@@ -108,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="straight running result .npz shown as the reference row",
     )
     ap.add_argument("--out", type=Path, default=Path("out/any_circle"))
-    ap.add_argument("--resume", action="store_true", help="reuse converged r*/result.npz")
+    ap.add_argument("--resume", action="store_true", help="reuse accepted r*/result.npz")
     ap.add_argument("--quiet", action="store_true", help="no per-iteration IPOPT lines")
     return ap
 
@@ -182,9 +185,17 @@ def flat_metrics(m: dict[str, Any] | None) -> dict[str, float | None]:
 
 
 def make_row(
-    label: str, radius: float | None, result, metrics: dict[str, Any] | None, **extra
+    label: str,
+    radius: float | None,
+    result,
+    metrics: dict[str, Any] | None,
+    *,
+    failures: list[str],
+    **extra,
 ) -> dict[str, Any]:
-    """One table row (JSON-serialisable); ``radius`` None or inf = straight."""
+    """One table row (JSON-serialisable); ``radius`` None or inf = straight; ``failures``:
+    the verdict's failed checks (:func:`runmad_drake.analysis.acceptance.running_verdict`),
+    empty for an accepted gait."""
     r = None if radius is None or math.isinf(radius) else float(radius)
     si = result.solver
     row = {
@@ -193,6 +204,8 @@ def make_row(
         "curvature_1_m": 0.0 if r is None else 1.0 / r,
         "status": si.status,
         "success": bool(si.success),
+        "accepted": not failures,
+        "failures": list(failures),
         "iterations": int(si.iterations),
         "wall_time_s": float(si.wall_time) if math.isfinite(si.wall_time) else None,
         "objective": float(si.objective) if math.isfinite(si.objective) else None,
@@ -214,7 +227,7 @@ def _fmt(v: float | None, digits: int = 3) -> str:
 
 
 def smoothness(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Smoothness of each metric over the converged chain rows, ordered by ``κ = 1/r``.
+    """Smoothness of each metric over the accepted chain rows, ordered by ``κ = 1/r``.
 
     Per metric (:data:`METRICS`): the values, ``max_step`` (largest change between
     neighbours), ``max_reversal`` (largest change against the overall trend ``v(κ_max) −
@@ -222,11 +235,15 @@ def smoothness(rows: list[dict[str, Any]]) -> dict[str, Any]:
     interior value from the linear interpolation in κ of its two neighbours), the
     tolerance of its unit (:data:`TOLERANCES`) and ``monotonic`` (``max_reversal ≤ tol``).
     """
-    chain = [r for r in rows if r.get("role") == "chain" and r["success"]]
+    chain = [r for r in rows if r.get("role") == "chain" and r["accepted"]]
     chain.sort(key=lambda r: r["curvature_1_m"])
     out: dict[str, Any] = {
         "radii": [r["radius_m"] for r in chain],
-        "excluded": [r["label"] for r in rows if r.get("role") == "chain" and not r["success"]],
+        "excluded": [
+            f"{r['label']} ({'; '.join(r['failures'])})"
+            for r in rows
+            if r.get("role") == "chain" and not r["accepted"]
+        ],
         "metrics": {},
     }
     kap = [r["curvature_1_m"] for r in chain]
@@ -264,8 +281,8 @@ def smoothness(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def straight_agreement(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
     """Differences ``r = ∞ (chain) − straight reference`` per metric against
-    :data:`TOLERANCES`; ``None`` without both rows (or when the chain's r = ∞ failed)."""
-    inf = [r for r in rows if r.get("role") == "chain" and r["radius_m"] is None and r["success"]]
+    :data:`TOLERANCES`; ``None`` without both rows (or when the chain's r = ∞ was rejected)."""
+    inf = [r for r in rows if r.get("role") == "chain" and r["radius_m"] is None and r["accepted"]]
     ref = [r for r in rows if r.get("role") == "reference"]
     if not inf or not ref:
         return None
@@ -294,12 +311,12 @@ def _verdict_text(sm: dict[str, Any], agree: dict[str, Any] | None, speed: float
     lab = {k: f"{lbl} [{u}]" for k, lbl, u in METRICS}
     if n < 2:
         word = "radius" if n == 1 else "radii"
-        lines.append(f"Smoothness: only {n} converged {word} so far; nothing to compare.")
+        lines.append(f"Smoothness: only {n} accepted {word} so far; nothing to compare.")
     else:
         mono = [k for k, e in sm["metrics"].items() if e["monotonic"]]
         non = [k for k, e in sm["metrics"].items() if e["monotonic"] is False]
         lines.append(
-            f"Smoothness over the {n} converged radii "
+            f"Smoothness over the {n} accepted radii "
             f"({', '.join(_label(r) for r in sm['radii'])} m, ordered by curvature κ = 1/r): "
             f"{len(mono)} of {len(mono) + len(non)} metrics change monotonically with κ "
             "(no reversal of the overall trend larger than the tolerance: "
@@ -339,11 +356,11 @@ def _verdict_text(sm: dict[str, Any], agree: dict[str, Any] | None, speed: float
                 + "."
             )
     if sm["excluded"]:
-        lines.append(f"Not converged (excluded): {', '.join(sm['excluded'])}.")
+        lines.append(f"Not accepted (excluded): {', '.join(sm['excluded'])}.")
     if agree is None:
         lines.append(
-            "r = ∞ against the straight solution: not checked (needs --straight-result and a "
-            "converged r = ∞)."
+            "r = ∞ against the straight solution: not checked (needs --straight-result and an "
+            "accepted r = ∞)."
         )
     else:
         ms = agree["metrics"]
@@ -376,8 +393,9 @@ def render_markdown(rows: list[dict[str, Any]], args: argparse.Namespace) -> str
     sm = smoothness(rows)
     agree = straight_agreement(rows)
     head = (
-        "| r [m] | status | iter | wall [s] | objective | T [s] | v [m/s] | stance in / out [s] "
-        "| step width [cm] | pelvis lean [°] | trunk lean [°] | whole-body lean [°] "
+        "| r [m] | status, verdict | iter | wall [s] | objective | T [s] | v [m/s] "
+        "| stance in / out [s] | step width [cm] | pelvis lean [°] | trunk lean [°] "
+        "| whole-body lean [°] "
         "| hip add. max in / out [N·m/kg] | hip add. min in / out [N·m/kg] |"
     )
     sep = "|" + "---|" * (head.count("|") - 1)
@@ -400,7 +418,8 @@ def render_markdown(rows: list[dict[str, Any]], args: argparse.Namespace) -> str
         wall = _fmt(r["wall_time_s"], 0)
         sw = None if v["step_width_m"] is None else 100 * v["step_width_m"]
         out.append(
-            f"| {r['label']} | {r['status']} | {r['iterations']} | {wall} "
+            f"| {r['label']} | {r['status']}, {'accepted' if r['accepted'] else 'rejected'} "
+            f"| {r['iterations']} | {wall} "
             f"| {_fmt(r['objective'], 4)} | {_fmt(r['duration_s'])} | {_fmt(r['speed_m_s'])} "
             f"| {_fmt(v['stance_inside_s'])} / {_fmt(v['stance_outside_s'])} "
             f"| {_fmt(sw, 1)} | {_fmt(v['lean_pelvis_deg'], 1)} | {_fmt(v['lean_trunk_deg'], 1)} "
@@ -471,8 +490,9 @@ def curved_settings(args: argparse.Namespace, radius: float):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the chain; returns 0 when every radius converged, else 1 (2: bad arguments)."""
+    """Run the chain; returns 0 when every radius is accepted, else 1 (2: bad arguments)."""
     args = parse_args(argv)
+    from runmad_drake.analysis.acceptance import running_verdict
     from runmad_drake.analysis.gait import gait_metrics
     from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.io.results import Result
@@ -490,12 +510,21 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, FloatingPointError, ZeroDivisionError) as exc:
             return None, f"gait metrics failed: {exc}"
 
+    def failures_of(result, data=None) -> list[str]:
+        return running_verdict(result, model, dynamics, data).failures
+
     if args.straight_result is not None:
         ref = Result.load(args.straight_result)
         m, err = metrics_of(ref)
         rows.append(
             make_row(
-                "straight (ref.)", None, ref, m, role="reference", path=str(args.straight_result)
+                "straight (ref.)",
+                None,
+                ref,
+                m,
+                failures=failures_of(ref),
+                role="reference",
+                path=str(args.straight_result),
             )
         )
         if err:
@@ -508,10 +537,10 @@ def main(argv: list[str] | None = None) -> int:
         out_r = args.out / _dirname(r)
         label = _label(r)
         existing = out_r / "result.npz"
-        result = None
+        result, tracked = None, None
         if args.resume and existing.is_file():
             old = Result.load(existing)
-            if old.solver.success:
+            if not failures_of(old):
                 print(f"r = {label} m: reusing {existing}", flush=True)
                 result = old
         if result is None:
@@ -538,14 +567,16 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
             _write(result, model, dynamics, out_r, problem.data, label)
+            tracked = problem.data
         m, err = metrics_of(result)
-        row = make_row(label, r, result, m, role="chain", path=str(out_r))
+        failures = failures_of(result, tracked)
+        row = make_row(label, r, result, m, failures=failures, role="chain", path=str(out_r))
         if err:
             row["error"] = err
         rows.append(row)
         write_report(rows, args)
-        if result.solver.success:
-            previous = result  # warm start the next radius from the last converged one
+        if not failures:
+            previous = result  # warm start the next radius from the last accepted one
         else:
             all_ok = False
     print(f"wrote {args.out / 'any_circle.md'}")

@@ -329,10 +329,14 @@ def test_any_circle_report(any_circle, tmp_path, straight, curved, metrics):
     )
     rows = [
         any_circle.make_row(
-            "straight (ref.)", None, straight, metrics["straight"], role="reference"
+            "straight (ref.)", None, straight, metrics["straight"], failures=[], role="reference"
         ),
-        any_circle.make_row("∞", math.inf, straight, metrics["straight"], role="chain"),
-        any_circle.make_row("3.73", 3.7343, curved, metrics["curved"], role="chain"),
+        any_circle.make_row(
+            "∞", math.inf, straight, metrics["straight"], failures=[], role="chain"
+        ),
+        any_circle.make_row(
+            "3.73", 3.7343, curved, metrics["curved"], failures=["the lean"], role="chain"
+        ),
     ]
     any_circle.write_report(rows, args)
     data = json.loads((tmp_path / "any_circle.json").read_text())
@@ -341,7 +345,10 @@ def test_any_circle_report(any_circle, tmp_path, straight, curved, metrics):
     assert all(e["agrees"] and e["difference"] == 0 for e in agree.values())
     md = (tmp_path / "any_circle.md").read_text()
     assert md.count("\n| ") == 4  # header + 3 rows
-    assert "metrics change monotonically" in md and "agree within the tolerance" in md
+    assert "agree within the tolerance" in md
+    # a rejected radius is listed with its reason and left out of the smoothness check
+    assert "only 1 accepted radius" in md and "Not accepted (excluded): 3.73 (the lean)" in md
+    assert [r["accepted"] for r in data["rows"]] == [True, True, False]
     assert "Caution: the reference runs at 4.001 m/s" not in md  # same result, same speed
 
 
@@ -354,6 +361,7 @@ def test_smoothness_check(any_circle):
             "radius_m": r,
             "curvature_1_m": 0.0 if r is None else 1 / r,
             "success": True,
+            "accepted": True,
             "role": "chain",
             "values": vals,
         }
