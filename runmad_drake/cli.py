@@ -386,6 +386,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="write OpenSim files of a result")
     p.add_argument("result", type=_existing_file)
     p.add_argument("--to", required=True, help="output folder")
+    p.add_argument(
+        "--opensim-id",
+        action="store_true",
+        help="then run OpenSim's inverse dynamics on the files (needs the [validate] extra) "
+        "and compare its pelvis residuals and joint moments with ours (default: off)",
+    )
 
     p = sub.add_parser("plot", help="write the figures of a result")
     p.add_argument("result", type=_existing_file)
@@ -521,6 +527,16 @@ def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=Non
             f"random start: kept seed {start['seed']}, start {kept} of "
             f"{len(start['attempts'])} ({tried})"
         )
+    summary = json.loads((out / "summary.json").read_text())
+    beyond = summary["checks"].get("fit_range_excursions_deg", {})
+    if beyond and not args.quiet:
+        worst = sorted(beyond.items(), key=lambda kv: -kv[1])
+        print(
+            "note: the muscle moments are extrapolated where the motion leaves the muscle "
+            "polynomials' fit range: "
+            + ", ".join(f"{k} by {v:.1f}°" for k, v in worst)
+            + " (summary.json checks.fit_range_excursions_deg)"
+        )
     print(
         f"{result.problem.get('name')}: {s.status} in {s.wall_time:.1f} s, {s.iterations} "
         f"iterations, objective {s.objective:.6g}, max violation {s.constraint_violation:.1e} "
@@ -533,7 +549,6 @@ def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=Non
     if s.status == "interrupted":
         print(f"interrupted: the last iterate is written to {out}/ (not a solution)")
         return EXIT_INTERRUPTED
-    summary = json.loads((out / "summary.json").read_text())
     verdict = summary.get("acceptance")
     if verdict is None or not s.success:  # a static pose, or no converged solution
         return 0 if s.success else EXIT_NOT_ACCEPTED
@@ -729,8 +744,25 @@ def cmd_export(args) -> int:
     out = output_folder(args.to, "--to")
     model, dyn = _model_and_dynamics()
     result = _load_result(args.result)
+    if args.opensim_id:
+        from runmad_drake import osim_scripts
+
+        if not osim_scripts.opensim_installed():
+            raise UserError(
+                "--opensim-id needs OpenSim: pip install 'runmad_drake[validate]' (opensim 4.6)"
+            )
     paths = export_opensim(result, model, dyn, out)
     print(f"wrote {len(paths)} files to {args.to}/")
+    if args.opensim_id:
+        from runmad_drake.analysis.opensim_id import opensim_inverse_dynamics
+
+        c = opensim_inverse_dynamics(out, result, model)
+        f, m = c["pelvis_force_percent_bw"], c["pelvis_moment_Nm"]
+        print(
+            f"OpenSim inverse dynamics -> {c['file']}: pelvis residuals at most "
+            f"{f['max']:.2g} % BW and {m['max']:.2g} N·m; joint moments equal ours within "
+            f"{c['max_difference_Nm_per_kg']:.2g} N·m/kg (largest at {c['worst_coordinate']})"
+        )
     return 0
 
 

@@ -46,6 +46,10 @@ PASSIVE_DAMPING = 1.0
 # --- Arm torques (paper S15) -------------------------------------------------------------
 #: Scale of the arm torque controls [N m per unit control]; controls are in [-5, 5].
 ARM_TORQUE_SCALE = 10.0
+#: Bound of the arm torque controls [-]: |m| <= 5, i.e. |torque| <= 50 N m.
+ARM_CONTROL_LIMIT = 5.0
+#: OpenSim name of the actuator of an arm torque (``controls.sto`` column, ``model.osim``).
+ARM_ACTUATOR_NAME = "{dof}_torque"
 
 # --- Muscle model (paper S2-S11, toolbox gait3d_pelvis213.c) -----------------------------
 #: Activation time constant [s].

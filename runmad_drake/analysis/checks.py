@@ -16,12 +16,14 @@ from runmad_drake.io.results import Result
 
 
 def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
-    """Physics of a solution: GRF vs body weight, pelvis speed, stance phases, symmetry.
+    """Physics of a solution: GRF vs body weight, pelvis speed, stance phases, symmetry,
+    and where the motion leaves the muscle polynomials' fit range
+    (``fit_range_excursions_deg``: :func:`fit_range_excursions`).
 
     Returns a JSON-serialisable dict (used in ``summary.json`` and by tests).
     """
     q, qd = result.x[:, layout.Q], result.x[:, layout.QDOT]
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"fit_range_excursions_deg": fit_range_excursions(model, q)}
     fy = ground_reactions(model, result.x).grf_bw[:, [1, 4]]
     if result.n_nodes == 1:
         out["vertical_grf_bw"] = float(fy.sum())
@@ -46,6 +48,33 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     }
     out["duration_s"] = float(result.duration)
     return out
+
+
+def fit_range_excursions(model, q: np.ndarray) -> dict[str, float]:
+    """How far a motion leaves the range the muscle path polynomials were fitted over.
+
+    Outside its fit range a coordinate's polynomial powers are continued linearly (as the
+    toolbox's model does), so muscle lengths, moment arms and moments there are
+    extrapolations.
+
+    Args:
+        model: the loaded model (``dofs.fit_range`` (33, 2) [rad]).
+        q: (n, 33) coordinates [rad, m].
+
+    Returns:
+        ``{coordinate: largest excursion beyond its fit range [deg]}`` for the coordinates
+        that leave it (positive numbers; empty when the motion stays inside).
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    fitted = np.isfinite(model.dofs.fit_range).all(axis=1)
+    lo = np.where(fitted, model.dofs.fit_range[:, 0], -np.inf)
+    hi = np.where(fitted, model.dofs.fit_range[:, 1], np.inf)
+    beyond = np.maximum((lo - q).max(axis=0), (q - hi).max(axis=0))
+    return {
+        name: float(np.rad2deg(b))
+        for name, b in zip(model.dof_names, beyond, strict=True)
+        if np.isfinite(b) and b > 0
+    }
 
 
 #: Limits of the running-gait checks (:mod:`runmad_drake.analysis.acceptance`): mean

@@ -12,7 +12,7 @@ numbers here are what the optimizer saw.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,16 +35,18 @@ __all__ = [
     "center_of_pressure",
     "contact_body_loads",
     "contact_kinematics",
+    "external_load",
     "ground_reactions",
     "joint_moments",
     "muscle_quantities",
     "net_joint_moments",
+    "scheme_accelerations",
 ]
 
 #: Vertical force below which the centre of pressure is undefined (NaN) [N].
 COP_FORCE_THRESHOLD = 20.0
-#: Vertical force below which an exported foot load has no centre of pressure [N]
-#: (:meth:`GroundReactions.external_load`): small, so the CoP is exported wherever defined.
+#: Vertical force [N] below which an exported load's point is its contact points' weighted
+#: ground projection rather than the centre of pressure (:func:`external_load`).
 OPENSIM_COP_MIN_FORCE = 1.0
 
 
@@ -135,32 +137,76 @@ class GroundReactions:
     total_free_moment: NDArray[np.float64]
     #: contact point indices of the right and left foot (into the 16 points)
     foot_points: tuple[NDArray[np.intp], NDArray[np.intp]] = ()
+    #: contact point indices of each contact body, ``{"calcn_r": ..., "toes_r": ...}``
+    body_points: dict[str, NDArray[np.intp]] = field(default_factory=dict)
 
     @property
     def grf_bw(self) -> NDArray[np.float64]:
         """(n, 6) GRF [BW]: right ``Fx, Fy, Fz`` then left (the tracked GRF layout)."""
         return self.force_bw.reshape(-1, 6)
 
-    def external_load(
-        self, foot: int, min_vertical_force: float = OPENSIM_COP_MIN_FORCE
+    def foot_load(
+        self, foot: int
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """One foot's load in OpenSim's ExternalLoads convention: ``(force (n, 3) [N],
-        point (n, 3) [m], torque (n, 3) [N·m])`` with the force applied at the point plus
-        the torque equivalent to the foot's contact forces. The point is the centre of
-        pressure where ``F_y > min_vertical_force`` [N], else the origin with the torque
-        the moment about the origin, so every row is finite.
+        """One foot's load in OpenSim's ExternalLoads convention (:func:`external_load`).
 
         Args:
             foot: 0 = right, 1 = left.
-            min_vertical_force: [N].
         """
         idx = self.foot_points[foot]
-        p, f = self.points[:, idx], self.point_forces[:, idx]
-        cop, _ = center_of_pressure(p, f, min_vertical_force)
-        point = np.nan_to_num(cop, nan=0.0)
-        force = f.sum(axis=1)
-        moment = np.cross(p, f).sum(axis=1)  # about the origin
-        return force, point, moment - np.cross(point, force)
+        return external_load(self.points[:, idx], self.point_forces[:, idx])
+
+    def segment_loads(
+        self,
+    ) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
+        """The load on each contact body (``calcn_r``, ``toes_r``, ``calcn_l``,
+        ``toes_l``) in OpenSim's ExternalLoads convention (:func:`external_load`): applied
+        to its own body, OpenSim's inverse dynamics sees the toe forces' moment about the
+        mtp joint."""
+        return {
+            body: external_load(self.points[:, idx], self.point_forces[:, idx])
+            for body, idx in self.body_points.items()
+        }
+
+
+def external_load(
+    points: ArrayLike, forces: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Point forces as one load in OpenSim's ExternalLoads convention: the resultant applied
+    at a point on the ground plane plus the torque that makes it equivalent to the point
+    forces (same resultant, same moment about every point; exact in every row).
+
+    The point is continuous in time and always finite: where the vertical force F_y ≥
+    :data:`COP_FORCE_THRESHOLD` the centre of pressure (the torque is then a free moment
+    about the vertical only, as a force plate's); where F_y ≤ :data:`OPENSIM_COP_MIN_FORCE`
+    the points' ground projections weighted by their vertical forces plus 1 N at their mean
+    (in swing: the middle of the segment's contact points, moving with the foot);
+    in between a smooth blend of the two.
+
+    Args:
+        points: (n, k, 3) contact point positions [m, world].
+        forces: (n, k, 3) contact forces [N, world].
+
+    Returns:
+        ``(force (n, 3) [N], point (n, 3) [m] with point[:, 1] = 0, torque (n, 3) [N·m])``.
+    """
+    p = np.asarray(points, dtype=float)
+    f = np.asarray(forces, dtype=float)
+    force = f.sum(axis=1)
+    moment = np.cross(p, f).sum(axis=1)  # about the origin
+    ground = p.copy()
+    ground[..., 1] = 0.0
+    fy = np.maximum(f[..., 1], 0.0)
+    w0 = OPENSIM_COP_MIN_FORCE
+    spread = (np.einsum("nk,nkj->nj", fy, ground) + w0 * ground.mean(axis=1)) / (
+        fy.sum(axis=1) + w0
+    )[:, None]
+    cop, _ = center_of_pressure(p, f, OPENSIM_COP_MIN_FORCE)
+    span = COP_FORCE_THRESHOLD - OPENSIM_COP_MIN_FORCE
+    s = np.clip((force[:, 1] - OPENSIM_COP_MIN_FORCE) / span, 0.0, 1.0)
+    blend = (s * s * (3.0 - 2.0 * s))[:, None]  # smoothstep: C1 at both ends
+    point = np.where(blend > 0.0, blend * np.nan_to_num(cop) + (1.0 - blend) * spread, spread)
+    return force, point, moment - np.cross(point, force)
 
 
 def ground_reactions(
@@ -194,6 +240,10 @@ def ground_reactions(
         total_cop=tc,
         total_free_moment=tt,
         foot_points=(right, left),
+        body_points={
+            body: np.array([i for i, b in enumerate(cp.bodies) if b == body], dtype=np.intp)
+            for body in dict.fromkeys(cp.bodies)
+        },
     )
 
 
@@ -377,3 +427,40 @@ def net_joint_moments(
             tau -= Jv.T @ Fc[k, i]
         out[k] = model.minimal_forces(q[k], tau)
     return out
+
+
+def scheme_accelerations(result) -> NDArray[np.float64]:
+    """The generalized accelerations (n, 33) [rad/s², m/s²] the transcription's dynamics
+    hold with at each node: the backward-Euler rates ``(q̇_k − q̇_{k−1}) / h``.
+
+    Node 0 starts the first interval and carries no dynamics row: where the last node is
+    node 0 again (a cycle with its end node; on a circle turned by the pelvis heading gained
+    over the cycle, so the pelvis_tx/tz rates are turned back) it gets the last node's
+    rates, otherwise node 1's. A static pose (one node) has zero accelerations. For the
+    midpoint scheme the dynamics hold between nodes, so these node rates are not exactly
+    those the optimizer saw.
+
+    Args:
+        result: a :class:`~runmad_drake.io.results.Result`.
+    """
+    qd = np.asarray(result.x[:, layout.QDOT], dtype=float)
+    n = qd.shape[0]
+    qdd = np.zeros_like(qd)
+    if n < 2:
+        return qdd
+    qdd[1:] = np.diff(qd, axis=0) / np.diff(np.asarray(result.time, dtype=float))[:, None]
+    q = result.x[:, layout.Q]
+    turn = q[-1, layout.I_ROT] - q[0, layout.I_ROT]  # node n-1 is node 0 turned about y
+    c, s = np.cos(turn), np.sin(turn)
+
+    def turned_back(v):  # R_y(-turn) (x, z) = (c x - s z, s x + c z)
+        out = v.copy()
+        out[layout.I_TX], out[layout.I_TZ] = (c * v[layout.I_TX] - s * v[layout.I_TZ],
+                                              s * v[layout.I_TX] + c * v[layout.I_TZ])  # fmt: skip
+        return out
+
+    if result.includes_end and np.allclose(turned_back(qd[-1]), qd[0], rtol=0, atol=1e-6):
+        qdd[0] = turned_back(qdd[-1])
+    else:
+        qdd[0] = qdd[1]
+    return qdd

@@ -15,9 +15,9 @@ File layout written here (OpenSim Storage "version 1", tab separated)::
 
 Kinematics ``.mot``: rotational coordinates in degrees, translations in m, ``inDegrees=yes``.
 States/controls ``.sto``: SI units (rad, m, -), ``inDegrees=no``.
-GRF ``.mot`` (ExternalLoads layout, one set per foot ``s`` in ``r``, ``l``):
-``ground_force_s_vx/vy/vz`` [N], ``ground_force_s_px/py/pz`` [m],
-``ground_torque_s_x/y/z`` [N m], all in the ground frame (x forward, y up, z right).
+GRF ``.mot`` (ExternalLoads layout, one set per load ``L``, e.g. ``calcn_r`` or ``r``):
+``ground_force_L_vx/vy/vz`` [N], ``ground_force_L_px/py/pz`` [m],
+``ground_torque_L_x/y/z`` [N m], all in the ground frame (x forward, y up, z right).
 """
 
 from __future__ import annotations
@@ -36,19 +36,20 @@ PathLike = str | os.PathLike[str]
 #: Default translational coordinates (all other coordinates are treated as rotations).
 DEFAULT_TRANSLATIONS: tuple[str, ...] = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 
-#: Column-name prefixes of the GRF ``.mot`` per foot (OpenSim/Moco convention).
+#: Column-name prefixes of the GRF ``.mot`` per load (OpenSim/Moco convention).
 GRF_FORCE_PREFIX = "ground_force_{side}_v"
 GRF_POINT_PREFIX = "ground_force_{side}_p"
 GRF_TORQUE_PREFIX = "ground_torque_{side}_"
 
 
 def grf_column_names(side: str) -> list[str]:
-    """The 9 GRF ``.mot`` column labels of one foot (``side`` = ``"r"`` or ``"l"``).
+    """The 9 GRF ``.mot`` column labels of one load (``side``: its label, an identifier
+    such as ``"r"``, ``"l"`` or ``"calcn_r"``).
 
     Order: force vx, vy, vz [N]; point px, py, pz [m]; torque x, y, z [N m].
     """
-    if side not in ("r", "l"):
-        raise ValueError(f"side must be 'r' or 'l', got {side!r}")
+    if not side.isidentifier():
+        raise ValueError(f"a load label must be an identifier, got {side!r}")
     return (
         [GRF_FORCE_PREFIX.format(side=side) + c for c in "xyz"]
         + [GRF_POINT_PREFIX.format(side=side) + c for c in "xyz"]
@@ -396,52 +397,42 @@ def _vec3(arr: np.ndarray, n: int, what: str) -> np.ndarray:
 def write_grf_mot(
     path: PathLike,
     time: np.ndarray,
-    force_r: np.ndarray,
-    point_r: np.ndarray,
-    torque_r: np.ndarray,
-    force_l: np.ndarray,
-    point_l: np.ndarray,
-    torque_l: np.ndarray,
+    loads: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
     *,
     name: str = "GRF",
 ) -> None:
-    """Write ground reaction forces as a ``.mot`` in OpenSim's ExternalLoads layout.
+    """Write ground reaction loads as a ``.mot`` in OpenSim's ExternalLoads layout.
 
-    Columns (ground frame, x forward, y up, z right), right foot then left foot:
-    ``ground_force_r_vx/vy/vz`` [N], ``ground_force_r_px/py/pz`` [m],
-    ``ground_torque_r_x/y/z`` [N m], same for ``_l``.
+    Columns per load ``L`` (ground frame, x forward, y up, z right), in the order of
+    ``loads``: ``ground_force_L_vx/vy/vz`` [N], ``ground_force_L_px/py/pz`` [m],
+    ``ground_torque_L_x/y/z`` [N m].
 
     Args:
         path: output file.
         time: (n,) time [s].
-        force_r, force_l: (n, 3) ground reaction force on each foot [N].
-        point_r, point_l: (n, 3) point of application (e.g. centre of pressure) [m].
-        torque_r, torque_l: (n, 3) torque about that point [N m].
+        loads: label -> ``(force (n, 3) [N], point of application (n, 3) [m], torque
+            about that point (n, 3) [N m])``; labels are identifiers (``r``, ``calcn_r``).
         name: table name.
     """
     t = _check_time(time)
     n = t.size
     blocks = [t[:, None]]
     labels = ["time"]
-    for side, (f, p, m) in (
-        ("r", (force_r, point_r, torque_r)),
-        ("l", (force_l, point_l, torque_l)),
-    ):
+    for label, (f, p, m) in loads.items():
         blocks += [
-            _vec3(f, n, f"force_{side}"),
-            _vec3(p, n, f"point_{side}"),
-            _vec3(m, n, f"torque_{side}"),
+            _vec3(f, n, f"force of {label!r}"),
+            _vec3(p, n, f"point of {label!r}"),
+            _vec3(m, n, f"torque of {label!r}"),
         ]
-        labels += grf_column_names(side)
+        labels += grf_column_names(label)
     write_opensim_table(path, labels, np.hstack(blocks), name=name, in_degrees=False)
 
 
 def write_external_loads_xml(
     path: PathLike,
     grf_file: str,
+    bodies: Mapping[str, str],
     *,
-    right_body: str = "calcn_r",
-    left_body: str = "calcn_l",
     name: str = "externalloads",
 ) -> None:
     """Write an OpenSim 4 ExternalLoads ``.xml`` for a GRF ``.mot`` from :func:`write_grf_mot`.
@@ -450,25 +441,26 @@ def write_external_loads_xml(
         path: output ``.xml``.
         grf_file: the GRF ``.mot`` file name as referenced from the XML (relative to the
             XML's directory, usually just the file name).
-        right_body, left_body: model bodies the forces are applied to.
+        bodies: load label (its ``.mot`` columns) -> the model body it is applied to, one
+            ``ExternalForce`` each, e.g. ``{"calcn_r": "calcn_r", "toes_r": "toes_r"}``.
         name: ExternalLoads object name.
     """
     forces = []
-    for side, body in (("r", right_body), ("l", left_body)):
+    for label, body in bodies.items():
         forces.append(
-            f"""\t\t\t<ExternalForce name="{name}_{side}">
+            f"""\t\t\t<ExternalForce name="{name}_{label}">
 \t\t\t\t<applied_to_body>{body}</applied_to_body>
 \t\t\t\t<force_expressed_in_body>ground</force_expressed_in_body>
 \t\t\t\t<point_expressed_in_body>ground</point_expressed_in_body>
-\t\t\t\t<force_identifier>{GRF_FORCE_PREFIX.format(side=side)}</force_identifier>
-\t\t\t\t<point_identifier>{GRF_POINT_PREFIX.format(side=side)}</point_identifier>
-\t\t\t\t<torque_identifier>{GRF_TORQUE_PREFIX.format(side=side)}</torque_identifier>
+\t\t\t\t<force_identifier>{GRF_FORCE_PREFIX.format(side=label)}</force_identifier>
+\t\t\t\t<point_identifier>{GRF_POINT_PREFIX.format(side=label)}</point_identifier>
+\t\t\t\t<torque_identifier>{GRF_TORQUE_PREFIX.format(side=label)}</torque_identifier>
 \t\t\t\t<data_source_name>Unassigned</data_source_name>
 \t\t\t</ExternalForce>"""
         )
     text = (
         '<?xml version="1.0" encoding="UTF-8" ?>\n'
-        '<OpenSimDocument Version="40000">\n'
+        '<OpenSimDocument Version="40600">\n'
         f'\t<ExternalLoads name="{name}">\n'
         "\t\t<objects>\n" + "\n".join(forces) + "\n\t\t</objects>\n"
         "\t\t<groups />\n"
@@ -506,16 +498,19 @@ def read_grf_mot(path: PathLike) -> dict[str, np.ndarray]:
     """Read a GRF ``.mot`` written by :func:`write_grf_mot`.
 
     Returns:
-        dict with ``time`` (n,) and ``force_r``, ``point_r``, ``torque_r``, ``force_l``,
-        ``point_l``, ``torque_l`` (n, 3) in N, m, N m.
+        dict with ``time`` (n,) and, for every load label ``L`` in the file,
+        ``force_L``, ``point_L``, ``torque_L`` (n, 3) in N, m, N m.
 
     Raises:
-        KeyError: naming a missing column.
+        KeyError: naming a missing column of a load.
     """
     table = read_opensim_table(path)
     out = {"time": table.time.copy()}
-    for side in ("r", "l"):
-        cols = grf_column_names(side)
+    head, tail = GRF_FORCE_PREFIX.split("{side}")
+    found = [lab[len(head) : -len(tail) - 1] for lab in table.labels
+             if lab.startswith(head) and lab.endswith(tail + "x")]  # fmt: skip
+    for label in found:
+        cols = grf_column_names(label)
         for key, labs in (("force", cols[0:3]), ("point", cols[3:6]), ("torque", cols[6:9])):
-            out[f"{key}_{side}"] = np.column_stack([table.column(c) for c in labs])
+            out[f"{key}_{label}"] = np.column_stack([table.column(c) for c in labs])
     return out

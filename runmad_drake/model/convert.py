@@ -41,10 +41,17 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from runmad_drake.constants import BODY_MASS, GRAVITY
+from runmad_drake import osim_scripts
+from runmad_drake.constants import (
+    ARM_ACTUATOR_NAME,
+    ARM_CONTROL_LIMIT,
+    ARM_TORQUE_SCALE,
+    BODY_MASS,
+    GRAVITY,
+)
 from runmad_drake.model.knee import Polynomial, SimmSpline
 from runmad_drake.model.osim import Joint, OsimModel, parse_osim
-from runmad_drake.model.paths import MODELS_DIR, SHARED_RUNMAD_DIR
+from runmad_drake.model.paths import MODELS_DIR, OPENSIM_MODEL_PATH, SHARED_RUNMAD_DIR
 
 #: Bodies treated as massless (the paper and the toolbox leave the talus mass out).
 MASSLESS_BODIES = ("talus_r", "talus_l")
@@ -438,9 +445,41 @@ def build_sidecar(model: OsimModel, shared: Path, osim_sha: str, drake_joints: d
     }
 
 
+def write_opensim_model(source: Path, dofs: list[dict], out: Path) -> dict:
+    """The OpenSim model that matches the plant, written by OpenSim itself (own process).
+
+    From the runMaD ``.osim`` ``source``: the current file format, the name ``runmad``, the
+    :data:`MASSLESS_BODIES` massless as in the plant, and one ``CoordinateActuator`` per
+    torque-actuated DOF named :data:`~runmad_drake.constants.ARM_ACTUATOR_NAME` (the
+    ``controls.sto`` column), optimal force 1 N·m (its control is the torque in N·m),
+    controls within ±ARM_CONTROL_LIMIT·ARM_TORQUE_SCALE = ±50 N·m.
+
+    Args:
+        source: the runMaD ``.osim``.
+        dofs: the sidecar's 33 DOF records (``torque_actuated``).
+        out: the file to write (``models/runmad.osim``).
+
+    Returns:
+        What the script reports (total mass [kg], actuators, number of states).
+    """
+    limit = ARM_CONTROL_LIMIT * ARM_TORQUE_SCALE
+    actuators = [
+        f"{ARM_ACTUATOR_NAME.format(dof=d['name'])}:{d['name']}:{limit:g}"
+        for d in dofs
+        if d.get("torque_actuated")
+    ]
+    args = ["--source", str(source), "--out", str(out), "--name", "runmad"]
+    args += ["--massless", *MASSLESS_BODIES]
+    for a in actuators:
+        args += ["--actuator", a]
+    return osim_scripts.run("make_model", args)
+
+
 def convert(shared: Path = SHARED_RUNMAD_DIR, out: Path = MODELS_DIR) -> tuple[Path, Path]:
     """Read ``shared``/gait3d_pelvis213.osim and its tables; write ``out``/runmad.sdf,
-    ``out``/runmad.json and a byte copy of the .osim. Returns the (sdf, json) paths."""
+    ``out``/runmad.json, a byte copy of the .osim and, where OpenSim is installed, the
+    matching OpenSim model ``out``/runmad.osim (:func:`write_opensim_model`). Returns the
+    (sdf, json) paths."""
     shared = Path(shared)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -464,6 +503,10 @@ def convert(shared: Path = SHARED_RUNMAD_DIR, out: Path = MODELS_DIR) -> tuple[P
     json_path.write_text(json.dumps(sidecar, indent=1, ensure_ascii=False) + "\n")
     if (out / OSIM_NAME).resolve() != osim_path.resolve():
         shutil.copyfile(osim_path, out / OSIM_NAME)
+    if osim_scripts.opensim_installed():
+        write_opensim_model(osim_path, sidecar["dofs"], out / OPENSIM_MODEL_PATH.name)
+    else:
+        print(f"OpenSim not installed: {out / OPENSIM_MODEL_PATH.name} not written")
     return sdf_path, json_path
 
 

@@ -211,3 +211,49 @@ def parse_osim(path: str | Path) -> OsimModel:
     ]
     muscle_names = [m.get("name") for m in model.find("ForceSet/objects") if m.get("name")]
     return OsimModel(model.get("name"), gravity, bodies, markers, muscle_names)
+
+
+@dataclass(frozen=True)
+class OpenSimStateNames:
+    """State and actuator names of an OpenSim 4 model file (as OpenSim names them).
+
+    Attributes:
+        coordinates: coordinate name -> its path ``/jointset/<joint>/<coordinate>`` (its
+            states are ``<path>/value`` and ``<path>/speed``), in the file's joint order.
+        locked: the coordinates locked in the file.
+        muscles: muscle names (states ``/forceset/<muscle>/activation`` and
+            ``/forceset/<muscle>/fiber_length``), in the file's order.
+        actuators: the other actuators of the force set (no states).
+    """
+
+    coordinates: dict[str, str]
+    locked: tuple[str, ...]
+    muscles: tuple[str, ...]
+    actuators: tuple[str, ...]
+
+
+def opensim_state_names(path: str | Path) -> OpenSimStateNames:
+    """The state names of an OpenSim 4 ``.osim`` (``models/runmad.osim``), read with
+    ``xml.etree`` (no OpenSim needed).
+
+    Raises:
+        ValueError: the file is not in the OpenSim 4 format (no ``JointSet``).
+    """
+    root = ET.parse(path).getroot()
+    model = root.find("Model")
+    joints = None if model is None else model.find("JointSet/objects")
+    if joints is None:
+        raise ValueError(f"{path}: no JointSet (not an OpenSim 4 model file)")
+    coordinates: dict[str, str] = {}
+    locked = []
+    for joint in joints:
+        for coord in joint.findall("coordinates/Coordinate"):
+            name = coord.get("name", "")
+            coordinates[name] = f"/jointset/{joint.get('name')}/{name}"
+            if _text(coord, "locked").lower() == "true":
+                locked.append(name)
+    muscles, actuators = [], []
+    forces = model.find("ForceSet/objects")
+    for force in forces if forces is not None else ():
+        (muscles if force.tag.endswith("Muscle") else actuators).append(force.get("name", ""))
+    return OpenSimStateNames(coordinates, tuple(locked), tuple(muscles), tuple(actuators))

@@ -19,6 +19,9 @@ SDF_PATH: Path = MODELS_DIR / "runmad.sdf"
 SIDECAR_PATH: Path = MODELS_DIR / "runmad.json"
 #: Byte copy of the runMaD OpenSim model (for the OpenSim parity tests).
 OSIM_COPY_PATH: Path = MODELS_DIR / "gait3d_pelvis213.osim"
+#: The OpenSim model that matches the plant (massless tali, arm actuators; written by the
+#: converter with OpenSim, copied into every output folder as ``model.osim``).
+OPENSIM_MODEL_PATH: Path = MODELS_DIR / "runmad.osim"
 #: Reference data directory (BioMAC-Sim-Toolbox export); may not exist.
 SHARED_DIR: Path = REPO_ROOT.parent / "shared"
 #: The runMaD reference data inside ``SHARED_DIR``.

@@ -43,9 +43,13 @@ from runmad_drake.analysis.acceptance import running_verdict
 from runmad_drake.analysis.checks import physical_checks, tracking_quality
 from runmad_drake.analysis.clearance import min_leg_distance
 from runmad_drake.analysis.comparison import comparison_series, summarize_comparison
-from runmad_drake.analysis.loads import ground_reactions, joint_moments
-from runmad_drake.dynamics import muscles as muscle_model
-from runmad_drake.io.atomic import atomic_write_text
+from runmad_drake.analysis.loads import (
+    ground_reactions,
+    joint_moments,
+    muscle_quantities,
+    scheme_accelerations,
+)
+from runmad_drake.io.atomic import atomic_write_text, copy_atomic
 from runmad_drake.io.folders import is_run_folder, publish_run, staging_folder, unusable_target
 from runmad_drake.io.opensim_files import (
     write_external_loads_xml,
@@ -54,22 +58,41 @@ from runmad_drake.io.opensim_files import (
     write_sto,
 )
 from runmad_drake.io.results import Result
+from runmad_drake.model.osim import opensim_state_names
+from runmad_drake.model.paths import OPENSIM_MODEL_PATH
 from runmad_drake.viz.clearance import worst_frame_figure
 from runmad_drake.viz.comparison import comparison_figures
 from runmad_drake.viz.plots import figures_for_result, save_figure
 
 #: Names of the files :func:`export_opensim` writes.
-EXPORT_FILES = ("kinematics.mot", "states.sto", "controls.sto", "grf.mot", "external_loads.xml")
+EXPORT_FILES = (
+    "model.osim",
+    "kinematics.mot",
+    "states.sto",
+    "accelerations.sto",
+    "muscles.sto",
+    "controls.sto",
+    "grf.mot",
+    "external_loads.xml",
+)
+#: A static pose is exported as this many equal rows, 0.1 s apart: OpenSim's tools fit
+#: splines through a motion and need at least 6 rows.
+STATIC_EXPORT_ROWS = 6
 
 
 def export_opensim(result, model, dynamics, out_dir: str | os.PathLike) -> list[Path]:
     """Write the OpenSim files of ``result`` into ``out_dir`` (created if needed).
 
+    Every file holds the same rows: the result's nodes, or for a static pose
+    :data:`STATIC_EXPORT_ROWS` equal rows 0.1 s apart. Names are those of ``model.osim``
+    (:data:`~runmad_drake.model.paths.OPENSIM_MODEL_PATH`); SI units, except the
+    rotations of ``kinematics.mot`` in degrees.
+
     Args:
         result: the solution.
         model: the loaded model (names, DOF units).
-        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (contact and
-            muscle forces).
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (muscle forces,
+            arm actuators).
         out_dir: output folder.
 
     Returns:
@@ -78,33 +101,50 @@ def export_opensim(result, model, dynamics, out_dir: str | os.PathLike) -> list[
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t = np.asarray(result.time, dtype=float)
-    q, qd = result.x[:, layout.Q], result.x[:, layout.QDOT]
-    rot = np.array([u == "rad" for u in model.dofs.units])
+    x, u, qdd = result.x, result.u, scheme_accelerations(result)
+    if result.n_nodes == 1:
+        t = 0.1 * np.arange(STATIC_EXPORT_ROWS)
+        x, u, qdd = (np.repeat(a, STATIC_EXPORT_ROWS, axis=0) for a in (x, u, qdd))
+    q, qd = x[:, layout.Q], x[:, layout.QDOT]
+    names = opensim_state_names(OPENSIM_MODEL_PATH)
+    copy_atomic(OPENSIM_MODEL_PATH, out / "model.osim")
+    rot = np.array([u_ == "rad" for u_ in model.dofs.units])
     write_kinematics_mot(out / "kinematics.mot", t, q, model.dof_names, rot)
 
-    params = dynamics.muscle_params
-    lengths = dynamics.paths.lengths(q)
-    force = muscle_model.tendon_force(lengths, result.x[:, layout.S], params)
+    dof = {name: j for j, name in enumerate(model.dof_names)}
+    muscle = {name: i for i, name in enumerate(model.muscle_names)}
+    mq = muscle_quantities(model, x)
+    zero = np.zeros_like(t)
     states: dict[str, np.ndarray] = {}
-    for i, name in enumerate(model.muscle_names):
-        states[f"{name}/activation"] = result.x[:, layout.A_OFFSET + i]
-        states[f"{name}/contraction_state"] = result.x[:, layout.S_OFFSET + i]
-        states[f"{name}/tendon_force"] = force[:, i]
-    for j, name in enumerate(model.dof_names):
-        states[f"{name}/speed"] = qd[:, j]
+    for coord, path in names.coordinates.items():  # locked coordinates stay at 0
+        states[f"{path}/value"] = q[:, dof[coord]] if coord in dof else zero
+        states[f"{path}/speed"] = qd[:, dof[coord]] if coord in dof else zero
+    for name in names.muscles:
+        states[f"/forceset/{name}/activation"] = x[:, layout.A_OFFSET + muscle[name]]
+        states[f"/forceset/{name}/fiber_length"] = mq.l_ce[:, muscle[name]]
     write_sto(out / "states.sto", t, states, name="states")
+    write_sto(out / "accelerations.sto", t,
+              {name: qdd[:, j] for j, name in enumerate(model.dof_names)},
+              name="accelerations")  # fmt: skip
+
+    own: dict[str, np.ndarray] = {}
+    for i, name in enumerate(model.muscle_names):
+        own[f"{name}/contraction_state"] = x[:, layout.S_OFFSET + i]
+        own[f"{name}/tendon_force"] = mq.force[:, i]
+    write_sto(out / "muscles.sto", t, own, name="muscles")
 
     controls: dict[str, np.ndarray] = {}
     for i, name in enumerate(model.muscle_names):
-        controls[name] = result.u[:, layout.E_OFFSET + i]
-    arm_names = [model.dof_names[j] for j in dynamics.arms.dof_indices]
-    for k, name in enumerate(arm_names):
-        controls[f"{name}_torque"] = constants.ARM_TORQUE_SCALE * result.u[:, layout.M_OFFSET + k]
+        controls[name] = u[:, layout.E_OFFSET + i]
+    for k, j in enumerate(dynamics.arms.dof_indices):
+        name = constants.ARM_ACTUATOR_NAME.format(dof=model.dof_names[j])
+        controls[name] = constants.ARM_TORQUE_SCALE * u[:, layout.M_OFFSET + k]
     write_sto(out / "controls.sto", t, controls, name="controls")
 
-    gr = ground_reactions(model, result.x)
-    write_grf_mot(out / "grf.mot", t, *gr.external_load(0), *gr.external_load(1))
-    write_external_loads_xml(out / "external_loads.xml", "grf.mot")
+    gr = ground_reactions(model, x)
+    segments = gr.segment_loads()
+    write_grf_mot(out / "grf.mot", t, {**segments, "r": gr.foot_load(0), "l": gr.foot_load(1)})
+    write_external_loads_xml(out / "external_loads.xml", "grf.mot", {b: b for b in segments})
     return [out / f for f in EXPORT_FILES]
 
 

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runmad_drake import layout
+from runmad_drake import constants, layout
 
 QDOT_LIMIT = 30.0
 S_RANGE = (-1.0, 3.0)
 ACTIVATION_RANGE = (0.0, 5.0)
-ARM_CONTROL_RANGE = (-5.0, 5.0)
+ARM_CONTROL_RANGE = (-constants.ARM_CONTROL_LIMIT, constants.ARM_CONTROL_LIMIT)
 
 MODES = ("standing", "running")
 

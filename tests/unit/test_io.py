@@ -70,9 +70,11 @@ def test_sto_and_grf_roundtrip(tmp_path: Path) -> None:
     assert tab.labels == ["time", *cols]
     np.testing.assert_allclose(tab.column("soleus_r_excitation"), t**2)
     rng = np.random.default_rng(1)
-    arrs = [rng.normal(size=(5, 3)) for _ in range(6)]
-    write_grf_mot(tmp_path / "g.mot", t, *arrs)
+    arrs = [rng.normal(size=(5, 3)) for _ in range(9)]
+    loads = {"r": arrs[0:3], "l": arrs[3:6], "toes_r": arrs[6:9]}
+    write_grf_mot(tmp_path / "g.mot", t, loads)
     lab = read_opensim_table(tmp_path / "g.mot").labels
+    assert len(lab) == 1 + 27 and lab[19:22] == [f"ground_force_toes_r_v{c}" for c in "xyz"]
     assert lab[:10] == [
         "time",
         "ground_force_r_vx",
@@ -86,26 +88,30 @@ def test_sto_and_grf_roundtrip(tmp_path: Path) -> None:
         "ground_torque_r_z",
     ]
     back = read_grf_mot(tmp_path / "g.mot")
-    for key, a in zip(
-        ["force_r", "point_r", "torque_r", "force_l", "point_l", "torque_l"], arrs, strict=True
-    ):
-        np.testing.assert_allclose(back[key], a, rtol=1e-11, atol=1e-13)
+    assert sorted(back) == sorted(
+        ["time"] + [f"{k}_{lab}" for lab in loads for k in ("force", "point", "torque")]
+    )
+    for lab, (f, p, m) in loads.items():
+        for key, a in (("force", f), ("point", p), ("torque", m)):
+            np.testing.assert_allclose(back[f"{key}_{lab}"], a, rtol=1e-11, atol=1e-13)
+    with pytest.raises(ValueError, match="identifier"):
+        write_grf_mot(tmp_path / "g.mot", t, {"toes r": arrs[0:3]})
 
 
 def test_external_loads_xml(tmp_path: Path) -> None:
-    write_external_loads_xml(tmp_path / "el.xml", "grf.mot")
+    write_external_loads_xml(tmp_path / "el.xml", "grf.mot", {"r": "calcn_r", "toes_l": "toes_l"})
     root = ET.parse(tmp_path / "el.xml").getroot()
     el = root.find("ExternalLoads")
     assert el is not None and el.findtext("datafile") == "grf.mot"
     forces = el.findall("objects/ExternalForce")
-    assert [f.findtext("applied_to_body") for f in forces] == ["calcn_r", "calcn_l"]
+    assert [f.findtext("applied_to_body") for f in forces] == ["calcn_r", "toes_l"]
     assert [f.findtext("force_identifier") for f in forces] == [
         "ground_force_r_v",
-        "ground_force_l_v",
+        "ground_force_toes_l_v",
     ]
     assert [f.findtext("torque_identifier") for f in forces] == [
         "ground_torque_r_",
-        "ground_torque_l_",
+        "ground_torque_toes_l_",
     ]
 
 
@@ -131,9 +137,9 @@ def test_writer_errors(tmp_path: Path) -> None:
         write_sto(tmp_path / "x.sto", t, {"a": np.array([0.0, np.nan])})
     with pytest.raises(ValueError, match="strictly increasing"):
         write_sto(tmp_path / "x.sto", np.array([0.0, 0.0]), {"a": np.zeros(2)})
-    with pytest.raises(ValueError, match="force_l must have shape"):
+    with pytest.raises(ValueError, match="force of 'l' must have shape"):
         z = np.zeros((2, 3))
-        write_grf_mot(tmp_path / "g.mot", t, z, z, z, np.zeros((2, 2)), z, z)
+        write_grf_mot(tmp_path / "g.mot", t, {"r": (z, z, z), "l": (np.zeros((2, 2)), z, z)})
     assert not (tmp_path / "x.sto").exists()
     assert leftovers(tmp_path) == []
 

@@ -151,9 +151,10 @@ def test_net_joint_moments_equal_actuator_moments(model):
 
 
 def test_external_load_is_equivalent_to_the_point_forces():
-    """The ExternalLoads wrench of a foot (force at the CoP plus a torque) has the point
-    forces' resultant and moment about the origin; in stance the torque is a free moment
-    only, in swing the point is the origin (an independent sum over random point forces)."""
+    """An exported load (force at a point plus a torque) has the point forces' resultant and
+    moment about the origin in every row; where F_y >= 20 N the point is the centre of
+    pressure and the torque a free moment only; in swing the point is finite and between
+    the contact points (an independent sum over random point forces)."""
     rng = np.random.default_rng(0)
     pts = rng.uniform(-0.1, 0.1, (4, 16, 3))
     pts[..., 1] = rng.uniform(-0.005, 0.0, (4, 16))
@@ -162,14 +163,47 @@ def test_external_load_is_equivalent_to_the_point_forces():
     f[3] *= 1e-4  # swing: below the CoP threshold
     right, left = np.arange(8), np.arange(8, 16)
     nan = np.full((4, 2, 3), np.nan)
+    bodies = {"calcn_r": right[:5], "toes_r": right[5:], "calcn_l": left[:5], "toes_l": left[5:]}
     gr = analysis.GroundReactions(
-        pts, f, nan, nan, nan, nan[..., 0], nan[:, 0], nan[:, 0, 0], (right, left)
+        pts, f, nan, nan, nan, nan[..., 0], nan[:, 0], nan[:, 0, 0], (right, left), bodies
     )
+    segments = gr.segment_loads()
+    assert list(segments) == list(bodies)
     for foot, idx in enumerate((right, left)):
-        force, point, torque = gr.external_load(foot)
+        force, point, torque = gr.foot_load(foot)
         np.testing.assert_allclose(force, f[:, idx].sum(axis=1))
         moment0 = np.cross(pts[:, idx], f[:, idx]).sum(axis=1)
         np.testing.assert_allclose(np.cross(point, force) + torque, moment0, atol=1e-9)
         np.testing.assert_allclose(point[:, 1], 0.0)
+        cop, free = analysis.center_of_pressure(pts[:, idx], f[:, idx])
+        np.testing.assert_allclose(point[:3], cop[:3], atol=1e-12)  # stance: the CoP
         np.testing.assert_allclose(torque[:3, [0, 2]], 0.0, atol=1e-9)  # only a free moment
-        np.testing.assert_array_equal(point[3], 0.0)
+        np.testing.assert_allclose(torque[:3, 1], free[:3], atol=1e-9)
+        ground, swing = pts[3, idx][:, [0, 2]], point[3, [0, 2]]
+        assert np.all(swing >= ground.min(0)) and np.all(swing <= ground.max(0))
+        # the two segments of a foot add up to the foot's load
+        side = "rl"[foot]
+        seg = [segments[f"{b}_{side}"] for b in ("calcn", "toes")]
+        np.testing.assert_allclose(sum(s[0] for s in seg), force, atol=1e-9)
+        np.testing.assert_allclose(
+            sum(np.cross(s[1], s[0]) + s[2] for s in seg), moment0, atol=1e-9
+        )
+
+
+def test_external_load_point_is_continuous_through_touchdown():
+    """A foot landing (its contact forces growing from 1e-6 to 1 of a stance's) moves the
+    exported point smoothly from its contact points' middle to the centre of pressure: no
+    jump between two of 2000 steps (the old export jumped to the origin below 1 N)."""
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-0.1, 0.1, (1, 8, 3))
+    pts[..., 0] += 1.5  # the foot 1.5 m ahead of the origin
+    pts[..., 1] = rng.uniform(-0.005, 0.0, (1, 8))
+    f = rng.uniform(-30, 30, (1, 8, 3))
+    f[..., 1] = rng.uniform(50, 200, (1, 8))
+    scale = np.geomspace(1e-6, 1.0, 2000)[:, None, None]
+    force, point, torque = analysis.external_load(np.repeat(pts, 2000, 0), scale * f)
+    steps = np.linalg.norm(np.diff(point, axis=0), axis=1)
+    assert steps.max() < 2e-3, steps.max()
+    assert np.all(np.isfinite(point)) and np.all(np.isfinite(torque))
+    moment0 = np.cross(pts, scale * f).sum(axis=1)
+    np.testing.assert_allclose(np.cross(point, force) + torque, moment0, atol=1e-9)

@@ -16,10 +16,12 @@ from helpers import FD_STEP
 from pydrake.multibody.tree import JointIndex
 from pydrake.systems.analysis import Simulator
 
+from runmad_drake import osim_scripts
 from runmad_drake.constants import BODY_MASS, BODY_WEIGHT, GRAVITY
 from runmad_drake.data.names import DOF_NAMES
 from runmad_drake.model import load_runmad
 from runmad_drake.model.paths import (
+    OPENSIM_MODEL_PATH,
     OSIM_COPY_PATH,
     REPO_ROOT,
     SDF_PATH,
@@ -274,11 +276,15 @@ def test_converter_reproduces_the_committed_model(tmp_path):
     """The committed model files are what the converter makes of the reference model:
     the OpenSim copy byte for byte; the SDF and the sidecar in all text and to 1e-14 in
     every number (their last digit follows the machine's libm/BLAS: a capsule length of
-    0.395846273754769 on one machine is 0.39584627375476894 on another)."""
+    0.395846273754769 on one machine is 0.39584627375476894 on another); where OpenSim is
+    installed also the matching OpenSim model ``models/runmad.osim``."""
     from runmad_drake.model.convert import convert
 
     convert(SHARED_RUNMAD_DIR, tmp_path)
     assert filecmp.cmp(tmp_path / OSIM_COPY_PATH.name, OSIM_COPY_PATH, shallow=False)
-    for p in (SDF_PATH, SIDECAR_PATH):
+    made = [SDF_PATH, SIDECAR_PATH]
+    if osim_scripts.opensim_installed():  # the matching OpenSim model, written by OpenSim
+        made.append(OPENSIM_MODEL_PATH)
+    for p in made:
         produced = (tmp_path / p.name).read_text()
         assert_same_text_and_numbers(produced, p.read_text(), p.name, rtol=1e-14)

@@ -62,8 +62,8 @@ def test_opensim_reads_our_files(tmp_path: Path) -> None:
     fr = np.c_[rng.normal(0, 50, n), rng.uniform(0, 1500, n), rng.normal(0, 20, n)]
     pr = np.c_[rng.normal(0, 1, n), np.zeros(n), rng.normal(0, 0.1, n)]
     mr = np.c_[np.zeros(n), rng.normal(0, 5, n), np.zeros(n)]
-    write_grf_mot(tmp_path / "grf.mot", t, fr, pr, mr, 0.5 * fr, pr + 1, -mr)
-    write_external_loads_xml(tmp_path / "grf.xml", "grf.mot")
+    write_grf_mot(tmp_path / "grf.mot", t, {"r": (fr, pr, mr), "l": (0.5 * fr, pr + 1, -mr)})
+    write_external_loads_xml(tmp_path / "grf.xml", "grf.mot", {"r": "calcn_r", "l": "calcn_l"})
     files = [tmp_path / f for f in ("kinematics.mot", "states.sto", "grf.mot")]
     out = run_check(
         *[a for f in files for a in ("--table", str(f))],

@@ -3,12 +3,15 @@
 Usage::
 
     python check_export.py --table FILE [--table FILE ...] [--external-loads XML]
-                           [--model OSIM --kinematics MOT]
+                           [--model OSIM --kinematics MOT] [--model-info OSIM]
+                           [--model OSIM --states STO]
 
 Loads every ``--table`` with ``opensim.TimeSeriesTable`` and ``opensim.Storage``, an
 ExternalLoads XML with ``opensim.ExternalLoads`` (and evaluates its forces from the data
 file), and, with ``--model``/``--kinematics``, sets the model's coordinates from the
-``.mot`` row by row and reports the ground positions of the ``CP_*`` contact markers.
+``.mot`` row by row and reports the ground positions of the ``CP_*`` contact markers;
+``--model-info`` reports a model's mass, bodies, actuators and states, ``--model`` with
+``--states`` makes a ``StatesTrajectory`` of a states file.
 Prints one JSON object as the last line of stdout. Imports only opensim and the standard
 library, never runmad_drake (opensim and casadi must not share a process).
 """
@@ -141,12 +144,72 @@ def markers_from_kinematics(model_path: str, mot_path: str) -> dict:
     return {"marker_names": names, "positions": positions}
 
 
+def model_info(path: str) -> dict:
+    """Mass, bodies, actuators and states of a model file, and its document version."""
+    import opensim as osim
+
+    model = osim.Model(path)
+    state = model.initSystem()
+    bodies = model.getBodySet()
+    forces = model.getForceSet()
+    actuators = {}
+    for i in range(forces.getSize()):
+        f = forces.get(i)
+        info = {"class": f.getConcreteClassName()}
+        if info["class"] == "CoordinateActuator":
+            ca = osim.CoordinateActuator.safeDownCast(f)
+            info.update(coordinate=ca.get_coordinate(), optimal_force=ca.getOptimalForce(),
+                        min_control=ca.getMinControl(), max_control=ca.getMaxControl())  # fmt: skip
+        actuators[f.getName()] = info
+    with open(path) as fh:
+        head = fh.read(200)
+    return {
+        "name": model.getName(),
+        "document_version": head.split('Version="', 1)[1].split('"', 1)[0],
+        "mass_kg": model.getTotalMass(state),
+        "body_mass_kg": {
+            bodies.get(i).getName(): bodies.get(i).getMass() for i in range(bodies.getSize())
+        },  # fmt: skip
+        "actuators": actuators,
+        "n_states": model.getNumStateVariables(),
+    }
+
+
+def states_trajectory(model_path: str, states_path: str) -> dict:
+    """``StatesTrajectory.createFromStatesTable`` without allowing missing columns; the
+    coordinate values and the activations of the first state as OpenSim reads them."""
+    import opensim as osim
+
+    model = osim.Model(model_path)
+    model.initSystem()
+    table = osim.TimeSeriesTable(states_path)
+    traj = osim.StatesTrajectory.createFromStatesTable(model, table, False, False)
+    first = traj.get(0)
+    cs = model.getCoordinateSet()
+    muscles = model.getMuscles()
+
+    def value(path: str) -> float:
+        return model.getStateVariableValue(first, path)
+
+    coords = [cs.get(i) for i in range(cs.getSize())]
+    names = [muscles.get(i).getName() for i in range(muscles.getSize())]
+    return {
+        "n_states": traj.getSize(),
+        "times": [traj.get(i).getTime() for i in range(traj.getSize())],
+        "values": {c.getName(): value(c.getAbsolutePathString() + "/value") for c in coords},
+        "activation": {n: value(f"/forceset/{n}/activation") for n in names},
+        "fiber_length": {n: value(f"/forceset/{n}/fiber_length") for n in names},
+    }
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--table", action="append", default=[])
     ap.add_argument("--external-loads")
     ap.add_argument("--model")
     ap.add_argument("--kinematics")
+    ap.add_argument("--model-info")
+    ap.add_argument("--states", help="with --model: a states file for a StatesTrajectory")
     args = ap.parse_args(argv)
     import opensim as osim
 
@@ -158,6 +221,10 @@ def main(argv: list[str]) -> int:
         out["external_loads"] = external_loads_info(args.external_loads)
     if args.model and args.kinematics:
         out["markers"] = markers_from_kinematics(args.model, args.kinematics)
+    if args.model_info:
+        out["model"] = model_info(args.model_info)
+    if args.model and args.states:
+        out["states_trajectory"] = states_trajectory(args.model, args.states)
     sys.stdout.write("\n" + json.dumps(out) + "\n")
     return 0
 

@@ -1,0 +1,270 @@
+"""The OpenSim round trip of one result: inverse dynamics by the shipped recipe against
+OpenSim's ordinary InverseDynamicsTool, the foot loads, and the muscle fits' range.
+
+For one result (e.g. a fresh ``runmad run``'s ``result.npz``) this exports the OpenSim
+files (:func:`runmad_drake.pipeline.outputs.export_opensim`) and runs OpenSim 4.6 (in its
+own processes, :mod:`runmad_drake.osim_scripts`):
+
+* the recipe (``runmad export --opensim-id``): pelvis residuals and the largest joint
+  moment difference to ours, with the four foot loads (calcn and toes per side) and, for
+  contrast, with each foot's whole load on calcn (the toe forces' mtp moment lost);
+* OpenSim's ``InverseDynamicsTool`` on ``kinematics.mot`` unfiltered and with a 6 Hz
+  low-pass filter (its own spline derivatives);
+* where the motion leaves the muscle polynomials' fit range, and OpenSim's moment arms
+  (``Muscle.computeMomentArm`` on the exported model) against the polynomials' at every
+  node, inside the fit range and outside it.
+
+Run::
+
+    python benchmarks/opensim_round_trip.py out/run/result.npz --tag opensim_round_trip_n50
+
+Writes ``benchmarks/results/<tag>.md`` and ``.json`` (command, commit, date, machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from runmad_drake import constants, layout, osim_scripts
+from runmad_drake.analysis.checks import fit_range_excursions
+from runmad_drake.analysis.loads import joint_moments
+from runmad_drake.dynamics.muscles import MusclePaths
+from runmad_drake.dynamics.residual import RunmadDynamics
+from runmad_drake.io import read_opensim_table, write_external_loads_xml
+from runmad_drake.io.atomic import atomic_write_text
+from runmad_drake.io.results import Result
+from runmad_drake.model import load_runmad
+from runmad_drake.pipeline.outputs import export_opensim
+
+RESULTS = Path(__file__).resolve().parent / "results"
+PELVIS = (
+    "pelvis_rotation",
+    "pelvis_obliquity",
+    "pelvis_tilt",
+    "pelvis_tx",
+    "pelvis_ty",
+    "pelvis_tz",
+)
+
+
+def _commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parent,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def _id(folder: Path, *extra: str) -> tuple[list[str], np.ndarray]:
+    out = osim_scripts.run("inverse_dynamics", ["--folder", str(folder), *extra])
+    return out["coordinates"], np.asarray(out["forces"], dtype=float)
+
+
+def inverse_dynamics_rows(result: Result, model, folder: Path) -> dict[str, dict]:
+    """Pelvis residuals (RMS per component: % BW, N·m) and joint-moment differences of each
+    way of running OpenSim's inverse dynamics on the export ``folder``."""
+    ours = joint_moments(model, result.x, result.u).total
+    feet = folder.parent / "feet"  # each foot's whole load on calcn (the former export)
+    shutil.copytree(folder, feet)
+    feet_loads = {"r": "calcn_r", "l": "calcn_l"}
+    write_external_loads_xml(feet / "external_loads.xml", "grf.mot", feet_loads)
+    ways = {
+        "recipe, four foot loads (runmad export --opensim-id)": _id(folder),
+        "recipe, each foot's load on calcn": _id(feet),
+        "InverseDynamicsTool, unfiltered": _id(folder, "--tool"),
+        "InverseDynamicsTool, 6 Hz low-pass": _id(folder, "--tool", "--cutoff", "6"),
+    }
+    rows = {}
+    mtp = [model.dof_names.index(n) for n in ("mtp_angle_r", "mtp_angle_l")]
+    for way, (names, tau) in ways.items():
+        tau = tau[:, [names.index(n) for n in model.dof_names]]
+        rms = np.sqrt(np.mean(tau[:, :6] ** 2, axis=0))
+        diff = np.abs(tau[:, 6:] - ours[:, 6:]).max(axis=0) / constants.BODY_MASS
+        rows[way] = {
+            "pelvis_rms": {
+                n: float(rms[j] / (constants.BODY_WEIGHT / 100 if j >= 3 else 1))
+                for j, n in enumerate(PELVIS)
+            },
+            "max_joint_difference_Nm_per_kg": float(diff.max()),
+            "worst_joint": model.dof_names[6 + int(diff.argmax())],
+            "mtp_max_difference_Nm": float(np.abs(tau[:, mtp] - ours[:, mtp]).max()),
+        }
+    rows["ours: peak mtp moment"] = {"mtp_peak_Nm": float(np.abs(ours[:, mtp]).max())}
+    return rows
+
+
+def _rms(values: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(values**2))) if values.size else None
+
+
+def moment_arm_errors(result: Result, model, folder: Path) -> dict:
+    """OpenSim's moment arms against the polynomials' at every node, split by whether the
+    node is inside the fit range of every coordinate the muscle spans."""
+    pairs = {
+        r["name"]: [c for c in r["path"]["dof_names"] if not c.startswith("pelvis")]
+        for r in model.muscle_records
+    }
+    pfile, afile = folder.parent / "pairs.json", folder.parent / "arms.json"
+    pfile.write_text(json.dumps(pairs))
+    osim_scripts.run(
+        "moment_arms",
+        [
+            "--model",
+            str(folder / "model.osim"),
+            "--kinematics",
+            str(folder / "kinematics.mot"),
+            "--pairs",
+            str(pfile),
+            "--out",
+            str(afile),
+        ],
+    )
+    osim = json.loads(afile.read_text())
+    paths = MusclePaths(model.dof_names, model.muscle_records, model.sidecar["fit_range_rad"])
+    q = result.x[:, layout.Q]
+    _, J, _ = paths.lengths_and_jacobian(q, dense=True)
+    lo, hi = model.dofs.fit_range[:, 0], model.dofs.fit_range[:, 1]
+    inside_all, outside_all, per_pair = [], [], []
+    for i, (muscle, coords) in enumerate(pairs.items()):
+        cols = [model.dof_names.index(c) for c in coords]
+        inside = np.all((q[:, cols] >= lo[cols]) & (q[:, cols] <= hi[cols]), axis=1)
+        for c, j in zip(coords, cols, strict=True):
+            err = (np.asarray(osim[muscle][c]) - (-J[:, i, j])) * 1000.0  # mm
+            inside_all.append(err[inside])
+            outside_all.append(err[~inside])
+            per_pair.append(
+                {
+                    "muscle": muscle,
+                    "coordinate": c,
+                    "rms_inside_mm": _rms(err[inside]),
+                    "rms_outside_mm": _rms(err[~inside]),
+                    "max_mm": float(np.abs(err).max()),
+                    "nodes_outside": int((~inside).sum()),
+                }
+            )
+    a, b = np.concatenate(inside_all), np.concatenate(outside_all)
+    per_pair.sort(key=lambda r: -r["max_mm"])
+    return {
+        "rms_inside_mm": float(np.sqrt(np.mean(a**2))),
+        "max_inside_mm": float(np.abs(a).max()),
+        "rms_outside_mm": float(np.sqrt(np.mean(b**2))) if b.size else None,
+        "max_outside_mm": float(np.abs(b).max()) if b.size else None,
+        "samples_inside": int(a.size),
+        "samples_outside": int(b.size),
+        "worst_pairs": per_pair[:10],
+    }
+
+
+def _table(doc: dict) -> str:
+    lines = [
+        "## Inverse dynamics in OpenSim 4.6",
+        "",
+        "| way | pelvis residual RMS: tx, ty, tz [% BW] | rotation, obliquity, tilt [N·m] "
+        "| largest joint moment difference to ours [N·m/kg] (where) | mtp: largest "
+        "difference [N·m] |",
+        "|---|---|---|---|---|",
+    ]
+    for way, r in doc["inverse_dynamics"].items():
+        if "pelvis_rms" not in r:
+            continue
+        p = r["pelvis_rms"]
+        lines.append(
+            f"| {way} | {p['pelvis_tx']:.3g}, {p['pelvis_ty']:.3g}, {p['pelvis_tz']:.3g} | "
+            f"{p['pelvis_rotation']:.3g}, {p['pelvis_obliquity']:.3g}, {p['pelvis_tilt']:.3g} | "
+            f"{r['max_joint_difference_Nm_per_kg']:.3g} ({r['worst_joint']}) | "
+            f"{r['mtp_max_difference_Nm']:.3g} |"
+        )
+    peak = doc["inverse_dynamics"]["ours: peak mtp moment"]["mtp_peak_Nm"]
+    lines += [
+        "",
+        f"Our peak mtp moment: {peak:.3g} N·m.",
+        "",
+        "## Where the motion leaves the muscle polynomials' fit range",
+        "",
+    ]
+    ex = doc["fit_range_excursions_deg"]
+    lines.append(
+        ", ".join(f"{k} by {v:.1f}°" for k, v in sorted(ex.items(), key=lambda kv: -kv[1]))
+        or "nowhere"
+    )
+    m = doc["moment_arms"]
+    lines += [
+        "",
+        "## OpenSim's moment arms against the polynomials' (every node, every "
+        "muscle and coordinate it spans)",
+        "",
+        f"Inside the fit range: RMS {m['rms_inside_mm']:.2f} mm, max "
+        f"{m['max_inside_mm']:.1f} mm ({m['samples_inside']} samples); outside: RMS "
+        f"{m['rms_outside_mm'] or 0:.2f} mm, max {m['max_outside_mm'] or 0:.1f} mm "
+        f"({m['samples_outside']} samples).",
+        "",
+        "| muscle | coordinate | RMS inside [mm] | RMS outside [mm] | max [mm] | nodes outside |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in m["worst_pairs"]:
+        inside, outside = (
+            "" if v is None else f"{v:.2f}" for v in (r["rms_inside_mm"], r["rms_outside_mm"])
+        )
+        lines.append(
+            f"| {r['muscle']} | {r['coordinate']} | {inside} | {outside} | {r['max_mm']:.1f} "
+            f"| {r['nodes_outside']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("result", type=Path, help="a result.npz")
+    ap.add_argument("--tag", default="opensim_round_trip", help="results file name")
+    args = ap.parse_args(argv)
+    model = load_runmad()
+    dyn = RunmadDynamics(model)
+    result = Result.load(args.result)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "export"
+        export_opensim(result, model, dyn, folder)
+        doc = {
+            "meta": {
+                "command": " ".join(["python", *sys.argv]),
+                "commit": _commit(),
+                "date": time.strftime("%Y-%m-%d %H:%M"),
+                "machine": platform.machine(),
+                "cpus": os.cpu_count(),
+                "result": str(args.result),
+                "nodes": result.n_nodes,
+                "objective": result.solver.objective,
+            },
+            "inverse_dynamics": inverse_dynamics_rows(result, model, folder),
+            "fit_range_excursions_deg": fit_range_excursions(model, result.x[:, layout.Q]),
+            "moment_arms": moment_arm_errors(result, model, folder),
+            "rows_in_kinematics": int(read_opensim_table(folder / "kinematics.mot").data.shape[0]),
+        }
+    RESULTS.mkdir(exist_ok=True)
+    table = _table(doc)
+    atomic_write_text(RESULTS / f"{args.tag}.json", json.dumps(doc, indent=1))
+    atomic_write_text(
+        RESULTS / f"{args.tag}.md", f"# OpenSim round trip\n\n{json.dumps(doc['meta'])}\n\n{table}"
+    )
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

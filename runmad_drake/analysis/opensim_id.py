@@ -1,0 +1,69 @@
+"""OpenSim's inverse dynamics of an exported result, against our own joint moments.
+
+OpenSim runs in its own process (:mod:`runmad_drake.osim_scripts`). The recipe that agrees
+with the transcription: the exported model (massless tali as the plant), the exported
+coordinate values and speeds, the scheme's backward-Euler accelerations
+(``accelerations.sto``) and the four foot loads (calcn and toes per side). OpenSim's
+``InverseDynamicsTool`` on ``kinematics.mot`` instead differentiates splines through the
+coordinates: its accelerations are not the ones the optimizer's dynamics hold with, so its
+pelvis residuals are large even for a dynamically exact result.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from runmad_drake import constants, osim_scripts
+from runmad_drake.analysis.loads import joint_moments
+
+#: The pelvis DOFs (toolbox order): three rotations [N·m], then three translations [N].
+_PELVIS_MOMENTS, _PELVIS_FORCES = slice(0, 3), slice(3, 6)
+
+
+def opensim_inverse_dynamics(folder: str | os.PathLike, result, model) -> dict[str, Any]:
+    """Run OpenSim's inverse dynamics on the export folder of ``result`` and compare.
+
+    Writes ``folder/inverse_dynamics.sto`` (OpenSim's generalized forces, columns
+    ``<coordinate>_moment`` [N·m] / ``_force`` [N]).
+
+    Args:
+        folder: a folder written by :func:`~runmad_drake.pipeline.outputs.export_opensim`.
+        result: the result it was exported from.
+        model: the loaded model.
+
+    Returns:
+        JSON-serialisable: ``file``; ``pelvis_force_percent_bw`` and ``pelvis_moment_Nm``
+        (``rms``, ``max`` of the pelvis residuals over the rows, BW =
+        ``constants.BODY_WEIGHT``); ``max_difference_Nm_per_kg`` (largest |OpenSim − ours|
+        over rows and the 27 joint coordinates, per kg of ``constants.BODY_MASS``) and
+        ``worst_coordinate``.
+
+    Raises:
+        OpenSimUnavailable: opensim is not installed.
+        RuntimeError: OpenSim failed.
+    """
+    out = osim_scripts.run("inverse_dynamics", ["--folder", str(folder)])
+    names = out["coordinates"]
+    tau = np.asarray(out["forces"], dtype=float)[:, [names.index(n) for n in model.dof_names]]
+    ours = joint_moments(model, result.x, result.u).total  # one row of a static pose: broadcast
+    diff = np.abs(tau[:, 6:] - ours[:, 6:]).max(axis=0) / constants.BODY_MASS
+    force = tau[:, _PELVIS_FORCES] / constants.BODY_WEIGHT * 100.0
+    moment = tau[:, _PELVIS_MOMENTS]
+    return {
+        "file": out["file"],
+        "pelvis_force_percent_bw": _rms_max(force),
+        "pelvis_moment_Nm": _rms_max(moment),
+        "max_difference_Nm_per_kg": float(diff.max()),
+        "worst_coordinate": model.dof_names[6 + int(diff.argmax())],
+    }
+
+
+def _rms_max(values: np.ndarray) -> dict[str, float]:
+    """RMS over rows of the worst column, and the largest magnitude."""
+    return {
+        "rms": float(np.sqrt(np.mean(values**2, axis=0)).max()),
+        "max": float(np.abs(values).max()),
+    }

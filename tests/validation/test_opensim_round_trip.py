@@ -1,0 +1,123 @@
+"""The OpenSim round trip of an exported result, checked with OpenSim 4.6 itself (in its
+own process): the exported model is the plant, its states load into a StatesTrajectory,
+the controls drive its actuators, and OpenSim's inverse dynamics on the exported files
+gives our joint moments (mtp included, through the four foot loads) and no pelvis
+residual."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runmad_drake import constants, layout
+from runmad_drake.analysis.opensim_id import opensim_inverse_dynamics
+from runmad_drake.io import read_opensim_table
+from runmad_drake.io.results import Result
+from runmad_drake.model.convert import MASSLESS_BODIES
+from runmad_drake.pipeline.outputs import STATIC_EXPORT_ROWS, export_opensim
+
+pytestmark = [
+    pytest.mark.opensim,
+    pytest.mark.skipif(
+        importlib.util.find_spec("opensim") is None,
+        reason="opensim (the [validate] extra) not installed",
+    ),
+]
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "tests" / "validation" / "opensim_scripts" / "check_export.py"
+GOLDEN = ROOT / "tests" / "data" / "straight_N10.npz"
+
+
+def run_check(*args: str) -> dict:
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def golden() -> Result:
+    return Result.load(GOLDEN)
+
+
+@pytest.fixture(scope="module")
+def exported(golden, model, dyn, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("export")
+    export_opensim(golden, model, dyn, out)
+    return out
+
+
+def test_exported_model_is_the_plant(exported, model, dyn) -> None:
+    info = run_check("--model-info", str(exported / "model.osim"))["model"]
+    assert info["name"] == "runmad" and info["document_version"] == "40600"
+    assert info["mass_kg"] == pytest.approx(model.total_mass, rel=1e-12)
+    assert info["mass_kg"] == pytest.approx(constants.BODY_MASS, rel=1e-12)
+    for body in MASSLESS_BODIES:
+        assert info["body_mass_kg"][body] == 0.0
+    assert info["n_states"] == 2 * 37 + 2 * 92  # 37 coordinates, 92 muscles
+    controls = read_opensim_table(exported / "controls.sto").labels[1:]
+    assert set(controls) <= set(info["actuators"])  # every column drives an actuator
+    arms = [model.dof_names[j] for j in dyn.arms.dof_indices]
+    for dof in arms:
+        act = info["actuators"][constants.ARM_ACTUATOR_NAME.format(dof=dof)]
+        assert act["class"] == "CoordinateActuator" and act["coordinate"] == dof
+        assert act["optimal_force"] == 1.0  # the control is the torque in N·m
+        limit = constants.ARM_CONTROL_LIMIT * constants.ARM_TORQUE_SCALE
+        assert (act["min_control"], act["max_control"]) == (-limit, limit)
+    muscles = [n for n, a in info["actuators"].items() if a["class"] == "Thelen2003Muscle"]
+    assert sorted(muscles) == sorted(model.muscle_names)
+
+
+def test_states_file_is_a_states_trajectory(exported, golden, model) -> None:
+    out = run_check(
+        "--model", str(exported / "model.osim"), "--states", str(exported / "states.sto")
+    )["states_trajectory"]
+    assert out["n_states"] == golden.n_nodes
+    np.testing.assert_allclose(out["times"], golden.time, atol=1e-12)
+    for j, name in enumerate(model.dof_names):
+        assert out["values"][name] == pytest.approx(golden.q[0, j], abs=1e-11)
+    for i, name in enumerate(model.muscle_names):
+        assert out["activation"][name] == pytest.approx(golden.a[0, i], abs=1e-11)
+    lopt = np.array([m["lopt_m"] for m in model.muscle_records])
+    assert all(
+        0.2 * lopt[i] < out["fiber_length"][n] < 2.0 * lopt[i]
+        for i, n in enumerate(model.muscle_names)
+    )
+
+
+def test_opensim_inverse_dynamics_gives_our_joint_moments(exported, golden, model) -> None:
+    """All joints, mtp included (the toe forces act on the toes), to 1e-6 N·m/kg, and the
+    pelvis residuals below 1e-6 % BW, at every node of the golden N = 10 result."""
+    c = opensim_inverse_dynamics(exported, golden, model)
+    assert c["max_difference_Nm_per_kg"] < 1e-6, c
+    assert c["pelvis_force_percent_bw"]["max"] < 1e-6, c
+    assert c["pelvis_moment_Nm"]["max"] < 1e-5, c
+    table = read_opensim_table(exported / "inverse_dynamics.sto")
+    assert table.has("mtp_angle_r_moment") and table.has("pelvis_ty_force")
+    # independent of our own moments: OpenSim's mtp moment is not zero in stance
+    assert np.abs(table.column("mtp_angle_r_moment")).max() > 1.0
+
+
+def test_standing_exports_a_motion_the_tool_accepts(standing_like, model, dyn, tmp_path) -> None:
+    """A static pose is exported as 6 equal rows: OpenSim's InverseDynamicsTool (which fits
+    splines through at least 6 rows) runs on it, and with zero accelerations gives what the
+    shipped recipe gives."""
+    export_opensim(standing_like, model, dyn, tmp_path)
+    assert read_opensim_table(tmp_path / "kinematics.mot").data.shape[0] == STATIC_EXPORT_ROWS
+    from runmad_drake import osim_scripts
+
+    tool = osim_scripts.run("inverse_dynamics", ["--folder", str(tmp_path), "--tool"])
+    recipe = osim_scripts.run("inverse_dynamics", ["--folder", str(tmp_path)])
+    assert len(tool["time"]) == STATIC_EXPORT_ROWS
+    tau_tool = np.array(tool["forces"])[:, [tool["coordinates"].index(n) for n in model.dof_names]]
+    tau = np.array(recipe["forces"])[:, [recipe["coordinates"].index(n) for n in model.dof_names]]
+    np.testing.assert_allclose(tau_tool, tau, atol=1e-6)
+    assert standing_like.x[0, layout.QDOT].any() == False  # noqa: E712 (a pose at rest)
