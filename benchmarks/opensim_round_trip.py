@@ -10,9 +10,9 @@ own processes, :mod:`runmad_drake.osim_scripts`):
   contrast, with each foot's whole load on calcn (the toe forces' mtp moment lost);
 * OpenSim's ``InverseDynamicsTool`` on ``kinematics.mot`` unfiltered and with a 6 Hz
   low-pass filter (its own spline derivatives);
-* where the motion leaves the muscle polynomials' fit range, and OpenSim's moment arms
-  (``Muscle.computeMomentArm`` on the exported model) against the polynomials' at every
-  node, inside the fit range and outside it.
+* OpenSim's moment arms (``Muscle.computeMomentArm`` on the exported model) against the
+  polynomials' at every node, for the model's polynomials (fitted to OpenSim over the
+  running range) and the toolbox's, inside each fit's range and outside it.
 
 Run::
 
@@ -37,7 +37,6 @@ from pathlib import Path
 import numpy as np
 
 from runmad_drake import constants, layout, osim_scripts
-from runmad_drake.analysis.checks import fit_range_excursions
 from runmad_drake.analysis.loads import joint_moments
 from runmad_drake.dynamics.muscles import MusclePaths
 from runmad_drake.dynamics.residual import RunmadDynamics
@@ -114,62 +113,70 @@ def _rms(values: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(values**2))) if values.size else None
 
 
-def moment_arm_errors(result: Result, model, folder: Path) -> dict:
-    """OpenSim's moment arms against the polynomials' at every node, split by whether the
-    node is inside the fit range of every coordinate the muscle spans."""
+def _excursions(model, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict[str, float]:
+    beyond = np.maximum((lo - q).max(axis=0), (q - hi).max(axis=0))
+    return {
+        n: float(np.rad2deg(b))
+        for n, b in zip(model.dof_names, beyond, strict=True)
+        if np.isfinite(b) and b > 0
+    }
+
+
+def moment_arm_errors(result: Result, model, folder: Path) -> dict[str, dict]:
+    """OpenSim's moment arms against the polynomials' at every node, for the model's
+    polynomials (fitted to OpenSim over the running range) and the toolbox's
+    (``path_toolbox``), each split by whether the node is inside that fit's range for every
+    coordinate the muscle spans."""
     pairs = {
         r["name"]: [c for c in r["path"]["dof_names"] if not c.startswith("pelvis")]
         for r in model.muscle_records
     }
     pfile, afile = folder.parent / "pairs.json", folder.parent / "arms.json"
     pfile.write_text(json.dumps(pairs))
-    osim_scripts.run(
-        "moment_arms",
-        [
-            "--model",
-            str(folder / "model.osim"),
-            "--kinematics",
-            str(folder / "kinematics.mot"),
-            "--pairs",
-            str(pfile),
-            "--out",
-            str(afile),
-        ],
-    )
+    args = ["--model", str(folder / "model.osim"), "--kinematics", str(folder / "kinematics.mot")]
+    osim_scripts.run("moment_arms", [*args, "--pairs", str(pfile), "--out", str(afile)])
     osim = json.loads(afile.read_text())
-    paths = MusclePaths(model.dof_names, model.muscle_records, model.sidecar["fit_range_rad"])
     q = result.x[:, layout.Q]
-    _, J, _ = paths.lengths_and_jacobian(q, dense=True)
-    lo, hi = model.dofs.fit_range[:, 0], model.dofs.fit_range[:, 1]
-    inside_all, outside_all, per_pair = [], [], []
-    for i, (muscle, coords) in enumerate(pairs.items()):
-        cols = [model.dof_names.index(c) for c in coords]
-        inside = np.all((q[:, cols] >= lo[cols]) & (q[:, cols] <= hi[cols]), axis=1)
-        for c, j in zip(coords, cols, strict=True):
-            err = (np.asarray(osim[muscle][c]) - (-J[:, i, j])) * 1000.0  # mm
-            inside_all.append(err[inside])
-            outside_all.append(err[~inside])
-            per_pair.append(
-                {
-                    "muscle": muscle,
-                    "coordinate": c,
-                    "rms_inside_mm": _rms(err[inside]),
-                    "rms_outside_mm": _rms(err[~inside]),
-                    "max_mm": float(np.abs(err).max()),
-                    "nodes_outside": int((~inside).sum()),
-                }
-            )
-    a, b = np.concatenate(inside_all), np.concatenate(outside_all)
-    per_pair.sort(key=lambda r: -r["max_mm"])
-    return {
-        "rms_inside_mm": float(np.sqrt(np.mean(a**2))),
-        "max_inside_mm": float(np.abs(a).max()),
-        "rms_outside_mm": float(np.sqrt(np.mean(b**2))) if b.size else None,
-        "max_outside_mm": float(np.abs(b).max()) if b.size else None,
-        "samples_inside": int(a.size),
-        "samples_outside": int(b.size),
-        "worst_pairs": per_pair[:10],
+    fits = {
+        "fitted to OpenSim (the model's)": ("path", model.sidecar["fit_range_rad"]),
+        "the toolbox's": ("path_toolbox", model.sidecar["fit_range_toolbox_rad"]),
     }
+    out = {}
+    for label, (key, ranges) in fits.items():
+        records = [{**r, "path": r[key]} for r in model.muscle_records]
+        paths = MusclePaths(model.dof_names, records, ranges)
+        _, J, _ = paths.lengths_and_jacobian(q, dense=True)
+        lo, hi = paths.fit_lower, paths.fit_upper
+        inside_all, outside_all, per_pair = [], [], []
+        for i, (muscle, coords) in enumerate(pairs.items()):
+            cols = [model.dof_names.index(c) for c in coords]
+            inside = np.all((q[:, cols] >= lo[cols]) & (q[:, cols] <= hi[cols]), axis=1)
+            for c, j in zip(coords, cols, strict=True):
+                err = (np.asarray(osim[muscle][c]) - (-J[:, i, j])) * 1000.0  # mm
+                inside_all.append(err[inside])
+                outside_all.append(err[~inside])
+                per_pair.append(
+                    {
+                        "muscle": muscle,
+                        "coordinate": c,
+                        "rms_mm": _rms(err),
+                        "max_mm": float(np.abs(err).max()),
+                        "nodes_outside": int((~inside).sum()),
+                    }
+                )
+        a, b = np.concatenate(inside_all), np.concatenate(outside_all)
+        per_pair.sort(key=lambda r: -r["max_mm"])
+        out[label] = {
+            "rms_mm": _rms(np.concatenate([a, b])),
+            "max_mm": float(np.abs(np.concatenate([a, b])).max()),
+            "rms_inside_mm": _rms(a),
+            "rms_outside_mm": _rms(b),
+            "samples_inside": int(a.size),
+            "samples_outside": int(b.size),
+            "fit_range_excursions_deg": _excursions(model, q, lo, hi),
+            "worst_pairs": per_pair[:8],
+        }
+    return out
 
 
 def _table(doc: dict) -> str:
@@ -196,36 +203,35 @@ def _table(doc: dict) -> str:
         "",
         f"Our peak mtp moment: {peak:.3g} N·m.",
         "",
-        "## Where the motion leaves the muscle polynomials' fit range",
+        "## OpenSim's moment arms against the polynomials' (every node, every muscle and "
+        "coordinate it spans)",
         "",
-    ]
-    ex = doc["fit_range_excursions_deg"]
-    lines.append(
-        ", ".join(f"{k} by {v:.1f}°" for k, v in sorted(ex.items(), key=lambda kv: -kv[1]))
-        or "nowhere"
-    )
-    m = doc["moment_arms"]
-    lines += [
-        "",
-        "## OpenSim's moment arms against the polynomials' (every node, every "
-        "muscle and coordinate it spans)",
-        "",
-        f"Inside the fit range: RMS {m['rms_inside_mm']:.2f} mm, max "
-        f"{m['max_inside_mm']:.1f} mm ({m['samples_inside']} samples); outside: RMS "
-        f"{m['rms_outside_mm'] or 0:.2f} mm, max {m['max_outside_mm'] or 0:.1f} mm "
-        f"({m['samples_outside']} samples).",
-        "",
-        "| muscle | coordinate | RMS inside [mm] | RMS outside [mm] | max [mm] | nodes outside |",
+        "| polynomials | RMS [mm] | max [mm] | RMS inside / outside the fit range [mm] "
+        "| samples outside | where the motion leaves the fit range |",
         "|---|---|---|---|---|---|",
     ]
-    for r in m["worst_pairs"]:
-        inside, outside = (
-            "" if v is None else f"{v:.2f}" for v in (r["rms_inside_mm"], r["rms_outside_mm"])
-        )
+    for label, m in doc["moment_arms"].items():
+        ex = sorted(m["fit_range_excursions_deg"].items(), key=lambda kv: -kv[1])
+        where = ", ".join(f"{k} by {v:.1f}°" for k, v in ex) or "nowhere"
+        outside = "–" if m["rms_outside_mm"] is None else f"{m['rms_outside_mm']:.2f}"
+        total = m["samples_inside"] + m["samples_outside"]
         lines.append(
-            f"| {r['muscle']} | {r['coordinate']} | {inside} | {outside} | {r['max_mm']:.1f} "
-            f"| {r['nodes_outside']} |"
+            f"| {label} | {m['rms_mm']:.2f} | {m['max_mm']:.1f} | {m['rms_inside_mm']:.2f} / "
+            f"{outside} | {m['samples_outside']} of {total} | {where} |"
         )
+    for label, m in doc["moment_arms"].items():
+        lines += [
+            "",
+            f"Largest errors, {label}:",
+            "",
+            "| muscle | coordinate | RMS [mm] | max [mm] | nodes outside the fit range |",
+            "|---|---|---|---|---|",
+        ]
+        for r in m["worst_pairs"]:
+            lines.append(
+                f"| {r['muscle']} | {r['coordinate']} | {r['rms_mm']:.2f} | {r['max_mm']:.1f} "
+                f"| {r['nodes_outside']} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -252,7 +258,6 @@ def main(argv: list[str] | None = None) -> int:
                 "objective": result.solver.objective,
             },
             "inverse_dynamics": inverse_dynamics_rows(result, model, folder),
-            "fit_range_excursions_deg": fit_range_excursions(model, result.x[:, layout.Q]),
             "moment_arms": moment_arm_errors(result, model, folder),
             "rows_in_kinematics": int(read_opensim_table(folder / "kinematics.mot").data.shape[0]),
         }

@@ -214,7 +214,8 @@ class MuscleParameters:
 
 
 class MusclePaths:
-    """Muscle-tendon lengths l_MTU(q) from the toolbox's polynomials, with exact Jacobians.
+    """Muscle-tendon lengths l_MTU(q) from polynomials in the toolbox's form (the model's are
+    fitted to OpenSim, :mod:`runmad_drake.model.muscle_fit`), with exact Jacobians.
 
     ``L_i(q) = sum_j c_ij prod_k P(q_{d_ik}, e_ijk)`` with ``P(q, 0) = 1``, ``P(q, 1) = q``
     and, for powers p = 2..4, ``P = q^p`` inside the DOF's fit range ``[qmin, qmax)`` and its

@@ -36,6 +36,7 @@ import hashlib
 import json
 import math
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -49,9 +50,15 @@ from runmad_drake.constants import (
     BODY_MASS,
     GRAVITY,
 )
+from runmad_drake.model import muscle_fit
 from runmad_drake.model.knee import Polynomial, SimmSpline
 from runmad_drake.model.osim import Joint, OsimModel, parse_osim
-from runmad_drake.model.paths import MODELS_DIR, OPENSIM_MODEL_PATH, SHARED_RUNMAD_DIR
+from runmad_drake.model.paths import (
+    BUNDLED_TRACKING_DIR,
+    MODELS_DIR,
+    OPENSIM_MODEL_PATH,
+    SHARED_RUNMAD_DIR,
+)
 
 #: Bodies treated as massless (the paper and the toolbox leave the talus mass out).
 MASSLESS_BODIES = ("talus_r", "talus_l")
@@ -475,11 +482,61 @@ def write_opensim_model(source: Path, dofs: list[dict], out: Path) -> dict:
     return osim_scripts.run("make_model", args)
 
 
+def refit_muscle_paths(sidecar: dict, osim_model: Path, work: Path) -> None:
+    """Replace the sidecar's muscle path polynomials by fits to OpenSim over the widened
+    ranges (:mod:`runmad_drake.model.muscle_fit`), in place: every muscle's ``path``
+    (the toolbox's stays as ``path_toolbox``), ``fit_range_rad`` (the toolbox's as
+    ``fit_range_toolbox_rad``) and ``muscle_refit`` (settings, ranges, fit errors).
+
+    Args:
+        sidecar: from :func:`build_sidecar`.
+        osim_model: the OpenSim model to sample (``models/runmad.osim``).
+        work: a folder for the sample files.
+    """
+    toolbox = sidecar["fit_range_rad"]
+    files = [BUNDLED_TRACKING_DIR / f for f in muscle_fit.TRACKING_FILES]
+    ranges = muscle_fit.widened_fit_ranges(toolbox, muscle_fit.data_angle_ranges(files))
+    groups: dict[tuple[str, ...], list[dict]] = {}
+    for rec in sidecar["muscles"]:
+        groups.setdefault(tuple(rec["path"]["dof_names"]), []).append(rec)
+    keys = list(groups)
+    poses = [muscle_fit.grid([ranges[d] for d in key]) for key in keys]
+    request = [
+        {"coordinates": list(key), "values": pose.tolist(),
+         "muscles": [r["name"] for r in groups[key]]}
+        for key, pose in zip(keys, poses, strict=True)
+    ]  # fmt: skip
+    (work / "poses.json").write_text(json.dumps(request))
+    osim_scripts.run("sample_paths", ["--model", str(osim_model), "--poses",
+                     str(work / "poses.json"), "--out", str(work / "samples.json")])  # fmt: skip
+    samples = json.loads((work / "samples.json").read_text())
+    fits = {}
+    for key, pose, sample in zip(keys, poses, samples, strict=True):
+        lengths, arms = np.array(sample["lengths"]), np.array(sample["moment_arms"])
+        for i, rec in enumerate(groups[key]):
+            exps, coefs, fit = muscle_fit.fit_path(pose, lengths[:, i], arms[:, i, :])
+            rec["path_toolbox"] = rec["path"]
+            rec["path"] = {"dof_names": list(key), "exponents": exps, "coefficients_m": coefs}
+            fits[rec["name"]] = {k: round(v, 9) for k, v in fit.items()}
+    sidecar["fit_range_toolbox_rad"] = toolbox
+    sidecar["fit_range_rad"] = ranges
+    sidecar["muscle_refit"] = {
+        "source": f"OpenSim {OPENSIM_MODEL_PATH.name}: Muscle.getLength, computeMomentArm",
+        "grid_steps": muscle_fit.GRID_STEPS,
+        "max_order": muscle_fit.MAX_ORDER,
+        "max_terms": muscle_fit.MAX_TERMS,
+        "min_improvement": muscle_fit.MIN_IMPROVEMENT,
+        "ranges_from": [f.name for f in files],
+        "fit_rms_m": fits,
+    }
+
+
 def convert(shared: Path = SHARED_RUNMAD_DIR, out: Path = MODELS_DIR) -> tuple[Path, Path]:
     """Read ``shared``/gait3d_pelvis213.osim and its tables; write ``out``/runmad.sdf,
-    ``out``/runmad.json, a byte copy of the .osim and, where OpenSim is installed, the
-    matching OpenSim model ``out``/runmad.osim (:func:`write_opensim_model`). Returns the
-    (sdf, json) paths."""
+    ``out``/runmad.json (with the muscle paths refitted to OpenSim,
+    :func:`refit_muscle_paths`), a byte copy of the .osim and the matching OpenSim model
+    ``out``/runmad.osim (:func:`write_opensim_model`). Needs OpenSim (own process).
+    Returns the (sdf, json) paths."""
     shared = Path(shared)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -499,14 +556,17 @@ def convert(shared: Path = SHARED_RUNMAD_DIR, out: Path = MODELS_DIR) -> tuple[P
     sidecar = build_sidecar(model, shared, hashlib.sha256(osim_bytes).hexdigest(), drake_joints)
     sdf_path = out / "runmad.sdf"
     json_path = out / "runmad.json"
+    if not osim_scripts.opensim_installed():
+        raise osim_scripts.OpenSimUnavailable(
+            "the converter fits the muscle paths to OpenSim: pip install 'runmad_drake[validate]'"
+        )
+    write_opensim_model(osim_path, sidecar["dofs"], out / OPENSIM_MODEL_PATH.name)
+    with tempfile.TemporaryDirectory() as work:
+        refit_muscle_paths(sidecar, out / OPENSIM_MODEL_PATH.name, Path(work))
     sdf_path.write_text(sdf)
     json_path.write_text(json.dumps(sidecar, indent=1, ensure_ascii=False) + "\n")
     if (out / OSIM_NAME).resolve() != osim_path.resolve():
         shutil.copyfile(osim_path, out / OSIM_NAME)
-    if osim_scripts.opensim_installed():
-        write_opensim_model(osim_path, sidecar["dofs"], out / OPENSIM_MODEL_PATH.name)
-    else:
-        print(f"OpenSim not installed: {out / OPENSIM_MODEL_PATH.name} not written")
     return sdf_path, json_path
 
 

@@ -22,6 +22,8 @@ OSIM_COPY_PATH: Path = MODELS_DIR / "gait3d_pelvis213.osim"
 #: The OpenSim model that matches the plant (massless tali, arm actuators; written by the
 #: converter with OpenSim, copied into every output folder as ``model.osim``).
 OPENSIM_MODEL_PATH: Path = MODELS_DIR / "runmad.osim"
+#: The bundled measured running data (the ranges of the muscle path fits).
+BUNDLED_TRACKING_DIR: Path = REPO_ROOT / "runmad_drake" / "data" / "tracking"
 #: Reference data directory (BioMAC-Sim-Toolbox export); may not exist.
 SHARED_DIR: Path = REPO_ROOT.parent / "shared"
 #: The runMaD reference data inside ``SHARED_DIR``.

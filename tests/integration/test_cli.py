@@ -286,7 +286,7 @@ def test_init_reaches_the_job(monkeypatch, tmp_path, command):
 
 def test_a_converged_cycle_that_is_not_a_running_gait_exits_1(monkeypatch, tmp_path, capsys):
     """The CLI's verdict on a converged result: the checked-in N = 10 cycle (converged, but
-    1.044 BW on average) is written, the last line says why it is not accepted, and the
+    1.041 BW on average) is written, the last line says why it is not accepted, and the
     exit status is 1; the data-started N = 50 optimum is accepted with status 0. The solve
     is replaced by loading the result: only the verdict is under test."""
     import runmad_drake.pipeline as pipeline

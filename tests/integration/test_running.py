@@ -75,7 +75,7 @@ def test_reduced_running_converges_and_is_physical(model, dyn):
 @pytest.mark.skipif(not WARM_START.is_file(), reason="warm start not generated")
 def test_reduced_running_with_impulse_bands(model, dyn):
     """A real solve with the recommended bands (N = 10, warm start): at this h the
-    unconstrained gait's mean vertical GRF is 1.044 BW, so the total band is active; the
+    unconstrained gait's mean vertical GRF is 1.041 BW, so the total band is active; the
     solution's checks (computed from the packaged result) respect both bands."""
     from runmad_drake.transcription.constraints import (
         RECOMMENDED_FOOT_IMPULSE_BAND,
@@ -105,7 +105,7 @@ def test_reduced_running_with_impulse_bands(model, dyn):
 def test_running_multi_start_accepts_only_running_gaits(model, dyn):
     """Straight running tries a second seed (``Problem.random_attempts``) when the first
     random start is not a running gait. The checked-in N = 10 warm start is not one by
-    the verdict (its mean vertical GRF is 1.044 BW, the bands' test above), nor is the
+    the verdict (its mean vertical GRF is 1.041 BW, the bands' test above), nor is the
     same cycle lifted 0.3 m off the ground (below 1 % BW of smooth contact force)."""
     problem = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=10))
     assert problem.random_attempts == 2 and problem.accept_random_start is is_running_gait

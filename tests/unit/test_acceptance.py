@@ -125,11 +125,11 @@ def test_without_data_only_the_physics_are_judged(model, dyn, good):
 
 
 def test_a_coarse_cycle_that_does_not_carry_the_body_weight_is_rejected(model, dyn, straight):
-    """The N = 10 golden result (solved without the impulse bands): 1.044 BW on average."""
+    """The N = 10 golden result (solved without the impulse bands): 1.041 BW on average."""
     coarse = Result.load(DATA / "straight_N10.npz")
     verdict = running_verdict(coarse, model, dyn, straight)
     assert _failed(verdict) == {"mean_vertical_grf_bw"}
-    assert verdict.failures[0].startswith("mean vertical GRF 1.044 BW")
+    assert verdict.failures[0].startswith("mean vertical GRF 1.041 BW")
 
 
 def test_a_static_result_has_no_verdict(model, dyn, standing_like):

@@ -152,7 +152,7 @@ def test_write_outputs_publishes_whole_runs(model, dyn, tmp_path):
     assert _hashes(out) == before
     assert write_outputs(good, model, dyn, out, **kw) == out
     assert _hashes(out / "previous") == before
-    rejected = Result.load(DATA / "straight_N10.npz")  # converged, 1.044 BW on average
+    rejected = Result.load(DATA / "straight_N10.npz")  # converged, 1.041 BW on average
     assert write_outputs(rejected, model, dyn, out, **kw) == tmp_path / "out.failed"
     assert not list(tmp_path.glob(".out.*"))  # nothing left aside
 

@@ -127,14 +127,20 @@ def test_sidecar_schema(model):
     sc = json.loads(SIDECAR_PATH.read_text())
     assert sc["format_version"] == 1
     assert len(sc["dofs"]) == 33 and len(sc["muscles"]) == 92
-    assert set(sc["fit_range_rad"]) == set(model.dof_names)
+    assert set(sc["fit_range_rad"]) == set(sc["fit_range_toolbox_rad"]) == set(model.dof_names)
+    for name, rng in sc["fit_range_rad"].items():  # the fit's range holds the toolbox's
+        old = sc["fit_range_toolbox_rad"][name]
+        assert (rng is None) == (old is None)
+        assert rng is None or (rng[0] <= old[0] and rng[1] >= old[1])
+    assert set(sc["muscle_refit"]["fit_rms_m"]) == set(model.muscle_names)
     for m in sc["muscles"]:
         assert isinstance(m["dof_names"], list) and isinstance(m["Fmax_N"], float)
-        assert m["path"]["dof_names"] == m["dof_names"]
-        assert len(m["path"]["exponents"]) == len(m["path"]["coefficients_m"])
+        for path in (m["path"], m["path_toolbox"]):
+            assert path["dof_names"] == m["dof_names"]
+            assert len(path["exponents"]) == len(path["coefficients_m"])
     if (SHARED_RUNMAD_DIR / "muscles.csv").exists():
         header = (SHARED_RUNMAD_DIR / "muscles.csv").read_text().splitlines()[0].split(",")
-        assert list(sc["muscles"][0]) == [*header, "path"]
+        assert list(sc["muscles"][0]) == [*header, "path", "path_toolbox"]
         header = (SHARED_RUNMAD_DIR / "dofs.csv").read_text().splitlines()[0].split(",")
         assert list(sc["dofs"][0]) == header
     assert [set(c) for c in sc["contact_points"]] == [

@@ -34,11 +34,25 @@ def fit_ranges(dofs: list[dict]) -> dict:
 
 @pytest.fixture(scope="module")
 def model():
+    """The toolbox's polynomials over the toolbox's fit ranges (its worked examples are the
+    C code's values for them); the model's own fits to OpenSim: :func:`fitted`."""
     dofs, muscles = sidecar_records()
     names = [d["name"] for d in dofs]
-    paths = MusclePaths(names, muscles, fit_ranges(dofs))
+    toolbox = [{**m, "path": m.get("path_toolbox", m["path"])} for m in muscles]
+    paths = MusclePaths(names, toolbox, fit_ranges(dofs))
     params = MuscleParameters.from_records(muscles)
-    return names, dofs, muscles, paths, params
+    return names, dofs, toolbox, paths, params
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    """The model's polynomials (fitted to OpenSim over the running range) and ranges."""
+    if not SIDECAR_PATH.exists():
+        pytest.skip("models/runmad.json not available")
+    data = json.loads(SIDECAR_PATH.read_text())
+    names = [d["name"] for d in data["dofs"]]
+    paths = MusclePaths(names, data["muscles"], data["fit_range_rad"])
+    return names, data["dofs"], data["muscles"], paths, None
 
 
 def _pose(names, deg: dict) -> np.ndarray:
@@ -168,8 +182,9 @@ def _random_poses(paths: MusclePaths, n: int, seed: int) -> np.ndarray:
     return mid + 1.5 * half * rng.uniform(-1, 1, size=(n, lo.size))
 
 
-def test_jacobian_matches_central_differences(model):
-    _, _, _, paths, _ = model
+@pytest.mark.parametrize("which", ["model", "fitted"])
+def test_jacobian_matches_central_differences(which, request):
+    _, _, _, paths, _ = request.getfixturevalue(which)
     q = _random_poses(paths, 4, seed=1)
     outside = (q < paths.fit_lower) | (q > paths.fit_upper)
     assert outside[:, np.isfinite(paths.fit_lower)].sum() > 10  # extrapolation is exercised
@@ -190,8 +205,9 @@ def test_jacobian_matches_central_differences(model):
     np.testing.assert_allclose(paths.moment_arms(q), -J, rtol=0, atol=0)
 
 
-def test_sparsity_pattern(model):
-    names, _, muscles, paths, _ = model
+@pytest.mark.parametrize("which", ["model", "fitted"])
+def test_sparsity_pattern(which, request):
+    names, _, muscles, paths, _ = request.getfixturevalue(which)
     rows, cols = paths.sparsity
     assert paths.nnz == sum(len(m["path"]["dof_names"]) for m in muscles)
     assert np.bincount(rows, minlength=92).max() <= 4

@@ -147,18 +147,11 @@ def test_polynomial_knee_vs_opensim(poses, osim_out):
 
 
 # ------------------------------------------------------------------------------ muscles
-def _reference_lengths_and_arms(model, q):
-    """Muscle lengths (n, 92) and dL/dq (n, 92, 33) from runmad_drake.dynamics.muscles if
-    it exists, otherwise from a small reference evaluator of the rule in shared/README."""
-    try:
-        from runmad_drake.dynamics.muscles import MusclePaths
-    except ImportError:
-        MusclePaths = None
-    if MusclePaths is not None:
-        mp = MusclePaths(model.dof_names, model.muscle_records, model.sidecar["fit_range_rad"])
-        L, J, _ = mp.lengths_and_jacobian(q)
-        return L, J
-    fr = model.sidecar["fit_range_rad"]
+def _reference_lengths_and_arms(model, q, path="path", ranges="fit_range_rad"):
+    """Muscle lengths (n, 92) and dL/dq (n, 92, 33) of the polynomials ``path`` of the
+    muscle records over the sidecar's fit ranges ``ranges``, by a small evaluator of the rule
+    in shared/README written here (independent of runmad_drake.dynamics.muscles)."""
+    fr = model.sidecar[ranges]
 
     def P(x, p, rng):
         if p <= 1 or rng is None:
@@ -175,8 +168,8 @@ def _reference_lengths_and_arms(model, q):
     J = np.zeros((n, 92, 33))
     for k in range(n):
         for i, m in enumerate(model.muscle_records):
-            idx = [model.dof_names.index(d) for d in m["path"]["dof_names"]]
-            for e, c in zip(m["path"]["exponents"], m["path"]["coefficients_m"], strict=True):
+            idx = [model.dof_names.index(d) for d in m[path]["dof_names"]]
+            for e, c in zip(m[path]["exponents"], m[path]["coefficients_m"], strict=True):
                 vals = [
                     P(q[k, j], ej, fr[model.dof_names[j]]) for j, ej in zip(idx, e, strict=True)
                 ]
@@ -190,7 +183,9 @@ def _reference_lengths_and_arms(model, q):
 
 def test_muscle_paths_vs_opensim(model, tmp_path):
     """l_MTU and moment arms of all 92 muscles vs OpenSim's geometric path at 20 random
-    poses inside the fit ranges (DOFs without a fit range: running bounds)."""
+    poses inside the fit ranges (DOFs without a fit range: running bounds), the model's
+    polynomials (fitted to OpenSim over the running range) against the toolbox's at the
+    same poses."""
     rng = np.random.default_rng(17)
     fr = model.dofs.fit_range
     run = model.dofs.bounds["running"]
@@ -209,33 +204,38 @@ def test_muscle_paths_vs_opensim(model, tmp_path):
         tmp_path,
     )
     assert out["muscle_names"] == model.muscle_names
-    L, J = _reference_lengths_and_arms(model, q)
     Lo = np.asarray(out["lengths"])
-    err = L - Lo
-    rms_l = np.sqrt((err**2).mean(0))
-    max_l = np.abs(err).max(0)
-    rows = []
-    for i, name in enumerate(model.muscle_names):
-        cols = [model.dof_names.index(d) for d in spans[name]]
-        arm = -J[:, i, cols]
-        arm_os = np.array([out["moment_arms"][p][i] for p in range(N_POSES)])
-        e = arm - arm_os
-        rows.append((np.sqrt((e**2).mean()), np.abs(e).max(), np.sqrt((arm_os**2).mean())))
-    rows = np.array(rows)
+    arms_os = [np.array([out["moment_arms"][p][i] for p in range(N_POSES)]) for i in range(92)]
+
+    def errors(path, ranges):
+        L, J = _reference_lengths_and_arms(model, q, path, ranges)
+        err = L - Lo
+        rows = []
+        for i, name in enumerate(model.muscle_names):
+            cols = [model.dof_names.index(d) for d in spans[name]]
+            e = -J[:, i, cols] - arms_os[i]
+            rows.append(
+                (np.sqrt((e**2).mean()), np.abs(e).max(), np.sqrt((arms_os[i] ** 2).mean()))
+            )
+        return err, np.array(rows)
+
+    err, rows = errors("path", "fit_range_rad")
+    old_err, old_rows = errors("path_toolbox", "fit_range_toolbox_rad")
+    rms_l, max_l = np.sqrt((err**2).mean(0)), np.abs(err).max(0)
     print("muscle            L_rms[mm] L_max[mm] r_rms[mm] r_max[mm] r_rel_rms")
     for i, name in enumerate(model.muscle_names):
         print(
             f"{name:16s} {1e3 * rms_l[i]:9.3f} {1e3 * max_l[i]:9.3f} {1e3 * rows[i, 0]:9.3f} "
             f"{1e3 * rows[i, 1]:9.3f} {rows[i, 0] / rows[i, 2]:9.3f}"
         )
-    total = np.sqrt((err**2).mean())
-    print(f"all muscles: L rms {1e3 * total:.3f} mm, max {1e3 * np.abs(err).max():.3f} mm")
-    # q = 0: the constant term is OpenSim's length at q = 0 (exact up to print precision)
-    # Fit-quality bounds. Documented: shared/README 0.90 mm RMS / 4.96 mm max over all
-    # muscles at 5 poses; the fit (computeMomentArms.m) targets 5 % relative moment-arm
-    # error but its stepwise search stops earlier for some muscles (measured worst here:
-    # tfl_l 10.3 %, sar_r L max 6.0 mm). No per-muscle fit error is documented, so:
-    assert total < 1.5e-3
-    assert np.all(rms_l < 5e-3) and np.all(max_l < 10e-3)
-    assert np.all(rows[:, 0] < np.maximum(0.15 * rows[:, 2], 1e-3))
-    assert np.all(rows[:, 0] < 5e-3)
+    total, old_total = np.sqrt((err**2).mean()), np.sqrt((old_err**2).mean())
+    arm, old_arm = np.sqrt((rows[:, 0] ** 2).mean()), np.sqrt((old_rows[:, 0] ** 2).mean())
+    print(f"all muscles: L rms {1e3 * total:.3f} mm (toolbox {1e3 * old_total:.3f}), "
+          f"moment arms rms {1e3 * arm:.3f} mm (toolbox {1e3 * old_arm:.3f})")  # fmt: skip
+    # Measured (seed 17): L 0.48 mm RMS, 4.3 mm max; moment arms at most 5.5 mm RMS
+    # (glut_max3_l) and 23 % relative (per_brev_l, whose path wraps round the malleolus:
+    # no polynomial of order 4 follows it); the toolbox's polynomials several times worse.
+    assert total < 0.75e-3 and total < 0.5 * old_total and arm < 0.5 * old_arm
+    assert np.all(rms_l < 2e-3) and np.all(max_l < 6e-3)
+    assert np.all(rows[:, 0] < np.maximum(0.3 * rows[:, 2], 1e-3))
+    assert np.all(rows[:, 0] < 7e-3)
