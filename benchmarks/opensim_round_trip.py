@@ -10,9 +10,10 @@ own processes, :mod:`runmad_drake.osim_scripts`):
   contrast, with each foot's whole load on calcn (the toe forces' mtp moment lost);
 * OpenSim's ``InverseDynamicsTool`` on ``kinematics.mot`` unfiltered and with a 6 Hz
   low-pass filter (its own spline derivatives);
-* OpenSim's moment arms (``Muscle.computeMomentArm`` on the exported model) against the
-  polynomials' at every node, for the model's polynomials (fitted to OpenSim over the
-  running range) and the toolbox's, inside each fit's range and outside it.
+* OpenSim's moment arms (``Muscle.computeMomentArm`` on the exported model,
+  ``osim_scripts/sample_paths.py``) against the polynomials' at every node, for the
+  model's polynomials (fitted to OpenSim over the running range) and the toolbox's, inside
+  each fit's range and outside it.
 
 Run::
 
@@ -38,6 +39,7 @@ import numpy as np
 
 from runmad_drake import constants, layout, osim_scripts
 from runmad_drake.analysis.loads import joint_moments
+from runmad_drake.data.names import DOF_NAMES
 from runmad_drake.dynamics.muscles import MusclePaths
 from runmad_drake.dynamics.residual import RunmadDynamics
 from runmad_drake.io import read_opensim_table, write_external_loads_xml
@@ -47,14 +49,7 @@ from runmad_drake.model import load_runmad
 from runmad_drake.pipeline.outputs import export_opensim
 
 RESULTS = Path(__file__).resolve().parent / "results"
-PELVIS = (
-    "pelvis_rotation",
-    "pelvis_obliquity",
-    "pelvis_tilt",
-    "pelvis_tx",
-    "pelvis_ty",
-    "pelvis_tz",
-)
+PELVIS = DOF_NAMES[:6]  # three rotations [N·m], then three translations [N]
 
 
 def _commit() -> str | None:
@@ -131,12 +126,24 @@ def moment_arm_errors(result: Result, model, folder: Path) -> dict[str, dict]:
         r["name"]: [c for c in r["path"]["dof_names"] if not c.startswith("pelvis")]
         for r in model.muscle_records
     }
-    pfile, afile = folder.parent / "pairs.json", folder.parent / "arms.json"
-    pfile.write_text(json.dumps(pairs))
-    args = ["--model", str(folder / "model.osim"), "--kinematics", str(folder / "kinematics.mot")]
-    osim_scripts.run("moment_arms", [*args, "--pairs", str(pfile), "--out", str(afile)])
-    osim = json.loads(afile.read_text())
     q = result.x[:, layout.Q]
+    groups: dict[tuple[str, ...], list[str]] = {}
+    for muscle, coords in pairs.items():
+        groups.setdefault(tuple(coords), []).append(muscle)
+    request = [
+        {"coordinates": list(key), "muscles": names,
+         "values": q[:, [model.dof_names.index(c) for c in key]].tolist()}
+        for key, names in groups.items()
+    ]  # fmt: skip
+    pfile, sfile = folder.parent / "poses.json", folder.parent / "samples.json"
+    pfile.write_text(json.dumps(request))
+    args = ["--model", str(folder / "model.osim"), "--poses", str(pfile), "--out", str(sfile)]
+    osim_scripts.run("sample_paths", args)
+    osim = {}  # muscle -> coordinate -> moment arm per node [m]
+    for g, sample in zip(request, json.loads(sfile.read_text()), strict=True):
+        arms = np.asarray(sample["moment_arms"])  # nodes × muscles × coordinates
+        for i, muscle in enumerate(g["muscles"]):
+            osim[muscle] = {c: arms[:, i, k] for k, c in enumerate(g["coordinates"])}
     fits = {
         "fitted to OpenSim (the model's)": ("path", model.sidecar["fit_range_rad"]),
         "the toolbox's": ("path_toolbox", model.sidecar["fit_range_toolbox_rad"]),

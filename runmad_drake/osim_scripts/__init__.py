@@ -7,7 +7,9 @@ object as the last line of stdout:
 * ``make_model.py`` — the OpenSim model that matches the Drake plant (the converter's
   last step, ``models/runmad.osim``);
 * ``inverse_dynamics.py`` — OpenSim's inverse dynamics of an exported result, fed the
-  way that agrees with the transcription (``runmad export --opensim-id``).
+  way that agrees with the transcription (``runmad export --opensim-id``);
+* ``sample_paths.py`` — muscle–tendon lengths and moment arms at given poses (the
+  converter's muscle path fit, the benchmark of the fits).
 """
 
 from __future__ import annotations

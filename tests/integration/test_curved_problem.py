@@ -137,9 +137,9 @@ def test_reduced_solve_curve_geometry(model, dynamics):
     θ (1e-6), pelvis on the circle, clearance held.
 
     The warm start ``tests/data/curved_predict_N8.npz`` is the N = 8 solution
-    (Solve_Succeeded, objective 50.20) obtained from the converged N = 50 prediction
-    (``benchmarks/results/curved_n50.md``) resampled to N = 8 and solved with the
-    warm-start barrier options; ``make_curved_warm_start.py --init <result>`` regenerates
+    (Solve_Succeeded, objective 49.30) descended from the converged N = 50 prediction
+    (``benchmarks/results/curved_n50.md``) resampled to N = 8 and solved with the warm-start
+    barrier options; ``tests/data/make_warm_starts.py curved --init <result>`` regenerates
     it from any result.
     """
     from runmad_drake.io.results import Result

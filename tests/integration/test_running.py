@@ -1,5 +1,5 @@
 """Straight running, reduced for CI: N = 10, warm-started from a small checked-in solution
-(``tests/data/straight_N10.npz``, made by ``tests/data/make_straight_warm_start.py``),
+(``tests/data/straight_N10.npz``, made by ``tests/data/make_warm_starts.py straight``),
 solved again with ipopt-mumps; the solution must satisfy the physics of periodic running."""
 
 from __future__ import annotations

@@ -6,14 +6,11 @@ standalone script tests/opensim_scripts/check_export.py loads the files and prin
 
 from __future__ import annotations
 
-import importlib.util
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from osim_checks import REQUIRES_OPENSIM, run_check
 
 from runmad_drake.data import DOF_NAMES, ROTATIONAL_MASK
 from runmad_drake.io import (
@@ -23,28 +20,13 @@ from runmad_drake.io import (
     write_sto,
 )
 
-pytestmark = [
-    pytest.mark.opensim,
-    pytest.mark.skipif(
-        importlib.util.find_spec("opensim") is None,
-        reason="opensim (the [validate] extra) not installed",
-    ),
-]
+pytestmark = REQUIRES_OPENSIM
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "tests" / "validation" / "opensim_scripts" / "check_export.py"
 OSIM_CANDIDATES = [
     ROOT / "models" / "gait3d_pelvis213.osim",
     Path("/work/shared/runmad/gait3d_pelvis213.osim"),
 ]
-
-
-def run_check(*args: str) -> dict:
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=120
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def test_opensim_reads_our_files(tmp_path: Path) -> None:

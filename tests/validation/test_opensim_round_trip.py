@@ -6,14 +6,11 @@ residual."""
 
 from __future__ import annotations
 
-import importlib.util
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from osim_checks import REQUIRES_OPENSIM, ROOT, run_check
 
 from runmad_drake import constants, layout
 from runmad_drake.analysis.opensim_id import opensim_inverse_dynamics
@@ -22,25 +19,9 @@ from runmad_drake.io.results import Result
 from runmad_drake.model.convert import MASSLESS_BODIES
 from runmad_drake.pipeline.outputs import STATIC_EXPORT_ROWS, export_opensim
 
-pytestmark = [
-    pytest.mark.opensim,
-    pytest.mark.skipif(
-        importlib.util.find_spec("opensim") is None,
-        reason="opensim (the [validate] extra) not installed",
-    ),
-]
+pytestmark = REQUIRES_OPENSIM
 
-ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "tests" / "validation" / "opensim_scripts" / "check_export.py"
 GOLDEN = ROOT / "tests" / "data" / "straight_N10.npz"
-
-
-def run_check(*args: str) -> dict:
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 @pytest.fixture(scope="module")

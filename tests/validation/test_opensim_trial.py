@@ -4,27 +4,20 @@ in degrees, the locked wrists included, GRFs in newtons of a 60 kg participant."
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
+from osim_checks import REQUIRES_OPENSIM
 
 from runmad_drake import constants
 from runmad_drake.data.names import DOF_NAMES, GRF_NAMES, TRANSLATION_DOFS
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.io.results import Result
 
-pytestmark = [
-    pytest.mark.opensim,
-    pytest.mark.skipif(
-        importlib.util.find_spec("opensim") is None,
-        reason="opensim (the [validate] extra) not installed",
-    ),
-]
+pytestmark = REQUIRES_OPENSIM
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "tests" / "validation" / "opensim_scripts" / "write_trial.py"
