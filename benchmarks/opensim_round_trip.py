@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from runmad_drake import constants, layout, osim_scripts
+from runmad_drake.analysis.checks import fit_range_excursions
 from runmad_drake.analysis.loads import joint_moments
 from runmad_drake.data.names import DOF_NAMES
 from runmad_drake.dynamics.muscles import MusclePaths
@@ -108,15 +109,6 @@ def _rms(values: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(values**2))) if values.size else None
 
 
-def _excursions(model, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> dict[str, float]:
-    beyond = np.maximum((lo - q).max(axis=0), (q - hi).max(axis=0))
-    return {
-        n: float(np.rad2deg(b))
-        for n, b in zip(model.dof_names, beyond, strict=True)
-        if np.isfinite(b) and b > 0
-    }
-
-
 def moment_arm_errors(result: Result, model, folder: Path) -> dict[str, dict]:
     """OpenSim's moment arms against the polynomials' at every node, for the model's
     polynomials (fitted to OpenSim over the running range) and the toolbox's
@@ -180,8 +172,9 @@ def moment_arm_errors(result: Result, model, folder: Path) -> dict[str, dict]:
             "rms_outside_mm": _rms(b),
             "samples_inside": int(a.size),
             "samples_outside": int(b.size),
-            "fit_range_excursions_deg": _excursions(model, q, lo, hi),
+            "fit_range_excursions_deg": fit_range_excursions(model, q, np.column_stack([lo, hi])),
             "worst_pairs": per_pair[:8],
+            "pairs": per_pair,  # every muscle and coordinate it spans
         }
     return out
 

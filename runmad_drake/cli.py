@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -472,13 +473,20 @@ def _solver_options(args) -> dict:
     return options
 
 
-def _load_result(path: Path):
+def _load_result(path: Path, start: bool = False):
+    """A result file of this model; with ``start`` (an initial guess) also one of an
+    earlier model, with a note."""
     import numpy as np
 
     from runmad_drake.io.results import Result
     from runmad_drake.model.paths import model_hash
 
-    result = Result.load(path, expected_model_hash=model_hash())
+    result = Result.load(path, expected_model_hash=None if start else model_hash())
+    if start and result.model_hash != model_hash():
+        print(
+            f"note: {path} was computed with another version of the model (hash "
+            f"{result.model_hash!r}, now {model_hash()!r}): it is only the initial guess"
+        )
     bad = ~(np.isfinite(result.x).all(axis=1) & np.isfinite(result.u).all(axis=1))
     if bad.any():
         raise UserError(
@@ -628,7 +636,7 @@ def _initial_result(args, model, dyn):
             f"--init must be one of {', '.join(NAMED_INITS)}, standing or an existing result "
             f"file: {path}"
         )
-    return _load_result(path)
+    return _load_result(path, start=True)
 
 
 def _check_coarse_nodes(args) -> None:
@@ -756,12 +764,16 @@ def cmd_export(args) -> int:
     if args.opensim_id:
         from runmad_drake.analysis.opensim_id import opensim_inverse_dynamics
 
-        c = opensim_inverse_dynamics(out, result, model)
+        try:
+            c = opensim_inverse_dynamics(out, result, model)
+        except (RuntimeError, subprocess.TimeoutExpired) as exc:
+            print(f"runmad: OpenSim's inverse dynamics failed: {exc}", file=sys.stderr)
+            return 1
         f, m = c["pelvis_force_percent_bw"], c["pelvis_moment_Nm"]
         print(
             f"OpenSim inverse dynamics -> {c['file']}: pelvis residuals at most "
-            f"{f['max']:.2g} % BW and {m['max']:.2g} N·m; joint moments equal ours within "
-            f"{c['max_difference_Nm_per_kg']:.2g} N·m/kg (largest at {c['worst_coordinate']})"
+            f"{f['max']:.2g} % BW and {m['max']:.2g} N·m; joint moments differ from ours by "
+            f"at most {c['max_difference_Nm_per_kg']:.2g} N·m/kg (at {c['worst_coordinate']})"
         )
     return 0
 

@@ -50,7 +50,9 @@ def physical_checks(result: Result, model, dynamics) -> dict[str, Any]:
     return out
 
 
-def fit_range_excursions(model, q: np.ndarray) -> dict[str, float]:
+def fit_range_excursions(
+    model, q: np.ndarray, fit_range: np.ndarray | None = None
+) -> dict[str, float]:
     """How far a motion leaves the range the muscle path polynomials were fitted over.
 
     Outside its fit range a coordinate's polynomial powers are continued linearly (as the
@@ -58,17 +60,19 @@ def fit_range_excursions(model, q: np.ndarray) -> dict[str, float]:
     extrapolations.
 
     Args:
-        model: the loaded model (``dofs.fit_range`` (33, 2) [rad]).
+        model: the loaded model (its names; ``dofs.fit_range`` (33, 2) [rad]).
         q: (n, 33) coordinates [rad, m].
+        fit_range: (33, 2) other ranges [rad] (NaN where none), default the model's.
 
     Returns:
         ``{coordinate: largest excursion beyond its fit range [deg]}`` for the coordinates
         that leave it (positive numbers; empty when the motion stays inside).
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    fitted = np.isfinite(model.dofs.fit_range).all(axis=1)
-    lo = np.where(fitted, model.dofs.fit_range[:, 0], -np.inf)
-    hi = np.where(fitted, model.dofs.fit_range[:, 1], np.inf)
+    fr = model.dofs.fit_range if fit_range is None else np.asarray(fit_range, dtype=float)
+    fitted = np.isfinite(fr).all(axis=1)
+    lo = np.where(fitted, fr[:, 0], -np.inf)
+    hi = np.where(fitted, fr[:, 1], np.inf)
     beyond = np.maximum((lo - q).max(axis=0), (q - hi).max(axis=0))
     return {
         name: float(np.rad2deg(b))

@@ -162,7 +162,13 @@ class GroundReactions:
         """The load on each contact body (``calcn_r``, ``toes_r``, ``calcn_l``,
         ``toes_l``) in OpenSim's ExternalLoads convention (:func:`external_load`): applied
         to its own body, OpenSim's inverse dynamics sees the toe forces' moment about the
-        mtp joint."""
+        mtp joint.
+
+        Raises:
+            ValueError: the reactions were made without the contact bodies' points.
+        """
+        if not self.body_points:
+            raise ValueError("GroundReactions.body_points is empty: no contact bodies")
         return {
             body: external_load(self.points[:, idx], self.point_forces[:, idx])
             for body, idx in self.body_points.items()
@@ -433,12 +439,16 @@ def scheme_accelerations(result) -> NDArray[np.float64]:
     """The generalized accelerations (n, 33) [rad/s², m/s²] the transcription's dynamics
     hold with at each node: the backward-Euler rates ``(q̇_k − q̇_{k−1}) / h``.
 
-    Node 0 starts the first interval and carries no dynamics row: where the last node is
-    node 0 again (a cycle with its end node; on a circle turned by the pelvis heading gained
-    over the cycle, so the pelvis_tx/tz rates are turned back) it gets the last node's
-    rates, otherwise node 1's. A static pose (one node) has zero accelerations. For the
-    midpoint scheme the dynamics hold between nodes, so these node rates are not exactly
-    those the optimizer saw.
+    Node 0 starts the first interval and carries no dynamics row. In a cycle that includes
+    its end node (the last node is node 0 again; on a circle, node 0 turned by the pelvis
+    heading gained over the cycle, so the pelvis_tx/tz rates are turned back) it gets the
+    last node's rates; in a periodic cycle without it, the rate of the step from the last
+    node round to node 0; in an open trajectory node 1's. On a circle node 0 is not the
+    last node's dynamics turned: the contact model's friction acts per ground axis (the
+    toolbox's), so its forces at a turned foot velocity differ; there only nodes 1…n−1
+    satisfy the dynamics with these rates. A static pose (one node) has zero
+    accelerations. For the midpoint scheme the dynamics hold between nodes, so these node
+    rates are not exactly those the optimizer saw.
 
     Args:
         result: a :class:`~runmad_drake.io.results.Result`.
@@ -459,8 +469,11 @@ def scheme_accelerations(result) -> NDArray[np.float64]:
                                               s * v[layout.I_TX] + c * v[layout.I_TZ])  # fmt: skip
         return out
 
-    if result.includes_end and np.allclose(turned_back(qd[-1]), qd[0], rtol=0, atol=1e-6):
+    cycle = result.periodic or "radius" in result.problem  # a straight or a curved cycle
+    if cycle and result.includes_end:  # the last node is node 0 (turned on a circle)
         qdd[0] = turned_back(qdd[-1])
+    elif result.periodic:  # node 0 follows the last node after the cycle's last step
+        qdd[0] = (qd[0] - qd[-1]) / (result.duration - result.time[-1])
     else:
         qdd[0] = qdd[1]
     return qdd

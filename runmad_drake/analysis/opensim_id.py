@@ -36,10 +36,11 @@ def opensim_inverse_dynamics(folder: str | os.PathLike, result, model) -> dict[s
 
     Returns:
         JSON-serialisable: ``file``; ``pelvis_force_percent_bw`` and ``pelvis_moment_Nm``
-        (``rms``, ``max`` of the pelvis residuals over the rows, BW =
-        ``constants.BODY_WEIGHT``); ``max_difference_Nm_per_kg`` (largest |OpenSim − ours|
-        over rows and the 27 joint coordinates, per kg of ``constants.BODY_MASS``) and
-        ``worst_coordinate``.
+        (``rms``, ``max`` of the pelvis residuals, BW = ``constants.BODY_WEIGHT``);
+        ``max_difference_Nm_per_kg`` (largest |OpenSim − ours| over the 27 joint
+        coordinates, per kg of ``constants.BODY_MASS``) and ``worst_coordinate``; all over
+        the nodes where the transcription's dynamics hold (1…n−1 of a trajectory: node 0
+        only starts the first interval; the one row of a static pose).
 
     Raises:
         OpenSimUnavailable: opensim is not installed.
@@ -49,6 +50,9 @@ def opensim_inverse_dynamics(folder: str | os.PathLike, result, model) -> dict[s
     names = out["coordinates"]
     tau = np.asarray(out["forces"], dtype=float)[:, [names.index(n) for n in model.dof_names]]
     ours = joint_moments(model, result.x, result.u).total  # one row of a static pose: broadcast
+    # node 0 only starts the first interval: the dynamics hold at nodes 1..n-1
+    rows = slice(1, None) if result.n_nodes > 1 else slice(None)
+    tau, ours = tau[rows], ours[rows]
     diff = np.abs(tau[:, 6:] - ours[:, 6:]).max(axis=0) / constants.BODY_MASS
     force = tau[:, _PELVIS_FORCES] / constants.BODY_WEIGHT * 100.0
     moment = tau[:, _PELVIS_MOMENTS]

@@ -298,7 +298,8 @@ class Result:
             if expected_model_hash is not None and mh != expected_model_hash:
                 raise ResultFileError(
                     f"{p}: result was computed with model hash {mh!r}, but the current model "
-                    f"has hash {expected_model_hash!r}"
+                    f"has hash {expected_model_hash!r}; solve it again (it can be the start: "
+                    f"--init {p})"
                 )
             for key in ("time", "x", "u"):
                 if key not in npz.files:

@@ -3,7 +3,7 @@
 The toolbox's polynomials (``path_toolbox`` in the sidecar) were fitted over ranges
 (``fit_range_toolbox_rad``) that running leaves: the bundled straight-running data reach
 24° hip adduction (fit range ±13°) and 20° lumbar bending (±8°), where the polynomials are
-continued linearly and their moment arms differ from OpenSim's by up to 24 mm
+continued linearly and their moment arms differ from OpenSim's by up to 22.5 mm
 (benchmarks/results/opensim_round_trip_n50.md). The converter
 (:mod:`runmad_drake.model.convert`) therefore refits every muscle's length polynomial to
 the OpenSim model over :func:`widened_fit_ranges`, with the toolbox's polynomial form and

@@ -9,6 +9,8 @@ Loads ``--source`` with OpenSim (which upgrades an older file to the current for
 renames the model, makes the ``--massless`` bodies massless (mass 0, inertia 0, as the
 plant), and adds one ``CoordinateActuator`` per ``--actuator NAME:COORDINATE:LIMIT``
 (optimal force 1 N·m, so its control is the torque in N·m; controls within ±LIMIT).
+The six pelvis coordinates are unclamped, within ±2π rad and ±100 m (a cycle on a circle
+turns the pelvis and takes it anywhere on the ground).
 Prints ``{"mass_kg", "massless", "actuators", "n_states", "opensim_version"}`` as JSON.
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 
@@ -36,6 +39,14 @@ def main(argv: list[str]) -> int:
         body = model.updBodySet().get(name)
         body.setMass(0.0)
         body.setInertia(osim.Inertia(0.0, 0.0, 0.0))
+    # the pelvis goes wherever a run or a circle takes it: no clamped ranges there
+    joint = model.getJointSet().get("ground_pelvis")
+    for i in range(joint.numCoordinates()):
+        c = joint.upd_coordinates(i)
+        c.set_clamped(False)
+        wide = 2 * math.pi if c.getMotionType() == 1 else 100.0  # rad or m
+        c.setRangeMin(-wide)
+        c.setRangeMax(wide)
     for spec in args.actuator:
         name, coordinate, limit = spec.split(":")
         act = osim.CoordinateActuator(coordinate)

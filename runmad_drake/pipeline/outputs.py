@@ -2,31 +2,41 @@
 
 Output folder layout (stable; documented in the README):
 
-====================  ======================================================
-``result.npz``        the saved :class:`~runmad_drake.io.results.Result`
-``kinematics.mot``    coordinates for OpenSim (degrees)
-``states.sto``        activations, contraction states, muscle forces, speeds
-``controls.sto``      excitations and arm torques
-``grf.mot``           ground reaction forces per foot (ExternalLoads layout)
-``external_loads.xml`` OpenSim ExternalLoads referencing ``grf.mot``
-``summary.json``      status, iterations, wall time, objective terms, physical checks,
-                      the verdict (``acceptance``: each check's value and bound) and
-                      the sentences of the failed checks (``check_failures``)
-``figures/``          PNG + PDF plots
-``animation.html``    self-contained 3D animation (meshcat)
-====================  ======================================================
+=====================  =====================================================
+``result.npz``         the saved :class:`~runmad_drake.io.results.Result`
+``model.osim``         the plant as an OpenSim model (``models/runmad.osim``)
+``kinematics.mot``     coordinates for OpenSim (degrees)
+``states.sto``         every OpenSim state of ``model.osim`` (SI, radians)
+``accelerations.sto``  the scheme's generalized accelerations
+``muscles.sto``        contraction states and muscle (tendon) forces
+``controls.sto``       excitations and arm torques
+``grf.mot``            ground loads per contact body and per foot
+``external_loads.xml`` OpenSim ExternalLoads: the loads on calcn and toes per side
+``summary.json``       status, iterations, wall time, objective terms, physical checks,
+                       the verdict (``acceptance``: each check's value and bound) and
+                       the sentences of the failed checks (``check_failures``)
+``figures/``           PNG + PDF plots
+``animation.html``     self-contained 3D animation (meshcat)
+=====================  =====================================================
 
-OpenSim files (:func:`export_opensim`, all written atomically):
+OpenSim files (:func:`export_opensim`, all written atomically; docs/opensim.md):
 
+* ``model.osim`` — runMaD as the plant: massless tali, a ``CoordinateActuator``
+  ``<dof>_torque`` per arm torque (optimal force 1 N·m);
 * ``kinematics.mot`` — the 33 coordinates (degrees for rotations, m for the pelvis
   translations), OpenSim coordinate names, ``inDegrees=yes``;
-* ``states.sto`` — activations ``<muscle>/activation``, contraction states
-  ``<muscle>/contraction_state`` [l_CE,opt], muscle (tendon) forces
-  ``<muscle>/tendon_force`` [N] and the coordinate speeds ``<dof>/speed`` [rad/s, m/s];
+* ``states.sto`` — ``/jointset/<joint>/<coordinate>/value`` and ``/speed`` of the 37
+  coordinates (locked ones at 0), ``/forceset/<muscle>/activation`` and
+  ``/fiber_length`` [m]: a ``StatesTrajectory`` as it is;
+* ``accelerations.sto`` — the 33 coordinates' accelerations the transcription's dynamics
+  hold with (:func:`~runmad_drake.analysis.loads.scheme_accelerations`);
+* ``muscles.sto`` — ``<muscle>/contraction_state`` [l_CE,opt] and ``<muscle>/tendon_force`` [N];
 * ``controls.sto`` — excitations ``<muscle>`` and arm torques ``<dof>_torque`` [N·m];
-* ``grf.mot`` + ``external_loads.xml`` — ground reaction force, centre of pressure and
-  free moment per foot in OpenSim's ExternalLoads layout [N, m, N·m]
-  (:meth:`~runmad_drake.analysis.loads.GroundReactions.external_load`).
+* ``grf.mot`` + ``external_loads.xml`` — force, point of application and torque of the
+  ground loads on ``calcn_r``, ``toes_r``, ``calcn_l``, ``toes_l`` (applied by the XML) and
+  per foot ``r``, ``l`` [N, m, N·m]
+  (:meth:`~runmad_drake.analysis.loads.GroundReactions.segment_loads`,
+  :meth:`~runmad_drake.analysis.loads.GroundReactions.foot_load`).
 """
 
 from __future__ import annotations
@@ -85,14 +95,15 @@ def export_opensim(result, model, dynamics, out_dir: str | os.PathLike) -> list[
 
     Every file holds the same rows: the result's nodes, or for a static pose
     :data:`STATIC_EXPORT_ROWS` equal rows 0.1 s apart. Names are those of ``model.osim``
-    (:data:`~runmad_drake.model.paths.OPENSIM_MODEL_PATH`); SI units, except the
-    rotations of ``kinematics.mot`` in degrees.
+    (:data:`~runmad_drake.model.paths.OPENSIM_MODEL_PATH`, the model with OpenSim's knee
+    spline, ``load_runmad()``'s default); SI units, except the rotations of
+    ``kinematics.mot`` in degrees.
 
     Args:
         result: the solution.
         model: the loaded model (names, DOF units).
-        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (muscle forces,
-            arm actuators).
+        dynamics: :class:`~runmad_drake.dynamics.residual.RunmadDynamics` (its arm
+            actuators).
         out_dir: output folder.
 
     Returns:
@@ -113,7 +124,7 @@ def export_opensim(result, model, dynamics, out_dir: str | os.PathLike) -> list[
 
     dof = {name: j for j, name in enumerate(model.dof_names)}
     muscle = {name: i for i, name in enumerate(model.muscle_names)}
-    mq = muscle_quantities(model, x)
+    mq = muscle_quantities(model, x, time=t)  # lengths and forces; ṡ is not exported
     zero = np.zeros_like(t)
     states: dict[str, np.ndarray] = {}
     for coord, path in names.coordinates.items():  # locked coordinates stay at 0

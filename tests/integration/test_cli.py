@@ -472,3 +472,48 @@ def test_a_log_of_a_run_says_what_is_happening(tmp_path):
     quiet = run_cli("standing", "--random-attempts", "1", "--no-figures", "--no-animation",
                     "--quiet", "--out", str(tmp_path / "q"))  # fmt: skip
     assert quiet.stdout.strip().count("\n") == 0  # the one closing line
+
+
+def test_export_opensim_id_without_opensim_is_one_line(tmp_path, monkeypatch, capsys):
+    """Without OpenSim, ``--opensim-id`` is refused before anything is written (exit 2,
+    one line naming the extra)."""
+    from runmad_drake import osim_scripts
+
+    monkeypatch.setattr(osim_scripts, "opensim_installed", lambda: False)
+    good = Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz"
+    out = tmp_path / "o"
+    assert main(["export", str(good), "--to", str(out), "--opensim-id"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--opensim-id needs OpenSim" in err[0] and "[validate]" in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_an_earlier_models_result_can_start_a_solve_but_not_be_exported(tmp_path, capsys):
+    """A result of another version of the model is refused by ``export`` (it names both
+    hashes and how to go on) and accepted by ``--init`` with a note."""
+    from runmad_drake.io.results import Result
+
+    good = Result.load(Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz")
+    good.model_hash = "0123456789abcdef"
+    good.save(tmp_path / "old.npz", protect_success=False)
+    assert main(["export", str(tmp_path / "old.npz"), "--to", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err
+    assert "'0123456789abcdef'" in err and "--init" in err
+    code = main(
+        [
+            "run",
+            "--nodes",
+            "10",
+            "--init",
+            str(tmp_path / "old.npz"),
+            "--max-iter",
+            "1",
+            "--no-figures",
+            "--no-animation",
+            "--quiet",
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
+    assert code == 1  # one iteration: not converged, but it ran from the old result
+    assert "only the initial guess" in capsys.readouterr().out

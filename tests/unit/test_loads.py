@@ -207,3 +207,56 @@ def test_external_load_point_is_continuous_through_touchdown():
     assert np.all(np.isfinite(point)) and np.all(np.isfinite(torque))
     moment0 = np.cross(pts, scale * f).sum(axis=1)
     np.testing.assert_allclose(np.cross(point, force) + torque, moment0, atol=1e-9)
+
+
+def _cycle(qd: np.ndarray, time: np.ndarray, duration: float, periodic: bool, problem=None):
+    from runmad_drake.io.results import Result
+
+    n = qd.shape[0]
+    x = np.zeros((n, layout.N_STATES))
+    x[:, layout.QDOT] = qd
+    return Result(time=time, x=x, u=np.zeros((n, layout.N_CONTROLS)), duration=duration,
+                  periodic=periodic, problem=problem or {})  # fmt: skip
+
+
+def test_scheme_accelerations_are_the_backward_euler_rates():
+    """Rows 1..n-1 are (q̇_k − q̇_{k−1})/h; row 0 of a cycle with its end node is the last
+    row, of a periodic cycle without it the step round from the last node, of an open
+    trajectory row 1's; a static pose has none."""
+    rng = np.random.default_rng(5)
+    h, n = 0.02, 6
+    qd = rng.normal(size=(n, 33))
+    qd[-1] = qd[0]  # the end node is node 0 again
+    t = h * np.arange(n)
+    qdd = analysis.scheme_accelerations(_cycle(qd, t, t[-1], periodic=True))
+    np.testing.assert_allclose(qdd[1:], np.diff(qd, axis=0) / h, rtol=1e-12)
+    np.testing.assert_array_equal(qdd[0], qdd[-1])
+    # without the end node: node 0 follows node n-2 after one more step h
+    open_end = _cycle(qd[:-1], t[:-1], t[-1], periodic=True)
+    np.testing.assert_allclose(analysis.scheme_accelerations(open_end)[0], (qd[0] - qd[-2]) / h)
+    free = analysis.scheme_accelerations(_cycle(qd, t, t[-1], periodic=False))
+    np.testing.assert_array_equal(free[0], free[1])
+    assert not analysis.scheme_accelerations(_cycle(qd[:1], t[:1], 0.0, False)).any()
+
+
+def test_scheme_accelerations_on_a_circle_turn_the_pelvis_rates_back():
+    """A curved cycle ends at node 0 turned by the heading θ it gained: row 0 is the last
+    row with the pelvis_tx/tz rates turned back by −θ (an independent rotation matrix)."""
+    rng = np.random.default_rng(6)
+    h, n, theta = 0.05, 5, 0.6
+    qd = rng.normal(size=(n, 33))
+    x = np.zeros((n, layout.N_STATES))
+    x[:, layout.Q][:, layout.I_ROT] = np.linspace(-1.0, -1.0 + theta, n)
+    x[:, layout.QDOT] = qd
+    from runmad_drake.io.results import Result
+
+    r = Result(time=h * np.arange(n), x=x, u=np.zeros((n, layout.N_CONTROLS)),
+               duration=h * (n - 1), periodic=False, problem={"radius": 4.0})  # fmt: skip
+    qdd = analysis.scheme_accelerations(r)
+    last = (qd[-1] - qd[-2]) / h
+    c, s = np.cos(theta), np.sin(theta)
+    R_back = np.array([[c, -s], [s, c]])  # R_y(-θ) on (x, z)
+    np.testing.assert_allclose(qdd[0, [layout.I_TX, layout.I_TZ]],
+                               R_back @ last[[layout.I_TX, layout.I_TZ]], rtol=1e-12)  # fmt: skip
+    others = np.setdiff1d(np.arange(33), [layout.I_TX, layout.I_TZ])
+    np.testing.assert_allclose(qdd[0, others], last[others], rtol=1e-12)

@@ -278,19 +278,18 @@ def assert_same_text_and_numbers(produced: str, committed: str, name: str, rtol:
 
 
 @pytest.mark.skipif(not SHARED_RUNMAD_DIR.exists(), reason="../shared not present")
+@pytest.mark.skipif(not osim_scripts.opensim_installed(), reason="the converter needs OpenSim")
 def test_converter_reproduces_the_committed_model(tmp_path):
     """The committed model files are what the converter makes of the reference model:
-    the OpenSim copy byte for byte; the SDF and the sidecar in all text and to 1e-14 in
-    every number (their last digit follows the machine's libm/BLAS: a capsule length of
-    0.395846273754769 on one machine is 0.39584627375476894 on another); where OpenSim is
-    installed also the matching OpenSim model ``models/runmad.osim``."""
+    the OpenSim copy byte for byte; the SDF and the OpenSim model ``models/runmad.osim`` in
+    all text and to 1e-14 in every number (their last digit follows the machine's libm/BLAS:
+    a capsule length of 0.395846273754769 on one machine is 0.39584627375476894 on
+    another); the sidecar in all text (so the same polynomial terms) and to 1e-9 (its path
+    coefficients are least-squares fits kept to 12 digits)."""
     from runmad_drake.model.convert import convert
 
     convert(SHARED_RUNMAD_DIR, tmp_path)
     assert filecmp.cmp(tmp_path / OSIM_COPY_PATH.name, OSIM_COPY_PATH, shallow=False)
-    made = [SDF_PATH, SIDECAR_PATH]
-    if osim_scripts.opensim_installed():  # the matching OpenSim model, written by OpenSim
-        made.append(OPENSIM_MODEL_PATH)
-    for p in made:
+    for p, rtol in ((SDF_PATH, 1e-14), (OPENSIM_MODEL_PATH, 1e-14), (SIDECAR_PATH, 1e-9)):
         produced = (tmp_path / p.name).read_text()
-        assert_same_text_and_numbers(produced, p.read_text(), p.name, rtol=1e-14)
+        assert_same_text_and_numbers(produced, p.read_text(), p.name, rtol=rtol)

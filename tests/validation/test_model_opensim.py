@@ -181,17 +181,10 @@ def _reference_lengths_and_arms(model, q, path="path", ranges="fit_range_rad"):
     return L, J
 
 
-def test_muscle_paths_vs_opensim(model, tmp_path):
-    """l_MTU and moment arms of all 92 muscles vs OpenSim's geometric path at 20 random
-    poses inside the fit ranges (DOFs without a fit range: running bounds), the model's
-    polynomials (fitted to OpenSim over the running range) against the toolbox's at the
-    same poses."""
-    rng = np.random.default_rng(17)
-    fr = model.dofs.fit_range
-    run = model.dofs.bounds["running"]
-    lo = np.where(np.isnan(fr[:, 0]), run[:, 0], fr[:, 0])
-    hi = np.where(np.isnan(fr[:, 1]), run[:, 1], fr[:, 1])
-    q = rng.uniform(lo, hi, size=(N_POSES, 33))
+def _path_errors(model, q, tmp_path):
+    """OpenSim's muscle lengths and moment arms at the poses ``q`` (n, 33), and a function
+    ``errors(path, ranges)`` of a polynomial set: ``(length errors (n, 92) [m], per muscle
+    (moment-arm RMS error, max error, OpenSim's RMS moment arm) (92, 3) [m])``."""
     spans = {m["name"]: m["path"]["dof_names"] for m in model.muscle_records}
     out = run_opensim(
         {
@@ -205,11 +198,11 @@ def test_muscle_paths_vs_opensim(model, tmp_path):
     )
     assert out["muscle_names"] == model.muscle_names
     Lo = np.asarray(out["lengths"])
-    arms_os = [np.array([out["moment_arms"][p][i] for p in range(N_POSES)]) for i in range(92)]
+    n = q.shape[0]
+    arms_os = [np.array([out["moment_arms"][p][i] for p in range(n)]) for i in range(92)]
 
     def errors(path, ranges):
         L, J = _reference_lengths_and_arms(model, q, path, ranges)
-        err = L - Lo
         rows = []
         for i, name in enumerate(model.muscle_names):
             cols = [model.dof_names.index(d) for d in spans[name]]
@@ -217,8 +210,47 @@ def test_muscle_paths_vs_opensim(model, tmp_path):
             rows.append(
                 (np.sqrt((e**2).mean()), np.abs(e).max(), np.sqrt((arms_os[i] ** 2).mean()))
             )
-        return err, np.array(rows)
+        return L - Lo, np.array(rows)
 
+    return errors
+
+
+def test_muscle_paths_inside_the_toolbox_ranges_vs_opensim(model, tmp_path):
+    """Where the toolbox's polynomials were fitted (20 random poses inside its ranges), the
+    model's fits are at least as close to OpenSim's lengths and moment arms (measured:
+    lengths 0.39 against 1.02 mm RMS, moment arms 1.09 against 2.21 mm)."""
+    rng = np.random.default_rng(23)
+    fr = model.sidecar["fit_range_toolbox_rad"]
+    q = np.tile(np.asarray(model.dofs.default, dtype=float), (N_POSES, 1))
+    for j, name in enumerate(model.dof_names):
+        if fr[name] is not None:
+            q[:, j] = rng.uniform(*fr[name], size=N_POSES)
+    errors = _path_errors(model, q, tmp_path)
+    (err, rows), (old_err, old_rows) = (
+        errors("path", "fit_range_rad"),
+        errors("path_toolbox", "fit_range_toolbox_rad"),
+    )
+    rms_l, old_rms_l = np.sqrt((err**2).mean()), np.sqrt((old_err**2).mean())
+    arm, old_arm = np.sqrt((rows[:, 0] ** 2).mean()), np.sqrt((old_rows[:, 0] ** 2).mean())
+    print(
+        f"inside the toolbox's ranges: L rms {1e3 * rms_l:.3f} mm (toolbox "
+        f"{1e3 * old_rms_l:.3f}), moment arms {1e3 * arm:.3f} mm ({1e3 * old_arm:.3f})"
+    )
+    assert rms_l <= old_rms_l and arm <= old_arm
+
+
+def test_muscle_paths_vs_opensim(model, tmp_path):
+    """l_MTU and moment arms of all 92 muscles vs OpenSim's geometric path at 20 random
+    poses inside the fit ranges (DOFs without a fit range: running bounds), the model's
+    polynomials (fitted to OpenSim over the running range) against the toolbox's at the
+    same poses."""
+    rng = np.random.default_rng(17)
+    fr = model.dofs.fit_range
+    run = model.dofs.bounds["running"]
+    lo = np.where(np.isnan(fr[:, 0]), run[:, 0], fr[:, 0])
+    hi = np.where(np.isnan(fr[:, 1]), run[:, 1], fr[:, 1])
+    q = rng.uniform(lo, hi, size=(N_POSES, 33))
+    errors = _path_errors(model, q, tmp_path)
     err, rows = errors("path", "fit_range_rad")
     old_err, old_rows = errors("path_toolbox", "fit_range_toolbox_rad")
     rms_l, max_l = np.sqrt((err**2).mean(0)), np.abs(err).max(0)

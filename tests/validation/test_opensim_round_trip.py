@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from osim_checks import REQUIRES_OPENSIM, ROOT, run_check
 
-from runmad_drake import constants, layout
+from runmad_drake import constants
 from runmad_drake.analysis.opensim_id import opensim_inverse_dynamics
 from runmad_drake.io import read_opensim_table
 from runmad_drake.io.results import Result
@@ -63,8 +63,12 @@ def test_states_file_is_a_states_trajectory(exported, golden, model) -> None:
     )["states_trajectory"]
     assert out["n_states"] == golden.n_nodes
     np.testing.assert_allclose(out["times"], golden.time, atol=1e-12)
-    for j, name in enumerate(model.dof_names):
-        assert out["values"][name] == pytest.approx(golden.q[0, j], abs=1e-11)
+    rows = np.array(out["value_rows"])  # every state, every coordinate as OpenSim reads it
+    cols = [out["coordinates"].index(n) for n in model.dof_names]
+    np.testing.assert_allclose(rows[:, cols], golden.q, rtol=0, atol=1e-11)
+    table = read_opensim_table(exported / "states.sto")  # the locked wrists: written as 0
+    wrists = [lab for lab in table.labels if "/wrist_" in lab]
+    assert len(wrists) == 8 and not np.any([table.column(w) for w in wrists])
     for i, name in enumerate(model.muscle_names):
         assert out["activation"][name] == pytest.approx(golden.a[0, i], abs=1e-11)
     lopt = np.array([m["lopt_m"] for m in model.muscle_records])
@@ -101,4 +105,22 @@ def test_standing_exports_a_motion_the_tool_accepts(standing_like, model, dyn, t
     tau_tool = np.array(tool["forces"])[:, [tool["coordinates"].index(n) for n in model.dof_names]]
     tau = np.array(recipe["forces"])[:, [recipe["coordinates"].index(n) for n in model.dof_names]]
     np.testing.assert_allclose(tau_tool, tau, atol=1e-6)
-    assert standing_like.x[0, layout.QDOT].any() == False  # noqa: E712 (a pose at rest)
+
+
+def test_opensim_inverse_dynamics_on_a_circle(model, dyn, tmp_path) -> None:
+    """The golden curved cycle (N = 8), exported on its circle: OpenSim's inverse dynamics
+    gives our joint moments and no pelvis residual at the nodes where the dynamics hold."""
+    curved = Result.load(ROOT / "tests" / "data" / "curved_predict_N8.npz")
+    export_opensim(curved, model, dyn, tmp_path)
+    c = opensim_inverse_dynamics(tmp_path, curved, model)
+    assert c["max_difference_Nm_per_kg"] < 1e-6, c
+    assert c["pelvis_force_percent_bw"]["max"] < 1e-5, c
+
+
+def test_runmad_export_opensim_id(tmp_path, capsys) -> None:
+    from runmad_drake.cli import main
+
+    assert main(["export", str(GOLDEN), "--to", str(tmp_path / "o"), "--opensim-id"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("OpenSim inverse dynamics -> ") and "differ from ours by at most" in line
+    assert (tmp_path / "o" / "inverse_dynamics.sto").is_file()

@@ -197,6 +197,14 @@ def states_trajectory(model_path: str, states_path: str) -> dict:
         "n_states": traj.getSize(),
         "times": [traj.get(i).getTime() for i in range(traj.getSize())],
         "values": {c.getName(): value(c.getAbsolutePathString() + "/value") for c in coords},
+        "value_rows": [
+            [
+                model.getStateVariableValue(traj.get(i), c.getAbsolutePathString() + "/value")
+                for c in coords
+            ]
+            for i in range(traj.getSize())
+        ],
+        "coordinates": [c.getName() for c in coords],
         "activation": {n: value(f"/forceset/{n}/activation") for n in names},
         "fiber_length": {n: value(f"/forceset/{n}/fiber_length") for n in names},
     }
