@@ -147,7 +147,8 @@ def test_the_converged_random_optimum_of_seed_1_is_rejected(model, dyn, straight
     random --seeds 1 --nodes 50 --coarse-nodes 0 --impulse-band 0.98,1.02 --foot-impulse-band
     0.4,0.6 --keep-results DIR``: IPOPT's Solve_Succeeded with a 1.21 s cycle, three stance
     phases per foot and a 7 BW contact spike; it passes the mean-GRF and stance-fraction checks
-    and must still be rejected."""
+    and must still be rejected. (Solved with the toolbox's muscle polynomials; the verdict reads
+    only its kinematics and ground reactions, which do not depend on them.)"""
     bad = Result.load(DATA / "straight_random_seed1_N50.npz")
     assert bad.solver.status == "Solve_Succeeded"
     assert bad.duration == pytest.approx(1.214, abs=1e-3)
