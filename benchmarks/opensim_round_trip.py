@@ -26,13 +26,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +36,7 @@ import numpy as np
 from runmad_drake import constants, layout, osim_scripts
 from runmad_drake.analysis.checks import fit_range_excursions
 from runmad_drake.analysis.loads import joint_moments
+from runmad_drake.analysis.opensim_id import opensim_generalized_forces
 from runmad_drake.data.names import DOF_NAMES
 from runmad_drake.dynamics.muscles import MusclePaths
 from runmad_drake.dynamics.residual import RunmadDynamics
@@ -49,27 +46,11 @@ from runmad_drake.io.results import Result
 from runmad_drake.model import load_runmad
 from runmad_drake.pipeline.outputs import export_opensim
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import solve_times  # noqa: E402 (its provenance header)
+
 RESULTS = Path(__file__).resolve().parent / "results"
 PELVIS = DOF_NAMES[:6]  # three rotations [N·m], then three translations [N]
-
-
-def _commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).resolve().parent,
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return out.stdout.strip() or None
-
-
-def _id(folder: Path, *extra: str) -> tuple[list[str], np.ndarray]:
-    out = osim_scripts.run("inverse_dynamics", ["--folder", str(folder), *extra])
-    return out["coordinates"], np.asarray(out["forces"], dtype=float)
 
 
 def inverse_dynamics_rows(result: Result, model, folder: Path) -> dict[str, dict]:
@@ -81,15 +62,15 @@ def inverse_dynamics_rows(result: Result, model, folder: Path) -> dict[str, dict
     feet_loads = {"r": "calcn_r", "l": "calcn_l"}
     write_external_loads_xml(feet / "external_loads.xml", "grf.mot", feet_loads)
     ways = {
-        "recipe, four foot loads (runmad export --opensim-id)": _id(folder),
-        "recipe, each foot's load on calcn": _id(feet),
-        "InverseDynamicsTool, unfiltered": _id(folder, "--tool"),
-        "InverseDynamicsTool, 6 Hz low-pass": _id(folder, "--tool", "--cutoff", "6"),
+        "recipe, four foot loads (runmad export --opensim-id)": {"folder": folder},
+        "recipe, each foot's load on calcn": {"folder": feet},
+        "InverseDynamicsTool, unfiltered": {"folder": folder, "tool": True},
+        "InverseDynamicsTool, 6 Hz low-pass": {"folder": folder, "tool": True, "cutoff_hz": 6},
     }
     rows = {}
     mtp = [model.dof_names.index(n) for n in ("mtp_angle_r", "mtp_angle_l")]
-    for way, (names, tau) in ways.items():
-        tau = tau[:, [names.index(n) for n in model.dof_names]]
+    for way, kwargs in ways.items():
+        tau, _ = opensim_generalized_forces(model=model, **kwargs)
         rms = np.sqrt(np.mean(tau[:, :6] ** 2, axis=0))
         diff = np.abs(tau[:, 6:] - ours[:, 6:]).max(axis=0) / constants.BODY_MASS
         rows[way] = {
@@ -248,11 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         export_opensim(result, model, dyn, folder)
         doc = {
             "meta": {
-                "command": " ".join(["python", *sys.argv]),
-                "commit": _commit(),
-                "date": time.strftime("%Y-%m-%d %H:%M"),
-                "machine": platform.machine(),
-                "cpus": os.cpu_count(),
+                **solve_times._meta(),  # command, commit, date, machine, load, threads
                 "result": str(args.result),
                 "nodes": result.n_nodes,
                 "objective": result.solver.objective,

@@ -23,6 +23,30 @@ from runmad_drake.analysis.loads import joint_moments
 _PELVIS_MOMENTS, _PELVIS_FORCES = slice(0, 3), slice(3, 6)
 
 
+def opensim_generalized_forces(
+    folder: str | os.PathLike, model, *, tool: bool = False, cutoff_hz: float | None = None
+) -> tuple[np.ndarray, str]:
+    """OpenSim's generalized forces on an export folder, (rows, 33) [N·m, N] in the model's
+    DOF order, and the ``.sto`` file it wrote.
+
+    Args:
+        folder: a folder written by :func:`~runmad_drake.pipeline.outputs.export_opensim`.
+        model: the loaded model (its DOF names).
+        tool: OpenSim's ``InverseDynamicsTool`` on ``kinematics.mot`` (its own spline
+            derivatives) instead of the recipe; ``cutoff_hz`` its low-pass filter (None:
+            unfiltered).
+    """
+    args = ["--folder", str(folder)]
+    if tool:
+        args.append("--tool")
+        if cutoff_hz is not None:
+            args += ["--cutoff", f"{cutoff_hz:g}"]
+    out = osim_scripts.run("inverse_dynamics", args)
+    names = out["coordinates"]
+    cols = [names.index(n) for n in model.dof_names]
+    return np.asarray(out["forces"], dtype=float)[:, cols], out["file"]
+
+
 def opensim_inverse_dynamics(folder: str | os.PathLike, result, model) -> dict[str, Any]:
     """Run OpenSim's inverse dynamics on the export folder of ``result`` and compare.
 
@@ -46,9 +70,7 @@ def opensim_inverse_dynamics(folder: str | os.PathLike, result, model) -> dict[s
         OpenSimUnavailable: opensim is not installed.
         RuntimeError: OpenSim failed.
     """
-    out = osim_scripts.run("inverse_dynamics", ["--folder", str(folder)])
-    names = out["coordinates"]
-    tau = np.asarray(out["forces"], dtype=float)[:, [names.index(n) for n in model.dof_names]]
+    tau, file = opensim_generalized_forces(folder, model)
     ours = joint_moments(model, result.x, result.u).total  # one row of a static pose: broadcast
     # node 0 only starts the first interval: the dynamics hold at nodes 1..n-1
     rows = slice(1, None) if result.n_nodes > 1 else slice(None)
@@ -57,7 +79,7 @@ def opensim_inverse_dynamics(folder: str | os.PathLike, result, model) -> dict[s
     force = tau[:, _PELVIS_FORCES] / constants.BODY_WEIGHT * 100.0
     moment = tau[:, _PELVIS_MOMENTS]
     return {
-        "file": out["file"],
+        "file": file,
         "pelvis_force_percent_bw": _rms_max(force),
         "pelvis_moment_Nm": _rms_max(moment),
         "max_difference_Nm_per_kg": float(diff.max()),

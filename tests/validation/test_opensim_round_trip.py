@@ -13,7 +13,10 @@ import pytest
 from osim_checks import REQUIRES_OPENSIM, ROOT, run_check
 
 from runmad_drake import constants
-from runmad_drake.analysis.opensim_id import opensim_inverse_dynamics
+from runmad_drake.analysis.opensim_id import (
+    opensim_generalized_forces,
+    opensim_inverse_dynamics,
+)
 from runmad_drake.io import read_opensim_table
 from runmad_drake.io.results import Result
 from runmad_drake.model.convert import MASSLESS_BODIES
@@ -97,13 +100,9 @@ def test_standing_exports_a_motion_the_tool_accepts(standing_like, model, dyn, t
     shipped recipe gives."""
     export_opensim(standing_like, model, dyn, tmp_path)
     assert read_opensim_table(tmp_path / "kinematics.mot").data.shape[0] == STATIC_EXPORT_ROWS
-    from runmad_drake import osim_scripts
-
-    tool = osim_scripts.run("inverse_dynamics", ["--folder", str(tmp_path), "--tool"])
-    recipe = osim_scripts.run("inverse_dynamics", ["--folder", str(tmp_path)])
-    assert len(tool["time"]) == STATIC_EXPORT_ROWS
-    tau_tool = np.array(tool["forces"])[:, [tool["coordinates"].index(n) for n in model.dof_names]]
-    tau = np.array(recipe["forces"])[:, [recipe["coordinates"].index(n) for n in model.dof_names]]
+    tau_tool, _ = opensim_generalized_forces(tmp_path, model, tool=True)
+    tau, _ = opensim_generalized_forces(tmp_path, model)
+    assert tau_tool.shape == (STATIC_EXPORT_ROWS, 33)
     np.testing.assert_allclose(tau_tool, tau, atol=1e-6)
 
 
