@@ -65,10 +65,12 @@ def build(
     nodes: int,
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
+    symmetry: str = "full",
 ):
     """The problem ``name`` at ``nodes`` intervals (running problems: with the vertical
     impulse bands [BW] ``impulse_band`` (both feet) and ``foot_impulse_band`` (each
-    foot), if given)."""
+    foot), if given; straight running as the whole cycle or, ``symmetry="half"``, its
+    symmetric half)."""
     bands = {"vertical_impulse_band": impulse_band, "foot_impulse_band": foot_impulse_band}
     from runmad_drake.data.tracking import load_bundled
 
@@ -79,7 +81,7 @@ def build(
     if name == "straight":
         from runmad_drake.problems.running import RunningSettings, build_running
 
-        settings = RunningSettings(n_intervals=nodes, **bands)
+        settings = RunningSettings(n_intervals=nodes, symmetry=symmetry, **bands)
         return build_running(model, dyn, load_bundled("straight"), settings)
     if name == "curved":
         from runmad_drake.problems import curved
@@ -132,6 +134,7 @@ def run_one(
     start_label: str | None = None,
     stage_wall_limit_s: float | None = None,
     mumps_blas: str | None = None,
+    symmetry: str = "full",
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -149,8 +152,11 @@ def run_one(
     the solution there (for a later row's ``warm_start``). ``stage_wall_limit_s``: IPOPT's
     ``max_wall_time`` for each stage (a stage that reaches it ends with
     ``Maximum_WallTime_Exceeded`` and its last iterate). ``mumps_blas``:
-    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default)."""
+    ``SolverOptions.mumps_blas`` of an ipopt-mumps solve (None: the package default).
+    ``symmetry``: straight running's ``RunningSettings.symmetry``. A running row carries
+    its tracking quality (:func:`~runmad_drake.analysis.checks.tracking_quality`)."""
     from runmad_drake.analysis.acceptance import running_verdict
+    from runmad_drake.analysis.checks import tracking_quality
     from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, solve_problem
@@ -158,7 +164,7 @@ def run_one(
     model = load_runmad()
     dyn = RunmadDynamics(model) if multibody is None else RunmadDynamics(model, multibody)
     t0 = time.perf_counter()
-    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band)
+    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band, symmetry)
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     if stage_wall_limit_s is not None:
@@ -190,10 +196,12 @@ def run_one(
     wall = time.perf_counter() - t0
     if save_to is not None:
         result.save(save_to, protect_success=False)
-    gait = None
+    gait = quality = None
     if name in RUNNING_PROBLEMS and staged:  # the verdict of `runmad run` / `runmad curve`
         failures = running_verdict(result, model, dyn, problem.data).failures
         gait = "; ".join(failures) if failures else "pass"
+        if problem.data is not None:
+            quality = tracking_quality(result, model, dyn, problem.data)
     row = {
         "problem": name,
         "solver": solver,
@@ -208,6 +216,8 @@ def run_one(
         "stage_wall_limit_s": stage_wall_limit_s,
         "multibody": dyn.multibody,
         "gait_check": gait,
+        "symmetry": symmetry,
+        "tracking": quality,
         "coarse_nodes": coarse_nodes if staged else None,
         "impulse_band": None if impulse_band is None else list(impulse_band),
         "foot_impulse_band": None if foot_impulse_band is None else list(foot_impulse_band),

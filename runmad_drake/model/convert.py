@@ -52,7 +52,8 @@ from runmad_drake.constants import (
 )
 from runmad_drake.model import muscle_fit
 from runmad_drake.model.knee import Polynomial, SimmSpline
-from runmad_drake.model.osim import Joint, OsimModel, parse_osim
+from runmad_drake.model.mirror import coordinate_mirror_signs
+from runmad_drake.model.osim import Joint, OsimModel, euler_xyz_body_fixed, parse_osim
 from runmad_drake.model.paths import (
     BUNDLED_TRACKING_DIR,
     MODELS_DIR,
@@ -80,22 +81,6 @@ def _fmt(x: float) -> str:
 
 def _vec(v) -> str:
     return " ".join(_fmt(a) for a in v)
-
-
-def _euler_xyz_body_fixed(angles: np.ndarray) -> np.ndarray:
-    """Rotation matrix of OpenSim body-fixed X-Y-Z Euler angles [rad]."""
-    a, b, c = angles
-
-    def rx(t: float) -> np.ndarray:
-        return np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
-
-    def ry(t: float) -> np.ndarray:
-        return np.array([[math.cos(t), 0, math.sin(t)], [0, 1, 0], [-math.sin(t), 0, math.cos(t)]])
-
-    def rz(t: float) -> np.ndarray:
-        return np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
-
-    return rx(a) @ ry(b) @ rz(c)
 
 
 def _rpy(R: np.ndarray) -> np.ndarray:
@@ -278,8 +263,8 @@ def build_sdf(model: OsimModel, knee_x0: dict, knee_y0: dict) -> tuple[str, dict
             continue
         parent = "world" if joint.parent == "ground" else joint.parent
         parent_frame = "__model__" if parent == "world" else parent
-        R_PF = _euler_xyz_body_fixed(joint.orientation_in_parent)
-        R_BM = _euler_xyz_body_fixed(joint.orientation)
+        R_PF = euler_xyz_body_fixed(joint.orientation_in_parent)
+        R_BM = euler_xyz_body_fixed(joint.orientation)
         # X_MB = inverse(X_BM)
         R_MB = R_BM.T
         p_MB = -R_BM.T @ joint.location
@@ -370,6 +355,9 @@ def build_sidecar(model: OsimModel, shared: Path, osim_sha: str, drake_joints: d
         raise ValueError("dofs.csv order differs from the .osim unlocked coordinates")
     if [m["name"] for m in muscles_csv] != model.muscle_names:
         raise ValueError("muscles.csv order differs from the .osim muscles")
+
+    for d, (partner, sign) in zip(dofs, coordinate_mirror_signs(model).values(), strict=True):
+        d["mirror_partner"], d["mirror_sign"] = partner, sign  # model.mirror.mirror_map
 
     muscles = []
     for row, pm in zip(muscles_csv, poly["muscles"], strict=True):
@@ -495,7 +483,10 @@ def refit_muscle_paths(sidecar: dict, osim_model: Path, work: Path) -> None:
     """
     toolbox = sidecar["fit_range_rad"]
     files = [BUNDLED_TRACKING_DIR / f for f in muscle_fit.TRACKING_FILES]
-    ranges = muscle_fit.widened_fit_ranges(toolbox, muscle_fit.data_angle_ranges(files))
+    negated = [d["name"] for d in sidecar["dofs"] if d["mirror_partner"] == d["name"]
+               and d["mirror_sign"] < 0]  # fmt: skip
+    data = muscle_fit.data_angle_ranges(files)
+    ranges = muscle_fit.widened_fit_ranges(toolbox, data, symmetric=negated)
     groups: dict[tuple[str, ...], list[dict]] = {}
     for rec in sidecar["muscles"]:
         groups.setdefault(tuple(rec["path"]["dof_names"]), []).append(rec)

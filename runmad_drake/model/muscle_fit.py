@@ -71,11 +71,15 @@ def data_angle_ranges(files: Sequence[Path]) -> dict[str, tuple[float, float]]:
 def widened_fit_ranges(
     toolbox: Mapping[str, Sequence[float] | None],
     data: Mapping[str, tuple[float, float]],
+    symmetric: Sequence[str] = (),
 ) -> dict[str, list[float] | None]:
     """Fit ranges [rad] that hold the toolbox's and the data's: per coordinate with a
     toolbox range, the union of it and the data's mean ± 2 SD plus
     :data:`RANGE_MARGIN_DEG`, rounded outward to whole multiples of that margin; right and
-    left get the same range (the union of both sides' data).
+    left get the same range (the union of both sides' data); a coordinate in ``symmetric``
+    (one the mirror map negates onto itself: lumbar bending and rotation) gets a range
+    symmetric about 0, so that a muscle's fit is the mirror image of its partner's (a
+    half-cycle problem needs dynamics that commute with the mirror map).
 
     Args:
         toolbox: coordinate -> ``[lo, hi]`` [rad] or None (no muscle polynomial uses it).
@@ -101,6 +105,8 @@ def widened_fit_ranges(
             a, b = (math.degrees(v) for v in merged[side_free(name)])
             lo_deg = min(lo_deg, step * math.floor((a - step) / step))
             hi_deg = max(hi_deg, step * math.ceil((b + step) / step))
+        if name in symmetric:
+            lo_deg, hi_deg = -max(-lo_deg, hi_deg), max(-lo_deg, hi_deg)
         out[name] = [math.radians(lo_deg), math.radians(hi_deg)]
     return out
 

@@ -12,6 +12,7 @@ child B is at ``location`` with ``orientation``. ``X_GB = X_GP · X_PF · X_FM(q
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,6 +117,17 @@ class OsimModel:
             if b.name == name:
                 return b
         raise KeyError(name)
+
+
+def euler_xyz_body_fixed(angles) -> np.ndarray:
+    """Rotation matrix (3, 3) of OpenSim body-fixed X-Y-Z Euler angles ``(3,)`` [rad]."""
+    out = np.eye(3)
+    for (i, j), t in zip(((1, 2), (2, 0), (0, 1)), angles, strict=True):
+        c, s = math.cos(t), math.sin(t)
+        r = np.eye(3)
+        r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+        out = out @ r
+    return out
 
 
 def _vec(text: str | None) -> np.ndarray:

@@ -46,7 +46,9 @@ def package_result(problem, sr, knee: str = "spline") -> Result:
     x = z[traj.var_index(traj.x)]
     u = z[traj.var_index(traj.u)]
     T = traj.duration_value(z)
-    n = traj.n_nodes
+    if problem.half_cycle is not None:  # the whole cycle: every output sees a full cycle
+        x, u, T = problem.half_cycle.unfold(x, u, T)
+    n = x.shape[0]
     t = np.linspace(0.0, T, n) if n > 1 else np.zeros(1)
     hist = {}
     if sr.history:
@@ -64,7 +66,7 @@ def package_result(problem, sr, knee: str = "spline") -> Result:
         solver=str(sr.solver),
     )
     settings = problem.settings
-    problem_dict = {"name": problem.name, "n_intervals": traj.n_intervals, "scheme": traj.scheme}
+    problem_dict = {"name": problem.name, "n_intervals": problem.n_intervals, "scheme": traj.scheme}
     problem_dict["settings"] = _jsonable_settings(settings)
     problem_dict["speed_xz"] = list(speed)
     attempts = (sr.details or {}).get("random_attempts")
@@ -81,7 +83,7 @@ def package_result(problem, sr, knee: str = "spline") -> Result:
         model_hash=model_hash(knee),
         solver=info,
         history=hist,
-        periodic=traj.n_intervals > 0 and problem.periodic,
+        periodic=n > 1 and problem.periodic,
         package_version=__version__,
     )
 

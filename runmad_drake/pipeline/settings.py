@@ -231,7 +231,7 @@ def soft_start_recipe(problem, settings: JobSettings) -> SoftStartRecipe:
         )
     if settings.max_iter is not None:
         iterations = min(iterations, int(settings.max_iter))
-    n_own = problem.traj.n_intervals
+    n_own = problem.n_intervals
     nodes = settings.soft_start_nodes
     if nodes == AUTO:
         fraction = getattr(problem, "soft_start_node_fraction", 1.0)

@@ -113,7 +113,7 @@ def _solve_stages(
     """:func:`solve_problem` of one start: a coarse stage, a soft first stage, or the
     problem itself (with one restart when it stalls feasibly at ``max_iter``)."""
     coarse = settings.coarse_nodes
-    if coarse is not None and problem.rebuild is not None and problem.traj.n_intervals > coarse:
+    if coarse is not None and problem.rebuild is not None and problem.n_intervals > coarse:
         rest = replace(settings, coarse_nodes=None)
         # the coarse problem's own soft stage runs at the coarse N unless a node count is
         # given (the problem's node fraction applies to the problem's own N only)
@@ -178,7 +178,7 @@ def _solve_stages(
     options = SolverOptions(**defaults)
     z0 = initial_guess(problem, settings, initial_result)
     progress = settings.progress if callable(settings.progress) else (settings.progress or None)
-    N = problem.traj.n_intervals
+    N = problem.n_intervals
     log.info(
         "%s%s: start from %s, %s, at most %d iterations",
         problem.name, f", N = {N}" if N else "", _start_label(problem, settings, initial_result),

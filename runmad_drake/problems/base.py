@@ -72,6 +72,9 @@ class Problem:
             (:func:`~runmad_drake.transcription.initial_guess.guess_from_trajectory`).
         periodic: whether the last node repeats the first (shifted): a straight cycle;
             a curved cycle ends rotated (``Result.periodic``).
+        half_cycle: a :class:`~runmad_drake.transcription.symmetry.HalfCycle` when the
+            trajectory is the first half of a mirror-symmetric cycle (the result is that
+            cycle unfolded), or ``None``.
     """
 
     name: str
@@ -95,6 +98,12 @@ class Problem:
     accept_random_start: object | None = None
     warm_guess: object | None = None
     periodic: bool = True
+    half_cycle: object | None = None
+
+    @property
+    def n_intervals(self) -> int:
+        """``N`` of the cycle (twice the trajectory's for a half cycle; 0 when static)."""
+        return self.traj.n_intervals * (2 if self.half_cycle is not None else 1)
 
     @property
     def prog(self):

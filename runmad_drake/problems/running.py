@@ -35,8 +35,20 @@ from runmad_drake.problems.base import (
 )
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import build_trajectory
-from runmad_drake.transcription.constraints import add_impulse_bands, add_periodicity
-from runmad_drake.transcription.initial_guess import guess_from_coordinates
+from runmad_drake.model.mirror import mirror_map
+from runmad_drake.transcription.constraints import add_impulse_bands, add_periodicity, check_band
+from runmad_drake.transcription.initial_guess import (
+    guess_from_coordinates,
+    guess_from_static_pose,
+    guess_from_trajectory,
+)
+from runmad_drake.transcription.symmetry import (
+    GRF_PARTNER,
+    GRF_SIGN,
+    HalfCycle,
+    add_mirror_periodicity,
+    mirrored_table,
+)
 from runmad_drake.transcription.tracking import add_angle_tracking, add_grf_tracking
 
 #: Soft first stage of a cold start of straight running (``JobSettings`` "auto"): penalty
@@ -51,6 +63,10 @@ SOFT_START_MAX_ITER = 400
 #: adaptive leaves the exact stage a far better start, from random and standing starts
 #: alike (docs/performance.md).
 SOFT_START_MU_STRATEGY = "adaptive"
+
+
+#: ``RunningSettings.symmetry``: the whole cycle, or its first half and the mirror map.
+SYMMETRIES = ("full", "half")
 
 
 @dataclass
@@ -74,6 +90,11 @@ class RunningSettings:
             ``None`` (default, the paper's problem) for no such constraint.
         foot_impulse_band: ``(lower, upper)`` [BW] for each foot's mean vertical GRF over
             the cycle (e.g. ``(0.4, 0.6)``: no one-legged hopping), or ``None`` (default).
+        symmetry: ``"full"`` (the paper's problem: the whole cycle) or ``"half"``: a
+            left–right symmetric cycle solved as its first half, ``N / 2`` intervals over
+            ``T / 2`` ending in the mirrored start (:mod:`runmad_drake.transcription.symmetry`;
+            ``n_intervals`` even, no lateral speed). Costs, tracking and bands are those of
+            the whole cycle; the result is the whole cycle.
     """
 
     n_intervals: int = 50
@@ -90,6 +111,7 @@ class RunningSettings:
     track_grf: bool = True
     vertical_impulse_band: tuple[float, float] | None = None
     foot_impulse_band: tuple[float, float] | None = None
+    symmetry: str = "full"
     solver_defaults: dict = field(
         default_factory=lambda: {"tol": 5e-4, "constr_viol_tol": 1e-3, "max_iter": 5000}
     )
@@ -102,6 +124,19 @@ class RunningSettings:
         lo, hi = self.duration_bounds
         if not 0 < lo <= hi:
             raise ValueError(f"duration_bounds must satisfy 0 < lo <= hi, got {(lo, hi)}")
+        if self.symmetry not in SYMMETRIES:
+            raise ValueError(f"symmetry must be one of {SYMMETRIES}, got {self.symmetry!r}")
+        if self.symmetry == "half":
+            if int(self.n_intervals) % 2:
+                raise ValueError(
+                    f"n_intervals must be even for symmetry 'half' (N / 2 intervals over "
+                    f"T / 2), got {self.n_intervals}"
+                )
+            if self.speed is not None and self.speed[1] != 0:
+                raise ValueError(
+                    "symmetry 'half' needs a speed along x (a mirror-symmetric cycle runs "
+                    f"straight ahead), got speed {tuple(self.speed)}"
+                )
 
 
 def build_running(model, dynamics, data, settings: RunningSettings | None = None) -> Problem:
@@ -116,19 +151,6 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
     settings = settings or RunningSettings()
     settings.validate()
     N = int(settings.n_intervals)
-    traj = build_trajectory(
-        dynamics,
-        N,
-        scheme=settings.scheme,
-        duration=settings.duration,
-        duration_bounds=settings.duration_bounds,
-    )
-    prog = traj.prog
-    nb = bounds_mod.node_bounds(model.dofs.records, "running")
-    bounds_mod.add_node_bounds(prog, traj.x, traj.u, nb)
-    i_tx = model.dof_names.index("pelvis_tx")
-    i_tz = model.dof_names.index("pelvis_tz")
-    prog.AddBoundingBoxConstraint(0.0, 0.0, traj.x[0, [i_tx, i_tz]])
     if settings.speed is None:
         if data.speed is None:
             raise ValueError("tracking data has no speed; give RunningSettings.speed")
@@ -138,11 +160,47 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
     speed_norm = float(np.hypot(*speed))
     if speed_norm <= 0:
         raise ValueError(f"speed must be nonzero, got {speed}")
-    add_periodicity(traj, {i_tx: speed[0], i_tz: speed[1]})
-    add_impulse_bands(traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band)
+    half = None
+    if settings.symmetry == "half":
+        half = HalfCycle(mirror_map(model), speed[0])
+    share = 0.5 if half else 1.0  # of the cycle the trajectory spans
+    lo, hi = settings.duration_bounds
+    traj = build_trajectory(
+        dynamics,
+        N // 2 if half else N,
+        scheme=settings.scheme,
+        duration=None if settings.duration is None else share * settings.duration,
+        duration_bounds=(share * lo, share * hi),
+    )
+    prog = traj.prog
+    nb = bounds_mod.node_bounds(model.dofs.records, "running")
+    bounds_mod.add_node_bounds(prog, traj.x, traj.u, nb)
+    i_tx = model.dof_names.index("pelvis_tx")
+    i_tz = model.dof_names.index("pelvis_tz")
+    prog.AddBoundingBoxConstraint(0.0, 0.0, traj.x[0, [i_tx, i_tz]])
+    if half:
+        add_mirror_periodicity(traj, half)
+        # over the whole cycle each foot's mean is half the total: a foot band is a band
+        # of the total
+        total = check_band("vertical_impulse_band", settings.vertical_impulse_band)
+        foot = check_band("foot_impulse_band", settings.foot_impulse_band)
+        if foot is not None:
+            lo_f, hi_f = 2 * foot[0], 2 * foot[1]
+            total = (lo_f, hi_f) if total is None else (max(total[0], lo_f), min(total[1], hi_f))
+            if total[0] > total[1]:
+                raise ValueError(
+                    "vertical_impulse_band and foot_impulse_band leave no mean vertical GRF "
+                    "of a symmetric cycle (each foot carries half the total)"
+                )
+        add_impulse_bands(traj, dynamics, total, None)
+    else:
+        add_periodicity(traj, {i_tx: speed[0], i_tz: speed[1]})
+        add_impulse_bands(
+            traj, dynamics, settings.vertical_impulse_band, settings.foot_impulse_band
+        )
 
     costs = add_effort_terms(model, traj, settings, speed_norm)
-    costs.update(add_running_tracking(model, dynamics, traj, data, settings))
+    costs.update(add_running_tracking(model, dynamics, traj, data, settings, half))
     return running_problem(
         Problem, "running", traj, dynamics, nb, costs, settings, speed, data,
         data_guess=data_guess,
@@ -151,31 +209,57 @@ def build_running(model, dynamics, data, settings: RunningSettings | None = None
         soft_start_rows=SOFT_START_ROWS,
         soft_start_max_iter=SOFT_START_MAX_ITER,
         soft_start_mu_strategy=SOFT_START_MU_STRATEGY,
+        half_cycle=half,
+        warm_guess=half_cycle_warm_guess if half else None,
     )  # fmt: skip
 
 
-def add_running_tracking(model, dynamics, traj, data, settings) -> dict:
-    """Angle and GRF tracking of ``data`` resampled to the ``N`` distinct nodes."""
-    N = traj.n_intervals
+def half_cycle_warm_guess(problem, result, base: np.ndarray) -> np.ndarray:
+    """A half-cycle problem's start from a result: a standing pose repeated along the half
+    (the pelvis advancing over ``T / 2``), or a whole cycle's first half
+    (:meth:`~runmad_drake.transcription.symmetry.HalfCycle.fold`; a half-cycle result is
+    stored whole, so both forms start each other). Shape ``(num_vars,)``."""
+    traj = problem.traj
+    if result.n_nodes == 1:
+        return guess_from_static_pose(problem, result.x[0], result.u[0], base)
+    x, u, tau = HalfCycle.fold(result.x, result.u, result.duration, traj.n_intervals)
+    return guess_from_trajectory(traj, x, u, duration=tau, base=base)
+
+
+def add_running_tracking(model, dynamics, traj, data, settings, half=None) -> dict:
+    """Angle and GRF tracking of ``data`` resampled to the cycle's ``N`` distinct nodes;
+    with a half cycle ``half`` (:class:`~runmad_drake.transcription.symmetry.HalfCycle`)
+    the first ``N / 2`` against the trajectory's nodes and the second ``N / 2`` against
+    their mirror images (each half weighted 1/2: the mean over the whole cycle)."""
+    N = int(settings.n_intervals)
     names = list(settings.tracked_angles or data_angle_names(model, data))
     rs = tracked_data(data, N)
     n_grf = 6 if settings.track_grf else 0
     w_ang, w_grf = tracking_weights(len(names), n_grf, settings.grf_to_angle_ratio)
+    n = traj.n_intervals
+    idx = np.array([model.dof_names.index(name) for name in names], dtype=np.intp)
     out = {}
     if names:
         ang = rs.angles(names)
-        out["track_angles"] = add_angle_tracking(
-            traj,
-            [model.dof_names.index(n) for n in names],
-            ang.mean,
-            ang.var,
-            settings.tracking_weight * w_ang,
-        )
+        w = settings.tracking_weight * w_ang
+        out["track_angles"] = add_angle_tracking(traj, idx, ang.mean[:n], ang.var[:n], w * (n / N))
+        if half:
+            mm = half.mirror
+            out["track_angles"] += add_angle_tracking(
+                traj, mm.q_partner[idx], ang.mean[n:] * mm.q_sign[idx], ang.var[n:], w / 2,
+                description="track_angles_mirrored",
+            )  # fmt: skip
     if n_grf:
         grf = rs.grf()
+        w = settings.tracking_weight * w_grf
         out["track_grf"] = add_grf_tracking(
-            traj, dynamics, grf.mean, grf.var, settings.tracking_weight * w_grf
+            traj, dynamics, grf.mean[:n], grf.var[:n], w * (n / N)
         )
+        if half:
+            mean, var = mirrored_table(grf.mean[n:], grf.var[n:], GRF_PARTNER, GRF_SIGN)
+            out["track_grf"] += add_grf_tracking(
+                traj, dynamics, mean, var, w / 2, description="track_grf_mirrored"
+            )
     return out
 
 
@@ -190,8 +274,9 @@ def data_guess(problem, excitation: float = 0.05) -> np.ndarray:
     traj = problem.traj
     model = problem.dynamics.model
     data = problem.data
-    N = traj.n_intervals
-    T = traj.fixed_duration or float(data.duration)
+    N = problem.n_intervals
+    share = traj.n_intervals / N  # of the cycle the trajectory spans
+    T = traj.fixed_duration / share if traj.fixed_duration else float(data.duration)
     rs = data.resample(N, include_end=True)
     names = model.dof_names
     q = np.zeros((N + 1, layout.N_DOF))
@@ -203,4 +288,4 @@ def data_guess(problem, excitation: float = 0.05) -> np.ndarray:
     vx, vz = problem.speed
     q[:, names.index("pelvis_tx")] = vx * T * phase
     q[:, names.index("pelvis_tz")] = vz * T * phase
-    return guess_from_coordinates(traj, q, T, excitation)
+    return guess_from_coordinates(traj, q[: traj.n_nodes], share * T, excitation)

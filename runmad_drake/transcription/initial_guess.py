@@ -186,6 +186,20 @@ def ground_random_guess(problem, z: np.ndarray, penetration: float = 1e-3) -> No
         z[idx[k]] = np.clip(-lowest - penetration, lo[idx[k]], hi[idx[k]])
 
 
+def start_duration(problem) -> float:
+    """The duration [s] of ``problem``'s trajectory in a start from a pose: the fixed one,
+    else the tracking data's cycle within the settings' ``duration_bounds`` (or their
+    middle without data), times the share of the cycle the trajectory spans (a half
+    cycle: 1/2)."""
+    traj = problem.traj
+    if traj.fixed_duration is not None:
+        return float(traj.fixed_duration)
+    data_T = getattr(problem.data, "duration", None)
+    lo, hi = problem.settings.duration_bounds
+    T = float(np.clip(data_T, lo, hi)) if data_T else 0.5 * (lo + hi)
+    return T * traj.n_intervals / problem.n_intervals
+
+
 def guess_from_static_pose(
     problem, x_pose: np.ndarray, u_pose: np.ndarray, base: np.ndarray
 ) -> np.ndarray:
@@ -194,19 +208,14 @@ def guess_from_static_pose(
     Every node takes the pose ``x_pose`` ``(250,)`` and controls ``u_pose`` ``(102,)``, with
     the pelvis advancing at the problem's speed (``tx, tz = v · t``, ``ṫx, ṫz = v``) so
     that the kinematic rows and the shifted periodicity hold from the start; the duration
-    is the tracking data's (or the fixed one, or the middle of its bounds). Other variables
-    keep ``base``.
+    is :func:`start_duration`. Other variables keep ``base``.
 
     Returns:
         ``(num_vars,)``.
     """
     traj = problem.traj
     names = problem.dynamics.dof_names
-    T = traj.fixed_duration
-    if T is None:
-        data_T = getattr(problem.data, "duration", None)
-        lo, hi = problem.settings.duration_bounds
-        T = float(np.clip(data_T, lo, hi)) if data_T else 0.5 * (lo + hi)
+    T = start_duration(problem)
     n = traj.n_nodes
     phase = np.arange(n) / (n - 1)
     x = np.repeat(np.asarray(x_pose, dtype=float).reshape(1, -1), n, axis=0)
