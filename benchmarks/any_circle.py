@@ -2,9 +2,12 @@
 
 Solves the predicted curved running (straight running data tracked on the circle,
 :func:`runmad_drake.problems.curved.build_curved` in mode ``"predict"``) on each radius of
-``--radii`` in turn, at one speed, warm-starting each radius from the previous accepted
-result (the first from ``--init``, a straight-running result); the pipeline re-places a
-previous result on the new circle (:func:`runmad_drake.problems.curved.guess_from_result`).
+``--radii`` in turn, at one speed, as one study of ``runmad sweep``'s engine
+(:mod:`runmad_drake.cli.sweep`, its spec written to ``--out``/``any_circle.toml``): a chain
+that starts each radius from the previous radius' converged result, the first from
+``--init`` (a straight-running result); the pipeline re-places a previous result on the
+new circle (:func:`runmad_drake.problems.curved.guess_from_result`). The same study from
+the command line: ``runmad sweep examples/any_circle.toml``.
 
 Example (the run of ``benchmarks/results/any_circle_n25.md``; hours of IPOPT on one core)::
 
@@ -14,8 +17,8 @@ Example (the run of ``benchmarks/results/any_circle_n25.md``; hours of IPOPT on 
 
 Outputs in ``--out``:
 
-* ``r<radius>/`` (``rinf``, ``r20``, ...): the output folder of each solve
-  (:func:`runmad_drake.pipeline.write_outputs`, no animation);
+* ``radius=<r>/`` (``radius=inf``, ``radius=20``, ...): the output folder of each solve
+  (``runmad curve``'s, no animation), the study table ``study.md`` / ``study.csv``;
 * ``any_circle.md`` and ``any_circle.json``, rewritten atomically after every radius: one
   row per radius (status, the verdict of
   :func:`runmad_drake.analysis.acceptance.running_verdict`, iterations, wall time,
@@ -26,8 +29,8 @@ Outputs in ``--out``:
   ``κ = 1/r`` and that ``r = ∞`` agrees with the straight solution (criteria:
   :data:`TOLERANCES`).
 
-``--resume`` reuses an accepted ``r<radius>/result.npz`` instead of solving again. Only
-accepted radii enter the checks; a rejected one is listed with its reasons.
+Running it again resumes: a radius whose result exists for the same settings is not solved
+again. Only accepted radii enter the checks; a rejected one is listed with its reasons.
 """
 
 from __future__ import annotations
@@ -35,7 +38,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -99,7 +101,6 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--nodes", type=int, default=25, help="number of intervals N")
     ap.add_argument("--turn", choices=("left", "right"), default="left")
     ap.add_argument("--max-iter", type=int, default=1500)
-    ap.add_argument("--tol", type=float, default=None, help="IPOPT tol (default: problem's)")
     ap.add_argument("--solver", default="ipopt-mumps", choices=("ipopt-mumps", "ipopt", "snopt"))
     ap.add_argument(
         "--init", type=Path, required=True, help="straight running result .npz (first start)"
@@ -111,8 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="straight running result .npz shown as the reference row",
     )
     ap.add_argument("--out", type=Path, default=Path("out/any_circle"))
-    ap.add_argument("--resume", action="store_true", help="reuse accepted r*/result.npz")
-    ap.add_argument("--quiet", action="store_true", help="no per-iteration IPOPT lines")
+    ap.add_argument(
+        "--workers", type=int, default=None, help="Dask worker processes (default: the cores)"
+    )
     return ap
 
 
@@ -130,8 +132,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error(f"--radii: {exc}")
     if args.max_iter < 1:
         ap.error(f"--max-iter: must be an integer >= 1, got {args.max_iter}")
-    if args.tol is not None and not args.tol > 0:
-        ap.error(f"--tol: must be > 0, got {args.tol}")
     for r in args.radii:
         s = curved_settings(args, r)
         try:
@@ -458,25 +458,8 @@ def write_report(rows: list[dict[str, Any]], args: argparse.Namespace) -> None:
 
 
 # ------------------------------------------------------------------------ main
-def _write(result, model, dynamics, out_dir: Path, tracking, label: str) -> None:
-    """``write_outputs`` of one radius, without animation."""
-    from runmad_drake.data.tracking import load_bundled
-    from runmad_drake.pipeline import write_outputs
-
-    curved = "radius" in result.problem  # a result on a circle: the paper's Fig. S2 too
-    write_outputs(
-        result,
-        model,
-        dynamics,
-        out_dir,
-        animation=False,
-        tracking=tracking,
-        compare_with=load_bundled("curved") if curved else None,
-    )
-
-
 def curved_settings(args: argparse.Namespace, radius: float):
-    """The prediction settings of one radius of the chain."""
+    """The prediction settings of one radius of the chain (to check the arguments)."""
     from runmad_drake.problems import CurvedSettings
 
     return CurvedSettings(
@@ -489,16 +472,46 @@ def curved_settings(args: argparse.Namespace, radius: float):
     )
 
 
+def study_spec(args: argparse.Namespace) -> str:
+    """The study file (``runmad sweep``'s TOML) of the chain: one ``runmad curve`` per
+    radius in ``--radii`` order, each started from the previous radius' result, the first
+    from ``--init``."""
+    radii = ", ".join('"inf"' if math.isinf(r) else f"{r:g}" for r in args.radii)
+    return f"""[study]
+command = "curve"
+out = "."
+
+[options]
+mode = "predict"
+speed = {args.speed!r}
+turn = "{args.turn}"
+nodes = {args.nodes}
+max-iter = {args.max_iter}
+solver = "{args.solver}"
+no-animation = true
+
+[grid]
+radius = [{radii}]
+
+[chain]
+along = "radius"
+first = "{Path(args.init).resolve()}"
+"""
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the chain; returns 0 when every radius is accepted, else 1 (2: bad arguments)."""
+    """Run the chain as a study on Dask (``runmad sweep``'s engine: resumable, one folder
+    per radius), then the report; returns 0 when every radius is accepted, else 1 (2: bad
+    arguments)."""
     args = parse_args(argv)
     from runmad_drake.analysis.acceptance import running_verdict
     from runmad_drake.analysis.gait import gait_metrics
+    from runmad_drake.cli.spec import load_study
+    from runmad_drake.cli.sweep import run_study
     from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.io.results import Result
     from runmad_drake.model import load_runmad
-    from runmad_drake.pipeline import JobSettings, solve_problem
-    from runmad_drake.problems import build_curved
+    from runmad_drake.study.cluster import open_client
 
     model = load_runmad()
     dynamics = RunmadDynamics(model)
@@ -516,69 +529,33 @@ def main(argv: list[str] | None = None) -> int:
     if args.straight_result is not None:
         ref = Result.load(args.straight_result)
         m, err = metrics_of(ref)
-        rows.append(
-            make_row(
-                "straight (ref.)",
-                None,
-                ref,
-                m,
-                failures=failures_of(ref),
-                role="reference",
-                path=str(args.straight_result),
-            )
-        )
-        if err:
-            rows[-1]["error"] = err
-    write_report(rows, args)
-
-    previous = Result.load(args.init)
-    all_ok = True
-    for r in args.radii:
-        out_r = args.out / _dirname(r)
-        label = _label(r)
-        existing = out_r / "result.npz"
-        result, tracked = None, None
-        if args.resume and existing.is_file():
-            old = Result.load(existing)
-            if not failures_of(old):
-                print(f"r = {label} m: reusing {existing}", flush=True)
-                result = old
-        if result is None:
-            settings = curved_settings(args, r)
-            t0 = time.perf_counter()
-            problem = build_curved(model, dynamics, None, settings)
-            print(
-                f"r = {label} m: built in {time.perf_counter() - t0:.1f} s, "
-                f"{problem.prog.num_vars()} variables; start from "
-                f"{previous.problem.get('name')} (r = {_label(previous.problem.get('radius'))})",
-                flush=True,
-            )
-            job = JobSettings(
-                solver=args.solver,
-                init="random",  # unused: the start is initial_result
-                max_iter=args.max_iter,
-                tol=args.tol,
-                progress=not args.quiet,
-            )
-            result, sr = solve_problem(problem, job, initial_result=previous)
-            print(
-                f"r = {label} m: {sr.status}, {sr.iterations} iterations, "
-                f"{sr.wall_time_s:.0f} s, objective {sr.objective:.5g}",
-                flush=True,
-            )
-            _write(result, model, dynamics, out_r, problem.data, label)
-            tracked = problem.data
-        m, err = metrics_of(result)
-        failures = failures_of(result, tracked)
-        row = make_row(label, r, result, m, failures=failures, role="chain", path=str(out_r))
+        row = make_row("straight (ref.)", None, ref, m, failures=failures_of(ref),
+                       role="reference", path=str(args.straight_result))  # fmt: skip
         if err:
             row["error"] = err
         rows.append(row)
-        write_report(rows, args)
-        if not failures:
-            previous = result  # warm start the next radius from the last accepted one
-        else:
+    args.out.mkdir(parents=True, exist_ok=True)
+    spec = args.out / "any_circle.toml"
+    atomic_write_text(spec, study_spec(args))
+    study = load_study(spec)
+    with open_client(workers=args.workers) as client:
+        tasks = run_study(study, client, say=lambda line: print(line, flush=True))
+    all_ok = True
+    for task, r in zip(study.tasks, args.radii, strict=True):
+        folder = study.out / task.id
+        if not (folder / "result.npz").is_file():
+            print(f"r = {_label(r)} m: {tasks[task.id].get('why')}", flush=True)
             all_ok = False
+            continue
+        result = Result.load(folder / "result.npz")
+        m, err = metrics_of(result)
+        failures = json.loads((folder / "summary.json").read_text()).get("check_failures") or []
+        row = make_row(_label(r), r, result, m, failures=failures, role="chain", path=str(folder))
+        if err:
+            row["error"] = err
+        rows.append(row)
+        all_ok = all_ok and not failures
+    write_report(rows, args)
     print(f"wrote {args.out / 'any_circle.md'}")
     return 0 if all_ok else 1
 

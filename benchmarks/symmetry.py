@@ -97,6 +97,7 @@ def markdown(rows: list[dict]) -> str:
         "GRFs within 1 SD | why rejected |\n" + "|---" * 14 + "|\n"
     )
     lines = []
+    fmt = solve_times._fmt
     order = sorted(rows, key=lambda r: (STARTS.index(r["start"]), r["seed"] or 0,
                                         FORMS.index(r["symmetry"])))  # fmt: skip
     for r in order:
@@ -106,8 +107,8 @@ def markdown(rows: list[dict]) -> str:
         lines.append(
             f"| {r['start']} | {'' if r['start'] != 'random' else r['seed']} | {r['symmetry']} "
             f"| {r['status']} | {'yes' if ok else 'no'} | {r['iterations'] or ''} | "
-            f"{solve_times._fmt(r['wall_time_s'])} | {solve_times._fmt(r['s_per_iteration'], '.3f')} "
-            f"| {solve_times._fmt(r['objective'], '.4g')} | {a} | {g} | {wa} | {wg} | {why} |"
+            f"{fmt(r['wall_time_s'])} | {fmt(r['s_per_iteration'], '.3f')} "
+            f"| {fmt(r['objective'], '.4g')} | {a} | {g} | {wa} | {wg} | {why} |"
         )
     out = [head + "\n".join(lines)]
     summary = ["", "| start | form | solves | accepted | median wall time [s] | "
@@ -131,8 +132,11 @@ def markdown(rows: list[dict]) -> str:
 
 def scaling_markdown(rows: list[dict]) -> str:
     """s/iteration of both forms against the cycle's N."""
-    lines = ["| N (cycle) | form | intervals solved | iterations | s/iteration | "
-             "linear solver [s/it] | peak RSS [MiB] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| N (cycle) | form | intervals solved | iterations | s/iteration | "
+        "linear solver [s/it] | peak RSS [MiB] |",
+        "|---" * 7 + "|",
+    ]
     for r in sorted(rows, key=lambda r: (r["nodes"], FORMS.index(r["symmetry"]))):
         it = max(1, r["iterations"] or 1)
         ls = r.get("linear_solver_s")

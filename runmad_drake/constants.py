@@ -89,3 +89,15 @@ N_ARM_TORQUES = 10
 N_CONTACT_POINTS = 16
 N_STATES = 2 * N_DOF + 2 * N_MUSCLES  # 250
 N_CONTROLS = N_MUSCLES + N_ARM_TORQUES  # 102
+
+# --- Straight running's forms -----------------------------------------------------------
+#: ``RunningSettings.symmetry``: the whole cycle (the paper's problem), or its first half
+#: with the second the mirror image (``transcription.symmetry``).
+SYMMETRIES = ("full", "half")
+
+# --- Many solves -------------------------------------------------------------------------
+#: Policies of parallel random starts (``study.starts``): keep the first accepted start and
+#: stop the others, or wait for all and keep the accepted one with the lowest objective.
+START_POLICIES = ("first", "best")
+#: Batch systems ``dask-jobqueue`` starts a study's workers on (``runmad sweep --cluster``).
+JOBQUEUE_KINDS = ("slurm", "pbs", "sge")

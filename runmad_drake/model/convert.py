@@ -357,7 +357,7 @@ def build_sidecar(model: OsimModel, shared: Path, osim_sha: str, drake_joints: d
         raise ValueError("muscles.csv order differs from the .osim muscles")
 
     for d, (partner, sign) in zip(dofs, coordinate_mirror_signs(model).values(), strict=True):
-        d["mirror_partner"], d["mirror_sign"] = partner, sign  # model.mirror.mirror_map
+        d["mirror_partner"], d["mirror_sign"] = partner, sign  # dynamics.mirror.mirror_map
 
     muscles = []
     for row, pm in zip(muscles_csv, poly["muscles"], strict=True):

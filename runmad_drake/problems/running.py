@@ -24,6 +24,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from runmad_drake import layout
+from runmad_drake.constants import SYMMETRIES
+from runmad_drake.dynamics.mirror import mirror_map
 from runmad_drake.problems.base import (
     Problem,
     add_effort_terms,
@@ -35,7 +37,6 @@ from runmad_drake.problems.base import (
 )
 from runmad_drake.transcription import bounds as bounds_mod
 from runmad_drake.transcription.collocation import build_trajectory
-from runmad_drake.model.mirror import mirror_map
 from runmad_drake.transcription.constraints import add_impulse_bands, add_periodicity, check_band
 from runmad_drake.transcription.initial_guess import (
     guess_from_coordinates,
@@ -63,10 +64,6 @@ SOFT_START_MAX_ITER = 400
 #: adaptive leaves the exact stage a far better start, from random and standing starts
 #: alike (docs/performance.md).
 SOFT_START_MU_STRATEGY = "adaptive"
-
-
-#: ``RunningSettings.symmetry``: the whole cycle, or its first half and the mirror map.
-SYMMETRIES = ("full", "half")
 
 
 @dataclass
@@ -252,9 +249,7 @@ def add_running_tracking(model, dynamics, traj, data, settings, half=None) -> di
     if n_grf:
         grf = rs.grf()
         w = settings.tracking_weight * w_grf
-        out["track_grf"] = add_grf_tracking(
-            traj, dynamics, grf.mean[:n], grf.var[:n], w * (n / N)
-        )
+        out["track_grf"] = add_grf_tracking(traj, dynamics, grf.mean[:n], grf.var[:n], w * (n / N))
         if half:
             mean, var = mirrored_table(grf.mean[n:], grf.var[n:], GRF_PARTNER, GRF_SIGN)
             out["track_grf"] += add_grf_tracking(
@@ -268,8 +263,9 @@ def data_guess(problem, excitation: float = 0.05) -> np.ndarray:
 
     Joint angles and the pelvis height from the data resampled to the ``N + 1`` nodes, the
     pelvis advancing at the prescribed speed, rates by finite differences, ``s = 1``,
-    ``a = e = excitation``, arm controls 0, ``T`` the data's duration. Shape
-    ``(num_vars,)``.
+    ``a = e = excitation``, arm controls 0, ``T`` the data's duration; a half cycle takes
+    the mean of the data's first half and its mirrored second half (a symmetric cycle).
+    Shape ``(num_vars,)``.
     """
     traj = problem.traj
     model = problem.dynamics.model
@@ -286,6 +282,10 @@ def data_guess(problem, excitation: float = 0.05) -> np.ndarray:
             q[:, j] = rs[(kind, n)].mean
     phase = np.arange(N + 1) / N
     vx, vz = problem.speed
-    q[:, names.index("pelvis_tx")] = vx * T * phase
-    q[:, names.index("pelvis_tz")] = vz * T * phase
+    i_tx, i_tz = names.index("pelvis_tx"), names.index("pelvis_tz")
+    if problem.half_cycle is not None:  # the data made symmetric: mean of each half and
+        n = traj.n_intervals  # the other half mirrored, so x_n = M(x_0) holds at the start
+        q[: n + 1] = 0.5 * (q[: n + 1] + problem.half_cycle.mirror.coordinates(q[n:]))
+    q[:, i_tx] = vx * T * phase
+    q[:, i_tz] = vz * T * phase
     return guess_from_coordinates(traj, q[: traj.n_nodes], share * T, excitation)

@@ -1,5 +1,5 @@
 """A running cycle as a symmetric half cycle: the second half of the cycle is the mirror
-image of the first (:mod:`runmad_drake.model.mirror`), advanced by half a stride.
+image of the first (:mod:`runmad_drake.dynamics.mirror`), advanced by half a stride.
 
 A cycle of ``N`` intervals over ``T`` becomes a trajectory of ``N / 2`` intervals over
 ``T / 2`` whose end is the mirrored start, advanced by ``v_x · T / 2``
@@ -20,12 +20,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from runmad_drake import layout
-from runmad_drake.model.mirror import MirrorMap
+from runmad_drake.dynamics.mirror import MirrorMap
 from runmad_drake.transcription.initial_guess import resample_nodes
 
-
 #: The mirror of the ground reaction ``[F_r, F_l]`` (6,) as partner columns and signs
-#: (:meth:`~runmad_drake.model.mirror.MirrorMap.grf`), for :func:`mirrored_table`.
+#: (:meth:`~runmad_drake.dynamics.mirror.MirrorMap.grf`), for :func:`mirrored_table`.
 GRF_PARTNER = np.array([3, 4, 5, 0, 1, 2])
 GRF_SIGN = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
 
@@ -35,7 +34,7 @@ class HalfCycle:
     """How a half-cycle trajectory stands for its whole cycle.
 
     Attributes:
-        mirror: the model's :class:`~runmad_drake.model.mirror.MirrorMap`.
+        mirror: the model's :class:`~runmad_drake.dynamics.mirror.MirrorMap`.
         forward_speed: ``v_x`` [m/s]: the pelvis ``tx`` advances by ``v_x · T / 2`` over the
             half.
     """

@@ -58,12 +58,13 @@ def test_the_data_started_optimum_is_accepted(model, dyn, good, straight):
 
 
 def test_a_cycle_too_long_for_the_data_is_rejected(model, dyn, good, straight):
-    """The optimum's motion spread over 1.5 times its duration (1.08 s, the data's 0.771 s)."""
+    """The optimum's motion spread over 1.5 times its duration (1.08 s against the data's
+    0.771 s)."""
     slow = _variant(good, time=1.5 * good.time, duration=1.5 * good.duration)
     verdict = running_verdict(slow, model, dyn, straight)
     assert _failed(verdict) == {"duration_relative"}
     (message,) = verdict.failures
-    assert "1.078 s" in message and "0.771 s" in message
+    assert f"{1.5 * good.duration:.3f} s" in message and "0.771 s" in message
 
 
 def test_a_cycle_out_of_phase_with_the_data_is_rejected(model, dyn, good, straight):

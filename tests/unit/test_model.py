@@ -142,7 +142,7 @@ def test_sidecar_schema(model):
         header = (SHARED_RUNMAD_DIR / "muscles.csv").read_text().splitlines()[0].split(",")
         assert list(sc["muscles"][0]) == [*header, "path", "path_toolbox"]
         header = (SHARED_RUNMAD_DIR / "dofs.csv").read_text().splitlines()[0].split(",")
-        assert list(sc["dofs"][0]) == header
+        assert list(sc["dofs"][0]) == [*header, "mirror_partner", "mirror_sign"]
     assert [set(c) for c in sc["contact_points"]] == [
         {"name", "toolbox_name", "body", "position_m"}
     ] * 16

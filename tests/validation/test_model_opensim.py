@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from runmad_drake.dynamics.mirror import mirror_map
 from runmad_drake.model import load_runmad
 from runmad_drake.model.paths import OSIM_COPY_PATH
 
@@ -52,7 +53,10 @@ def poses(model):
 
 @pytest.fixture(scope="module")
 def osim_out(model, poses, tmp_path_factory):
+    """OpenSim at the poses and, after them, at their mirror images (dynamics.mirror)."""
     q, qd, qdd = poses
+    mirror = mirror_map(model)
+    q, qd, qdd = (np.vstack([v, mirror.coordinates(v)]) for v in (q, qd, qdd))
     inp = {
         "osim": str(OSIM_COPY_PATH),
         "talus_massless": True,
@@ -104,6 +108,20 @@ def test_kinematics_vs_opensim(model, poses, osim_out):
             worst_cp = max(worst_cp, np.abs(cp[i] - ref_m(osim_out, p, n)).max())
     print(f"body origins max err {worst_body:.3e} m, contact points {worst_cp:.3e} m")
     assert worst_body < 1e-6 and worst_cp < 1e-6
+
+
+def test_mirrored_pose_vs_opensim(model, osim_out):
+    """OpenSim puts the mirrored pose's contact points at the mirror images of the original
+    pose's partners: the mirror map's signs agree with the .osim's kinematics."""
+    mirror = mirror_map(model)
+    names = model.contact_points.names
+    worst = 0.0
+    for p in range(N_POSES):
+        original = np.array([ref_m(osim_out, p, n) for n in names])
+        mirrored = np.array([ref_m(osim_out, N_POSES + p, n) for n in names])
+        worst = max(worst, np.abs(mirrored - mirror.contact_points(original)).max())
+    print(f"mirrored contact points max err {worst:.3e} m")
+    assert worst < 1e-9
 
 
 def ref_m(osim_out: dict, p: int, name: str) -> np.ndarray:

@@ -17,6 +17,7 @@ from runmad_drake.analysis.opensim_id import (
     opensim_generalized_forces,
     opensim_inverse_dynamics,
 )
+from runmad_drake.constants import BODY_WEIGHT
 from runmad_drake.io import read_opensim_table
 from runmad_drake.io.results import Result
 from runmad_drake.model.convert import MASSLESS_BODIES
@@ -82,12 +83,14 @@ def test_states_file_is_a_states_trajectory(exported, golden, model) -> None:
 
 
 def test_opensim_inverse_dynamics_gives_our_joint_moments(exported, golden, model) -> None:
-    """All joints, mtp included (the toe forces act on the toes), to 1e-6 N·m/kg, and the
-    pelvis residuals below 1e-6 % BW, at every node of the golden N = 10 result."""
+    """All joints, mtp included (the toe forces act on the toes), to 1e-6 N·m/kg, at every
+    node of the golden N = 10 result; the pelvis residuals are the result's own dynamics
+    defect: within its constraint violation (the multibody rows are scaled by 1 / BW)."""
     c = opensim_inverse_dynamics(exported, golden, model)
+    violation_bw = golden.solver.constraint_violation
     assert c["max_difference_Nm_per_kg"] < 1e-6, c
-    assert c["pelvis_force_percent_bw"]["max"] < 1e-6, c
-    assert c["pelvis_moment_Nm"]["max"] < 1e-5, c
+    assert c["pelvis_force_percent_bw"]["max"] < 100 * violation_bw + 1e-9, c
+    assert c["pelvis_moment_Nm"]["max"] < violation_bw * BODY_WEIGHT + 1e-9, c
     table = read_opensim_table(exported / "inverse_dynamics.sto")
     assert table.has("mtp_angle_r_moment") and table.has("pelvis_ty_force")
     # independent of our own moments: OpenSim's mtp moment is not zero in stance

@@ -1,4 +1,5 @@
-"""The ``runmad`` command line.
+"""The ``runmad`` command line: its parser and the commands that solve, show, export and plot
+(``runmad sweep``: :mod:`runmad_drake.cli.sweep`; the entry point: :func:`runmad_drake.cli.main`).
 
 Subcommands::
 
@@ -9,6 +10,8 @@ Subcommands::
     runmad show     RESULT                            play in meshcat (browser)
     runmad export   RESULT --to DIR                   OpenSim files
     runmad plot     RESULT [--to DIR]                 figures (PNG + PDF)
+    runmad sweep    SPEC [--workers K | --scheduler ADDRESS | --cluster slurm]
+                                                      a study of many solves (Dask)
 
 Every solve writes one output folder (layout in :mod:`runmad_drake.pipeline.outputs`) and
 ends with a one-line summary and, for a running cycle, the verdict: "accepted running gait"
@@ -29,6 +32,15 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+
+from runmad_drake.constants import JOBQUEUE_KINDS, START_POLICIES, SYMMETRIES
+
+#: ``--starts``' default per subcommand where it is not this machine's cores (at most
+#: :data:`runmad_drake.study.cluster.MAX_DEFAULT_STARTS`): standing's first seed converges
+#: in seconds, less than a local cluster takes to start (benchmarks/results/parallel_starts.md).
+DEFAULT_STARTS = {"standing": 1}
+#: ``runmad run --symmetry``'s default (README, "Options"; benchmarks/results/symmetry_n50.md).
+CLI_SYMMETRY = "full"
 
 EXIT_USAGE = 2
 #: Exit status of a solve that did not converge, or converged to a result that is not an
@@ -161,6 +173,28 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         "(default: per problem; standing 8, running 2: the next seed when the first is not "
         "a running gait)",
     )
+    p.add_argument(
+        "--starts",
+        type=_positive_int("--starts", 1),
+        default=None,
+        help="random starts solved at a time, each on its own core of a Dask cluster "
+        "(default: run, curve: this machine's cores, at most 4; standing: 1, its first seed "
+        "converges in seconds)",
+    )
+    p.add_argument(
+        "--policy",
+        choices=START_POLICIES,
+        default="first",
+        help="parallel starts: first (keep the first accepted start, stop the others; "
+        "default) or best (wait for all, keep the accepted one with the lowest objective)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="solve the parallel starts on this Dask scheduler (e.g. tcp://host:8786; "
+        "default: a local cluster)",
+    )
     p.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
     p.add_argument(
         "--quiet", action="store_true", help="print only the end (no stage headers, no progress)"
@@ -289,6 +323,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_impulse_band(p, on_by_default=True)
     p.add_argument(
+        "--symmetry",
+        choices=SYMMETRIES,
+        default=CLI_SYMMETRY,
+        help="half: a left-right symmetric cycle, solved as its first half (half the "
+        "problem, no one-legged optima); full: the whole cycle, as the paper "
+        f"(default {CLI_SYMMETRY}; results are always the whole cycle)",
+    )
+    p.add_argument(
         "--track-data",
         type=_existing_file,
         action="append",
@@ -382,6 +424,31 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int("--loops", 1),
         default=None,
         help="stop after this many passes (default: until Ctrl-C)",
+    )
+
+    p = sub.add_parser("sweep", help="a study of many solves from a spec file, on Dask")
+    p.add_argument("spec", type=_existing_file, help="the study file (.toml)")
+    p.add_argument("--out", default=None, help="the study folder (default: the spec's)")
+    p.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 1),
+        default=None,
+        help="local worker processes, one solve each (default: this machine's cores)",
+    )
+    p.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler"
+    )
+    p.add_argument(
+        "--cluster",
+        choices=JOBQUEUE_KINDS,
+        default=None,
+        help="start the workers as batch jobs (dask-jobqueue; settings from the spec's "
+        "[cluster] table or Dask's jobqueue config)",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the tasks (and the batch job script) without solving",
     )
 
     p = sub.add_parser("export", help="write OpenSim files of a result")
@@ -571,16 +638,58 @@ def _finish(result, out: Path, args, model, dyn, tracking=None, compare_with=Non
     return EXIT_NOT_ACCEPTED
 
 
+def _solve(args, problem, spec, init):
+    """Solve ``problem`` as the command line says: a random start with ``--starts K > 1``
+    as K parallel starts on a Dask cluster (:mod:`runmad_drake.study.starts`; ``spec``
+    builds the problem on the workers), everything else in this process."""
+    from runmad_drake import pipeline
+    from runmad_drake.pipeline.settings import random_attempts
+
+    job = _job(args)
+    starts = args.starts
+    if starts is None:
+        from runmad_drake.study.cluster import MAX_DEFAULT_STARTS, default_workers
+
+        starts = DEFAULT_STARTS.get(args.command, default_workers(MAX_DEFAULT_STARTS))
+    attempts = random_attempts(problem, job)
+    if init is not None or job.init not in pipeline.RANDOM_INITS or min(starts, attempts) < 2:
+        return pipeline.solve_problem(problem, job, initial_result=init)[0]
+    from runmad_drake.study import cluster
+    from runmad_drake.study import starts as parallel
+
+    k = min(starts, attempts)
+    quiet = args.quiet
+
+    def report(o: dict) -> None:
+        if not quiet:
+            verdict = "accepted" if o["accepted"] else o["rejected_because"]
+            print(f"start from seed {o['seed']}: {o['status']}, {o['iterations']} it, "
+                  f"{o['wall_time_s']:.1f} s: {verdict}", flush=True)  # fmt: skip
+
+    if not quiet:
+        where = args.scheduler or f"a local cluster of {k} worker processes"
+        print(f"{problem.name}: {attempts} random start(s) from seed {job.seed}, {k} at a time "
+              f"({args.policy}) on {where}", flush=True)  # fmt: skip
+    with cluster.open_client(workers=k, scheduler=args.scheduler) as client:
+        link = cluster.dashboard_address(client)
+        if link and not quiet:
+            print(f"Dask dashboard: {link}", flush=True)
+        result, _ = parallel.solve_parallel_starts(
+            client, spec, job, k, attempts, args.policy, on_start_done=report
+        )
+    return result
+
+
 def cmd_standing(args) -> int:
     out = output_folder(args.out, "--out", run=True)
-    from runmad_drake.pipeline import solve_problem
     from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
+    from runmad_drake.study.starts import ProblemSpec
 
     if args.seed is None:
         args.seed = DEFAULT_SEED
     model, dyn = _model_and_dynamics()
     problem = build_standing(model, dyn)
-    result, _ = solve_problem(problem, _job(args))
+    result = _solve(args, problem, ProblemSpec("standing"), None)
     return _finish(result, out, args, model, dyn)
 
 
@@ -644,6 +753,13 @@ def _check_coarse_nodes(args) -> None:
         raise UserError(
             f"--coarse-nodes must be less than --nodes ({args.nodes}), got {args.coarse_nodes}"
         )
+    if getattr(args, "symmetry", "full") == "half":
+        for option, n in (("--nodes", args.nodes), ("--coarse-nodes", args.coarse_nodes)):
+            if n is not None and n % 2:
+                raise UserError(
+                    f"{option} must be even with --symmetry half (the half cycle solves "
+                    f"N / 2 intervals), got {n}"
+                )
 
 
 def _with_standing_stage(result, init, solved_here: bool):
@@ -669,8 +785,8 @@ def _with_standing_stage(result, init, solved_here: bool):
 def cmd_run(args) -> int:
     out = output_folder(args.out, "--out", run=True)
     _check_coarse_nodes(args)
-    from runmad_drake.pipeline import solve_problem
     from runmad_drake.problems.running import RunningSettings, build_running
+    from runmad_drake.study.starts import ProblemSpec
 
     model, dyn = _model_and_dynamics()
     data = _tracking_data(args)
@@ -683,10 +799,11 @@ def cmd_run(args) -> int:
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
         track_grf=any(k[0] == "GRF" for k in data.variables),
+        symmetry=args.symmetry,
     )
     problem = build_running(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
-    result, _ = solve_problem(problem, _job(args), initial_result=init)
+    result = _solve(args, problem, ProblemSpec("running", settings, data), init)
     result = _with_standing_stage(result, init, args.init == "standing")
     return _finish(result, out, args, model, dyn, tracking=data)
 
@@ -694,8 +811,8 @@ def cmd_run(args) -> int:
 def cmd_curve(args) -> int:
     out = output_folder(args.out, "--out", run=True)
     _check_coarse_nodes(args)
-    from runmad_drake.pipeline import solve_problem
     from runmad_drake.problems.curved import CurvedSettings, build_curved
+    from runmad_drake.study.starts import ProblemSpec
 
     model, dyn = _model_and_dynamics()
     data = None
@@ -714,7 +831,7 @@ def cmd_curve(args) -> int:
     )
     problem = build_curved(model, dyn, data, settings)
     init = _initial_result(args, model, dyn)
-    result, _ = solve_problem(problem, _job(args), initial_result=init)
+    result = _solve(args, problem, ProblemSpec("curved", settings, data), init)
     result = _with_standing_stage(result, init, args.init == "standing")
     from runmad_drake.data.tracking import load_bundled
 
@@ -831,6 +948,7 @@ _FIELD_OPTIONS = {
     "vertical_impulse_band": "--impulse-band",
     "foot_impulse_band": "--foot-impulse-band",
     "duration": "--duration",
+    "symmetry": "--symmetry",
 }
 
 
@@ -843,8 +961,10 @@ def _in_cli_terms(message: str) -> str:
     return message
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``runmad``; returns the exit status."""
+def main(argv: list[str] | None = None, more_commands: dict | None = None) -> int:
+    """Run one ``runmad`` command line (:data:`COMMANDS` and ``more_commands``: name →
+    function of the parsed arguments); returns the exit status."""
+    commands = {**COMMANDS, **(more_commands or {})}
     parser = build_parser()
     args = parser.parse_args(argv)
     replaced = _stop_signals_interrupt()
@@ -855,8 +975,8 @@ def main(argv: list[str] | None = None) -> int:
             from runmad_drake.viz.progress import RunReporter
 
             with RunReporter(quiet=args.quiet) as args.reporter:
-                return COMMANDS[args.command](args)
-        return COMMANDS[args.command](args)
+                return commands[args.command](args)
+        return commands[args.command](args)
     except (UserError, ResultFileError, OSError, ValueError, KeyError) as exc:
         if os.environ.get("RUNMAD_DEBUG"):
             raise
@@ -874,7 +994,3 @@ def main(argv: list[str] | None = None) -> int:
 
         for number, handler in replaced.items():
             signal.signal(number, handler)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
