@@ -292,22 +292,32 @@ def _threads(jobs: int) -> int:
     return max(1, (os.cpu_count() or 1) // jobs)
 
 
+def worker_path() -> dict[str, str]:
+    """The environment that lets Dask workers import this folder's scripts (``PYTHONPATH``
+    with ``benchmarks/`` first)."""
+    here = str(Path(__file__).resolve().parent)
+    return {"PYTHONPATH": os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))}
+
+
 def run_concurrently(
     specs: list[dict], jobs: int, timeout_s: float | None = None
 ) -> tuple[list[dict], float]:
-    """Run the :func:`run_subprocess` solves ``specs`` ``jobs`` at a time (each with
+    """Run the :func:`run_subprocess` solves ``specs`` ``jobs`` at a time on a local Dask
+    cluster of ``jobs`` workers (:func:`runmad_drake.study.cluster.open_client`; each solve
+    in a fresh subprocess of its worker, so that its peak memory is its own, with
     ``cpu_count // jobs`` BLAS threads, ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS``,
     unless set) and return their rows in the order of ``specs`` and the wall time from
     the first start to the last end [s]. The longest (running) problems start first."""
-    from concurrent.futures import ThreadPoolExecutor
+    from runmad_drake.study.cluster import open_client
 
     env = dict(os.environ)
     for key in _THREAD_VARIABLES:
         env.setdefault(key, str(_threads(jobs)))
     order = sorted(range(len(specs)), key=lambda i: specs[i]["name"] == "standing")
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = {i: pool.submit(run_subprocess, specs[i], timeout_s, env) for i in order}
+    with open_client(jobs, worker_env=worker_path()) as client:
+        futures = {i: client.submit(run_subprocess, specs[i], timeout_s, env, pure=False)
+                   for i in order}  # fmt: skip
         rows = [futures[i].result() for i in range(len(specs))]
     wall = time.perf_counter() - t0
     for row in rows:

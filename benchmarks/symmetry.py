@@ -25,13 +25,14 @@ import json
 import os
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from statistics import median
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import solve_times  # noqa: E402
+from distributed import as_completed  # noqa: E402
 
+from runmad_drake.study.cluster import open_client  # noqa: E402
 from runmad_drake.transcription.constraints import (  # noqa: E402
     RECOMMENDED_FOOT_IMPULSE_BAND,
     RECOMMENDED_IMPULSE_BAND,
@@ -217,8 +218,9 @@ def main(argv: list[str] | None = None) -> int:
             row["symmetry"], row["start"], row["seed"] = key
             return row
 
-        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            for future in as_completed([pool.submit(one, item) for item in todo]):
+        with open_client(args.jobs, worker_env=solve_times.worker_path()) as client:
+            futures = [client.submit(one, item, pure=False) for item in todo]
+            for future in as_completed(futures):
                 row = future.result()
                 rows.append(row)
                 print(json.dumps(row), flush=True)

@@ -39,8 +39,10 @@ from runmad_drake.constants import JOBQUEUE_KINDS, START_POLICIES, SYMMETRIES
 #: :data:`runmad_drake.study.cluster.MAX_DEFAULT_STARTS`): standing's first seed converges
 #: in seconds, less than a local cluster takes to start (benchmarks/results/parallel_starts.md).
 DEFAULT_STARTS = {"standing": 1}
-#: ``runmad run --symmetry``'s default (README, "Options"; benchmarks/results/symmetry_n50.md).
-CLI_SYMMETRY = "full"
+#: ``runmad run --symmetry``'s default: the half cycle, accepted from the data, a standing
+#: pose and more random seeds than the whole cycle, at half its cost per iteration
+#: (benchmarks/results/symmetry_n50.md).
+CLI_SYMMETRY = "half"
 
 EXIT_USAGE = 2
 #: Exit status of a solve that did not converge, or converged to a result that is not an

@@ -4,6 +4,7 @@ output folder."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -277,11 +278,52 @@ def test_init_reaches_the_job(monkeypatch, tmp_path, command):
     argv = [command, "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
     if command == "curve":
         argv += ["--radius", "5", "--speed", "3"]
-    for extra, expected in (([], "data"), (["--init", "random"], "random")):
+    for extra, expected in (([], "data"), (["--init", "random", "--starts", "1"], "random")):
         with pytest.raises(SystemExit):
             main([*argv, *extra])
         assert seen[-1] == (expected, None)
     assert main([*argv, "--init", "random-smooth"]) == 2
+
+
+@pytest.mark.parametrize(("extra", "parallel"), [([], 2), (["--starts", "3"], 2),
+                                                 (["--random-attempts", "3", "--starts", "3"], 3),
+                                                 (["--starts", "1"], None)])  # fmt: skip
+def test_random_starts_run_in_parallel_by_default(monkeypatch, tmp_path, extra, parallel):
+    """``--init random`` solves min(--starts, --random-attempts) starts at a time on a Dask
+    cluster (default --starts: the cores, at most 4; this machine has 2); ``--starts 1``
+    is the sequential multi-start in this process."""
+    import runmad_drake.pipeline as pipeline
+    import runmad_drake.study.cluster as cluster
+    import runmad_drake.study.starts as starts
+
+    seen = []
+    monkeypatch.setattr(cluster, "default_workers", lambda limit=None: 2)
+    monkeypatch.setattr(cluster, "open_client", _fake_client)
+    monkeypatch.setattr(cluster, "dashboard_address", lambda client: None)
+
+    def fake_parallel(client, spec, job, k, attempts, policy, on_start_done=None):
+        seen.append(("parallel", k, attempts, policy, spec.kind))
+        raise SystemExit(0)
+
+    def fake_solve(problem, job, initial_result=None, knee="spline"):
+        seen.append(("sequential", job.random_attempts))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(starts, "solve_parallel_starts", fake_parallel)
+    monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
+    argv = ["run", "--nodes", "4", "--quiet", "--init", "random", "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit):
+        main([*argv, *extra])
+    if parallel is None:
+        assert seen == [("sequential", "auto")]
+    else:
+        attempts = 3 if "--random-attempts" in extra else 2
+        assert seen == [("parallel", parallel, attempts, "first", "running")]
+
+
+@contextlib.contextmanager
+def _fake_client(*args, **kwargs):
+    yield None
 
 
 def test_a_converged_cycle_that_is_not_a_running_gait_exits_1(monkeypatch, tmp_path, capsys):

@@ -11,6 +11,7 @@ import pytest
 
 from runmad_drake.analysis.acceptance import running_verdict
 from runmad_drake.analysis.checks import physical_checks
+from runmad_drake.cli import CLI_SYMMETRY
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems import RunningSettings, build_running
@@ -28,6 +29,7 @@ def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
         n_intervals=50,
         vertical_impulse_band=RECOMMENDED_IMPULSE_BAND,
         foot_impulse_band=RECOMMENDED_FOOT_IMPULSE_BAND,
+        symmetry=CLI_SYMMETRY,
     )  # as `runmad run`
     problem = build_running(model, dyn, data, settings)
     result, sr = solve_problem(problem, JobSettings(init="data", progress=False))
