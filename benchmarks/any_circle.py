@@ -103,7 +103,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-iter", type=int, default=1500)
     ap.add_argument("--solver", default="ipopt-mumps", choices=("ipopt-mumps", "ipopt", "snopt"))
     ap.add_argument(
-        "--init", type=Path, required=True, help="straight running result .npz (first start)"
+        "--init", type=Path, default=None, help="straight running result .npz (first start)"
+    )
+    ap.add_argument(
+        "--spec",
+        type=Path,
+        default=None,
+        help="report on this study file's chain instead (e.g. examples/any_circle.toml; "
+        "its radii, speed and N; --out: its study folder)",
     )
     ap.add_argument(
         "--straight-result",
@@ -114,6 +121,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, default=Path("out/any_circle"))
     ap.add_argument(
         "--workers", type=int, default=None, help="Dask worker processes (default: the cores)"
+    )
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="with --spec: write the report of the study folder as it is, solving nothing",
     )
     return ap
 
@@ -149,7 +161,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             check_radius(r, args.speed * T)
         except ValueError as exc:
             ap.error(f"--radii: {exc}")
-    for opt, p in (("--init", args.init), ("--straight-result", args.straight_result)):
+    if (args.init is None) == (args.spec is None):
+        ap.error("give either --init (a straight-running result to start the chain) or --spec")
+    for opt, p in (("--init", args.init), ("--straight-result", args.straight_result),
+                   ("--spec", args.spec)):  # fmt: skip
         if p is not None and not p.is_file():
             ap.error(f"{opt}: result file not found: {str(p)!r}")
     return args
@@ -535,16 +550,33 @@ def main(argv: list[str] | None = None) -> int:
             row["error"] = err
         rows.append(row)
     args.out.mkdir(parents=True, exist_ok=True)
-    spec = args.out / "any_circle.toml"
-    atomic_write_text(spec, study_spec(args))
-    study = load_study(spec)
-    with open_client(workers=args.workers) as client:
-        tasks = run_study(study, client, say=lambda line: print(line, flush=True))
+    if args.spec is None:
+        spec = args.out / "any_circle.toml"
+        atomic_write_text(spec, study_spec(args))
+    else:
+        spec = args.spec
+    study = load_study(spec, args.out)
+    if args.report_only:  # the study folder as it is: each task's row of its task.json
+        tasks = {}
+        for t in study.tasks:
+            record = study.out / t.id / "task.json"
+            row = json.loads(record.read_text())["row"] if record.is_file() else {}
+            tasks[t.id] = {**row, "state": row.get("state", "missing")}
+    else:
+        with open_client(workers=args.workers) as client:
+            tasks = run_study(study, client, say=lambda line: print(line, flush=True))
+    chain = [t for t in study.tasks if "radius" in t.params]
+    args.radii = [_radius(str(t.params["radius"])) for t in chain]
+    if args.spec is not None:  # the report's settings are the study's
+        options = chain[0].options
+        args.speed, args.nodes = float(options["speed"]), int(options["nodes"])
+        args.turn, args.max_iter = options.get("turn", "left"), options.get("max-iter")
+        args.init = chain[0].after or chain[0].options.get("init")
     all_ok = True
-    for task, r in zip(study.tasks, args.radii, strict=True):
-        folder = study.out / task.id
-        if not (folder / "result.npz").is_file():
-            print(f"r = {_label(r)} m: {tasks[task.id].get('why')}", flush=True)
+    for task, r in zip(chain, args.radii, strict=True):
+        folder, state = study.out / task.id, tasks[task.id]
+        if state.get("state") not in ("finished", "done earlier"):  # no result of this run
+            print(f"r = {_label(r)} m: {state.get('state')}: {state.get('why')}", flush=True)
             all_ok = False
             continue
         result = Result.load(folder / "result.npz")
@@ -554,7 +586,7 @@ def main(argv: list[str] | None = None) -> int:
         if err:
             row["error"] = err
         rows.append(row)
-        all_ok = all_ok and not failures
+        all_ok = all_ok and bool(state.get("accepted"))
     write_report(rows, args)
     print(f"wrote {args.out / 'any_circle.md'}")
     return 0 if all_ok else 1

@@ -44,7 +44,8 @@ import time
 from pathlib import Path
 from statistics import median
 
-from runmad_drake.cli import band_argument
+from runmad_drake.cli import CLI_SYMMETRY, band_argument
+from runmad_drake.constants import SYMMETRIES
 from runmad_drake.pipeline import RANDOM_INITS
 from runmad_drake.problems.standing import DEFAULT_SEED as STANDING_DEFAULT_SEED
 from runmad_drake.solvers.options import MUMPS_BLAS
@@ -268,6 +269,16 @@ def timeout_row(spec: dict, timeout_s: float) -> dict:
     }  # fmt: skip
 
 
+def _end_with_parent() -> None:
+    """In a solve's child process (Linux): end it when its parent ends (a Dask worker that
+    is stopped or killed leaves no solve behind)."""
+    import ctypes
+    import signal
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+
+
 def run_subprocess(
     spec: dict, timeout_s: float | None = None, env: dict[str, str] | None = None
 ) -> dict:
@@ -277,8 +288,9 @@ def run_subprocess(
     cmd = [sys.executable, str(Path(__file__).resolve()), "--one", json.dumps(spec)]
     try:
         out = subprocess.run(
-            cmd, check=True, capture_output=True, text=True, timeout=timeout_s, env=env
-        )
+            cmd, check=True, capture_output=True, text=True, timeout=timeout_s, env=env,
+            preexec_fn=_end_with_parent,
+        )  # fmt: skip
     except subprocess.TimeoutExpired:
         return timeout_row(spec, float(timeout_s))
     for line in reversed(out.stdout.splitlines()):
@@ -376,9 +388,11 @@ def final_stage_s_per_iteration(row: dict) -> float | None:
 
 
 def _start_text(r: dict) -> str:
-    """``random (seed 0)``, ``data`` or ``warm: <result>``."""
+    """``random (seed 0)``, ``data`` or ``warm: <result>``, and ``, half cycle`` for the
+    symmetric half cycle."""
     init = str(r.get("init", "random"))
-    return f"{init} (seed {r['seed']})" if init in RANDOM_INITS else init
+    text = f"{init} (seed {r['seed']})" if init in RANDOM_INITS else init
+    return text + (", half cycle" if r.get("symmetry") == "half" else "")
 
 
 def _capped(r: dict) -> bool:
@@ -713,6 +727,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="DIR",
         help="save every solve's result.npz in DIR (named problem_init_seed.npz)",
     )
+    ap.add_argument(
+        "--symmetry",
+        choices=SYMMETRIES,
+        default=CLI_SYMMETRY,
+        help=f"straight running as the whole cycle or its symmetric half (default "
+        f"{CLI_SYMMETRY}, as `runmad run`)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -797,6 +818,8 @@ def main(argv: list[str] | None = None) -> int:
                         "multibody": args.multibody,
                         **(bands if name in band_problems else {}),
                     }  # fmt: skip
+                    if name == "straight":
+                        spec["symmetry"] = args.symmetry
                     if not capped and args.stage_wall_limit is not None:
                         spec["stage_wall_limit_s"] = args.stage_wall_limit
                     if solver == "ipopt-mumps" and args.mumps_blas is not None:

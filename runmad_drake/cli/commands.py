@@ -172,7 +172,7 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         type=_positive_int("--random-attempts", 1),
         default=None,
         help="random starts to try, seed after seed, until one converges and is accepted "
-        "(default: per problem; standing 8, running 2: the next seed when the first is not "
+        "(default: per problem; standing 8, running 4: the next seed when the first is not "
         "a running gait)",
     )
     p.add_argument(
@@ -211,6 +211,19 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
         help="ipopt-mumps: the BLAS of casadi's MUMPS (default scipy-openblas: OpenBLAS "
         "with this CPU's kernels, 24-46%% less linear-solver time than casadi's own Core 2 "
         "build; casadi: that build, other iterates)",
+    )
+
+
+def _add_node_options(p: argparse.ArgumentParser) -> None:
+    """``--nodes`` and ``--coarse-nodes`` of the running commands."""
+    p.add_argument(
+        "--nodes", type=_positive_int("--nodes", 2), default=50, help="N intervals (default 50)"
+    )
+    p.add_argument(
+        "--coarse-nodes",
+        type=_positive_int("--coarse-nodes", 2),
+        default=None,
+        help="solve at this N first, then warm-start --nodes from it",
     )
 
 
@@ -303,13 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="straight running tracking measured data")
     _add_solve_options(p, "out/running")
-    p.add_argument("--nodes", type=_positive_int("--nodes", 2), default=50, help="N intervals")
-    p.add_argument(
-        "--coarse-nodes",
-        type=_positive_int("--coarse-nodes", 2),
-        default=None,
-        help="solve at this N first, then warm-start --nodes from it",
-    )
+    _add_node_options(p)
     p.add_argument(
         "--init",
         default="data",
@@ -372,15 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="predict: track the straight data, heading-relative (the paper's); track: the "
         "measured curved data (default predict)",
     )
-    p.add_argument(
-        "--nodes", type=_positive_int("--nodes", 2), default=50, help="N intervals (default 50)"
-    )
-    p.add_argument(
-        "--coarse-nodes",
-        type=_positive_int("--coarse-nodes", 2),
-        default=None,
-        help="solve at this N first, then warm-start --nodes from it",
-    )
+    _add_node_options(p)
     p.add_argument(
         "--init",
         default="data",
@@ -750,7 +749,9 @@ def _initial_result(args, model, dyn):
     return _load_result(path, start=True)
 
 
-def _check_coarse_nodes(args) -> None:
+def check_node_counts(args) -> None:
+    """``--nodes`` / ``--coarse-nodes`` of ``run`` and ``curve`` as the problems need them
+    (``UserError`` naming the option); a study checks its tasks' with it too."""
     if args.coarse_nodes is not None and args.coarse_nodes >= args.nodes:
         raise UserError(
             f"--coarse-nodes must be less than --nodes ({args.nodes}), got {args.coarse_nodes}"
@@ -786,7 +787,7 @@ def _with_standing_stage(result, init, solved_here: bool):
 
 def cmd_run(args) -> int:
     out = output_folder(args.out, "--out", run=True)
-    _check_coarse_nodes(args)
+    check_node_counts(args)
     from runmad_drake.problems.running import RunningSettings, build_running
     from runmad_drake.study.starts import ProblemSpec
 
@@ -812,7 +813,7 @@ def cmd_run(args) -> int:
 
 def cmd_curve(args) -> int:
     out = output_folder(args.out, "--out", run=True)
-    _check_coarse_nodes(args)
+    check_node_counts(args)
     from runmad_drake.problems.curved import CurvedSettings, build_curved
     from runmad_drake.study.starts import ProblemSpec
 

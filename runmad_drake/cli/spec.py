@@ -158,12 +158,16 @@ def _resolve_paths(options: dict[str, Any], base: Path) -> dict[str, Any]:
 
 def _check_argv(where: str, argv: list[str]) -> None:
     """Parse ``argv`` with ``runmad``'s parser; :class:`SpecError` with its message."""
-    from runmad_drake.cli.commands import build_parser
+    from runmad_drake.cli.commands import UserError, build_parser, check_node_counts
 
     err = io.StringIO()
     try:
         with contextlib.redirect_stderr(err):
-            build_parser().parse_args(argv)
+            args = build_parser().parse_args(argv)
+        if args.command in ("run", "curve"):
+            check_node_counts(args)  # the checks of the command line before any work
+    except UserError as exc:
+        raise SpecError(f"{where}: {exc}") from None
     except SystemExit:
         message = err.getvalue().strip().splitlines()[-1] if err.getvalue().strip() else ""
         message = re.sub(r"^runmad( \w+)?: error: (argument [^:]+: )?", "", message)
@@ -184,7 +188,7 @@ def load_study(path: str | Path, out: str | Path | None = None) -> Study:
     Raises:
         SpecError: naming the file, the table and the key, for anything that cannot run.
     """
-    path = Path(path)
+    path = Path(path).resolve()  # the same study whatever the current folder
     try:
         doc = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -193,11 +197,20 @@ def load_study(path: str | Path, out: str | Path | None = None) -> Study:
     unknown = sorted(set(doc) - set(TABLES))
     if unknown:
         raise SpecError(f"{where}: unknown table(s) {unknown}; expected {list(TABLES)}")
+    for table in TABLES:
+        if table in doc and not isinstance(doc[table], dict):
+            raise SpecError(f"{where}: {table} must be a table ([{table}]), got {doc[table]!r}")
+    for table, allowed in (("study", ("command", "out")), ("chain", ("along", "first"))):
+        extra_keys = sorted(set(doc.get(table, {})) - set(allowed))
+        if extra_keys:
+            raise SpecError(f"{where}: [{table}] has unknown keys {extra_keys}; "
+                            f"expected {list(allowed)}")  # fmt: skip
     head = doc.get("study", {})
     command = head.get("command")
     if command not in COMMANDS:
         raise SpecError(f"{where}: [study] command must be one of {COMMANDS}, got {command!r}")
     folder = Path(out) if out is not None else path.parent / str(head.get("out", path.stem))
+    folder = folder.resolve()
     options = _resolve_paths(dict(doc.get("options", {})), path.parent)
     grid = {k: v if isinstance(v, list) else [v] for k, v in doc.get("grid", {}).items()}
     grid = {k: [_resolve_paths({k: v}, path.parent)[k] for v in vs] for k, vs in grid.items()}
@@ -214,6 +227,8 @@ def load_study(path: str | Path, out: str | Path | None = None) -> Study:
         raise SpecError(f"{where}: [chain] along must name a [grid] key, got {along!r}")
     extra: list[Task] = []
     for name, t in doc.get("tasks", {}).items():
+        if not isinstance(t, dict) or sorted(set(t) - {"command", "options"}):
+            raise SpecError(f"{where}: [tasks.{name}] must be a table of command and options")
         if t.get("command") not in COMMANDS:
             raise SpecError(f"{where}: [tasks.{name}] command must be one of {COMMANDS}")
         task_options = _resolve_paths(dict(t.get("options", {})), path.parent)
@@ -252,12 +267,19 @@ def load_study(path: str | Path, out: str | Path | None = None) -> Study:
     for t in tasks:  # in order: a chain's start comes before the tasks it starts
         line = t.argv(folder / t.id, None if t.after is None else folder / t.after / "result.npz")
         _check_argv(f"{where}: task {t.id}", line)
-        t.digest = _digest(line, None if t.after is None else by_id[t.after].digest)
+        # the digest leaves out where the study is: a moved study is the same study
+        same = t.argv(Path("<folder>"), None if t.after is None else Path("<start>"))
+        t.digest = _digest(same, None if t.after is None else by_id[t.after].digest)
     cluster = None
     if "cluster" in doc:
+        known = set(JobQueueSettings.__dataclass_fields__)
+        unknown_keys = sorted(set(doc["cluster"]) - known)
+        if unknown_keys:
+            raise SpecError(f"{where}: [cluster] has unknown keys {unknown_keys}; expected "
+                            f"{sorted(known)}")  # fmt: skip
         try:
             cluster = JobQueueSettings(**doc["cluster"])
             cluster.validate()
-        except (TypeError, ValueError) as exc:
+        except ValueError as exc:
             raise SpecError(f"{where}: [cluster] {exc}") from None
     return Study(path, folder, tasks, cluster, grid)

@@ -13,8 +13,8 @@ dependent tasks per warm-start chain.
 * **Fault tolerant**: a task on a worker that dies is run again on another (the
   scheduler's ``allowed-failures``); a task that raises is recorded with its error and the
   study goes on; a task whose start failed is recorded as not run.
-* **Interrupted** (Ctrl-C, SIGTERM): finished tasks stay, running ones are dropped, the
-  table says so and the same command resumes.
+* **Interrupted** (Ctrl-C, SIGTERM): finished tasks stay, running ones are stopped (their
+  workers restarted), the table says so and the same command resumes.
 """
 
 from __future__ import annotations
@@ -28,12 +28,14 @@ import math
 import shutil
 import time
 import traceback
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from runmad_drake.cli.spec import Study, Task
 from runmad_drake.io.atomic import atomic_write_text
+from runmad_drake.study.cluster import require_single_thread, stop_tasks
 
 #: The row fields of the study table (then the grid's columns, then the gait metrics).
 COLUMNS = ("task", "state", "exit", "status", "accepted", "iterations", "wall_time_s",
@@ -100,15 +102,20 @@ def run_task(task: Task, folder: str, start: str | None, upstream: dict | None =
     if upstream is not None and not upstream.get("success"):
         why = f"not run: its start {upstream['task']} did not converge ({upstream.get('why')})"
         return {**base, "state": "not run", "why": why}
-    from runmad_drake.cli.commands import main
+    from runmad_drake.cli.commands import EXIT_INTERRUPTED, main
     from runmad_drake.io.results import Result
 
+    require_single_thread("a study's task")  # its output capture is per process
+
     argv = task.argv(folder_p, None if start is None else Path(start))
-    if folder_p.exists():  # an earlier spec's run (or an attempt cut off): kept aside
-        previous = folder_p.with_name(folder_p.name + ".previous")
-        if previous.exists():
-            shutil.rmtree(previous)
-        folder_p.rename(previous)
+    if folder_p.exists():  # an earlier spec's complete run is kept aside; a cut-off one goes
+        if (folder_p / TASK_FILE).is_file():
+            previous = folder_p.with_name(folder_p.name + ".previous")
+            if previous.exists():
+                shutil.rmtree(previous)
+            folder_p.rename(previous)
+        else:
+            shutil.rmtree(folder_p)
     t0 = time.time()
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):
@@ -116,6 +123,8 @@ def run_task(task: Task, folder: str, start: str | None, upstream: dict | None =
     lines = buf.getvalue().strip().splitlines()
     row = {**base, "state": "finished", "exit": status, "wall_clock_s": time.time() - t0}
     result_file = folder_p / "result.npz"
+    if status == EXIT_INTERRUPTED:  # no task.json: the next run solves it again
+        return {**row, "state": "interrupted", "why": lines[-1] if lines else "interrupted"}
     if status == 2 or not result_file.is_file():
         return {**row, "state": "failed", "why": lines[-1] if lines else f"exit status {status}"}
     summary = json.loads((folder_p / "summary.json").read_text())
@@ -242,9 +251,11 @@ def run_study(
             rows[t.id] = row
             continue
         start = None if t.after is None else str(study.out / t.after / "result.npz")
-        upstream = futures.get(t.after)
-        futures[t.id] = client.submit(run_task, t, str(folder), start, upstream,
-                                      key=f"task-{t.id}-{t.digest}", retries=retries)  # fmt: skip
+        # the start: a task of this run, or one done earlier (its row)
+        upstream = futures[t.after] if t.after in futures else rows.get(t.after)
+        key = f"task-{t.id}-{uuid.uuid4().hex}"
+        futures[t.id] = client.submit(run_task, t, str(folder), start, upstream, key=key,
+                                      retries=retries)  # fmt: skip
     todo = len(futures)
     say(f"{len(study.tasks)} tasks: {len(rows)} done earlier, {todo} to run")
     write_table(study, rows)
@@ -258,8 +269,14 @@ def run_study(
             try:
                 row = future.result()
             except Exception as exc:  # a task that raised: recorded, the study goes on
+                task = study.task(tid)
                 detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-                row = {"task": tid, **study.task(tid).params, "state": "failed", "why": detail}
+                row = {"task": tid, **task.params, "state": "failed", "why": detail}
+                if task.after is not None and rows.get(task.after, {}).get("state") in (
+                    "failed",
+                    "not run",
+                ):  # its start raised: Dask passed the error on
+                    row.update(state="not run", why=f"not run: its start {task.after} failed")
             rows[tid] = row
             n_done += 1
             eta = (time.time() - t0) / n_done * (todo - n_done)
@@ -267,7 +284,7 @@ def run_study(
                 + (f" · about {eta / 60:.0f} min to go" if n_done < todo else ""))  # fmt: skip
             write_table(study, rows)
     except KeyboardInterrupt:
-        client.cancel(list(futures.values()), force=True)
+        stop_tasks(client, list(futures.values()))  # running tasks end on any cluster
         write_table(study, rows)
         say(f"stopped: {n_done} of {todo} tasks finished and kept; run the same command "
             "again to resume")  # fmt: skip
@@ -293,6 +310,8 @@ def cmd_sweep(args) -> int:
         study = load_study(args.spec, args.out)
     except SpecError as exc:
         raise UserError(str(exc)) from None
+    if args.scheduler is not None and (args.cluster is not None or args.workers is not None):
+        raise UserError("--scheduler uses a running cluster: give it without --cluster/--workers")
     jobqueue = None
     if args.cluster is not None:
         jobqueue = study.cluster or cluster.JobQueueSettings()
@@ -305,7 +324,11 @@ def cmd_sweep(args) -> int:
             line = " ".join(t.argv(study.out / t.id, start))
             print(f"{'done ' if done else 'to run'} {t.id}: runmad {line}")
         if jobqueue is not None:
-            print(cluster.jobqueue_cluster(jobqueue).job_script())
+            batch = cluster.jobqueue_cluster(jobqueue)
+            try:
+                print(batch.job_script())
+            finally:
+                batch.close()
         return 0
     with cluster.open_client(args.workers, args.scheduler, jobqueue) as client:
         link = cluster.dashboard_address(client)

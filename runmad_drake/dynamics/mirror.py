@@ -61,6 +61,13 @@ class MirrorMap:
         g = np.asarray(g, dtype=float)
         return np.concatenate([self.point(g[..., 3:6]), self.point(g[..., 0:3])], axis=-1)
 
+    @cached_property
+    def grf_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(partner, sign)`` ``(6,)`` with ``grf(g)[j] = sign[j] · g[partner[j]]``."""
+        m = self.grf(np.eye(6))  # row i: the mirror of unit vector i
+        partner = np.abs(m).argmax(axis=0)
+        return partner, m[partner, np.arange(6)]
+
     @staticmethod
     def point(p: np.ndarray) -> np.ndarray:
         """A mirrored world point or force ``(..., 3)``."""

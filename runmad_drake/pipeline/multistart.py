@@ -30,6 +30,21 @@ def choose_attempt(outcomes: list[dict]) -> int:
     return min(range(len(outcomes)), key=lambda i: outcomes[i]["constraint_violation"])
 
 
+def attempt_outcome(seed: int, sr, accepted: bool) -> dict:
+    """What a multi-start records of one attempt (``summary.json``'s ``random_start``):
+    seed, status, success, accepted, iterations, wall time [s], objective, violation."""
+    return {
+        "seed": int(seed),
+        "status": str(sr.status),
+        "success": bool(sr.success),
+        "accepted": bool(accepted),
+        "iterations": int(sr.iterations),
+        "wall_time_s": float(sr.wall_time_s),
+        "objective": float(sr.objective),
+        "constraint_violation": float(sr.constraint_violation),
+    }
+
+
 def solve_random_starts(
     problem,
     settings: JobSettings,
@@ -56,18 +71,7 @@ def solve_random_starts(
         ok = bool(sr.success)
         accepted = ok and (accept is None or bool(accept(problem, result)))
         runs.append(sr)
-        outcomes.append(
-            {
-                "seed": trial.seed,
-                "status": str(sr.status),
-                "success": ok,
-                "accepted": accepted,
-                "iterations": int(sr.iterations),
-                "wall_time_s": float(sr.wall_time_s),
-                "objective": float(sr.objective),
-                "constraint_violation": float(sr.constraint_violation),
-            }
-        )
+        outcomes.append(attempt_outcome(trial.seed, sr, accepted))
         if accepted or sr.status == "interrupted":  # Ctrl-C ends the multi-start too
             break
         if k + 1 < attempts:

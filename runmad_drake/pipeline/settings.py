@@ -93,7 +93,7 @@ class JobSettings:
             next seed replaces the restart); the reported iterations and times are those
             of all attempts together, the seeds and outcomes are in
             ``details["random_attempts"]``. An integer >= 1 or ``"auto"`` (default): the
-            problem's ``random_attempts`` (standing 8; straight and curved running 2,
+            problem's ``random_attempts`` (standing 8; straight and curved running 4,
             accepted when the cycle is an accepted running gait,
             :func:`~runmad_drake.analysis.acceptance.is_running_gait`).
         first_stage_options: :class:`~runmad_drake.solvers.SolverOptions` fields for the

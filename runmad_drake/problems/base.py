@@ -24,9 +24,10 @@ DEFAULT_SOFT_START_MAX_ITER = 1500
 #: (``Problem.soft_start_mu_strategy``): IPOPT's default.
 DEFAULT_SOFT_START_MU_STRATEGY = "monotone"
 #: Random starts a running problem's random-start job tries (``Problem.random_attempts``):
-#: the next seed when the first does not converge to a running gait; about one start in
-#: four does not (``benchmarks/results/mumps_blas_seeds.md``), and each takes minutes.
-RUNNING_RANDOM_ATTEMPTS = 2
+#: the next seed when a start is not an accepted running gait. About 4 in 10 random starts
+#: of the half cycle are not (``benchmarks/results/symmetry_n50.md``): 4 seeds, two rounds
+#: of two parallel starts on two cores, leave about 1 run in 40 without one.
+RUNNING_RANDOM_ATTEMPTS = 4
 
 
 @dataclass

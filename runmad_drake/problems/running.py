@@ -44,8 +44,6 @@ from runmad_drake.transcription.initial_guess import (
     guess_from_trajectory,
 )
 from runmad_drake.transcription.symmetry import (
-    GRF_PARTNER,
-    GRF_SIGN,
     HalfCycle,
     add_mirror_periodicity,
     mirrored_table,
@@ -251,7 +249,8 @@ def add_running_tracking(model, dynamics, traj, data, settings, half=None) -> di
         w = settings.tracking_weight * w_grf
         out["track_grf"] = add_grf_tracking(traj, dynamics, grf.mean[:n], grf.var[:n], w * (n / N))
         if half:
-            mean, var = mirrored_table(grf.mean[n:], grf.var[n:], GRF_PARTNER, GRF_SIGN)
+            partner, sign = half.mirror.grf_columns
+            mean, var = mirrored_table(grf.mean[n:], grf.var[n:], partner, sign)
             out["track_grf"] += add_grf_tracking(
                 traj, dynamics, mean, var, w / 2, description="track_grf_mirrored"
             )

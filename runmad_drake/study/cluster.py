@@ -128,7 +128,7 @@ def open_client(
             n_workers=workers or default_workers(),
             threads_per_worker=1,
             processes=True,
-            dashboard_address=":0" if _has_dashboard() else None,
+            dashboard_address=":0",  # a free port: several studies on one machine
             silence_logs=logging.ERROR,
             env={**WORKER_ENV, **(worker_env or {})},
         )
@@ -158,6 +158,23 @@ def worker_pids(client) -> dict[str, int]:
     return client.run(os.getpid)
 
 
+def require_single_thread(what: str) -> None:
+    """Raise ``RuntimeError`` when this Dask worker runs more than one task at a time:
+    ``what`` (a solve, a study's task) keeps per-process state (the problem built, the
+    captured output)."""
+    from distributed import get_worker
+
+    try:
+        threads = get_worker().state.nthreads
+    except ValueError:  # not on a worker: called directly, one at a time
+        return
+    if threads != 1:
+        raise RuntimeError(
+            f"{what} needs single-threaded Dask workers (dask worker --nthreads 1); this one "
+            f"has {threads} threads"
+        )
+
+
 def stop_tasks(client, futures) -> list[str]:
     """Cancel ``futures`` and restart the workers that are running one of them (their
     processes end: a running solve cannot be interrupted inside a process). Returns the
@@ -169,5 +186,8 @@ def stop_tasks(client, futures) -> list[str]:
     busy = [w for w, running in client.processing().items() if keys & set(running)]
     client.cancel(futures, force=True)
     if busy:
-        client.restart_workers(busy, timeout=60, raise_for_error=False)
+        done = client.restart_workers(busy, timeout=60, raise_for_error=False)
+        failed = [w for w, status in (done or {}).items() if status != "OK"]
+        if failed:  # e.g. a worker without a nanny: it goes on until its solve ends
+            logging.getLogger(__name__).warning("could not restart workers %s", failed)
     return busy

@@ -32,7 +32,8 @@ from typing import Any
 
 from runmad_drake.constants import START_POLICIES
 from runmad_drake.pipeline import JobSettings, choose_attempt, solve_problem
-from runmad_drake.study.cluster import stop_tasks
+from runmad_drake.pipeline.multistart import attempt_outcome
+from runmad_drake.study.cluster import require_single_thread, stop_tasks
 
 log = logging.getLogger(__name__)
 
@@ -103,6 +104,7 @@ def solve_start(spec: ProblemSpec, settings: JobSettings, seed: int, knee: str =
         ``{"seed", "status", "success", "accepted", "iterations", "wall_time_s",
         "objective", "constraint_violation", "rejected_because"}``.
     """
+    require_single_thread("a random start")  # the problem built is per process
     problem = spec.build()
     result, sr = solve_problem(problem, start_settings(settings, seed), knee=knee)
     ok = bool(sr.success)
@@ -113,18 +115,7 @@ def solve_start(spec: ProblemSpec, settings: JobSettings, seed: int, knee: str =
         why = f"did not converge ({sr.status})"
     elif not accepted:
         why = _why_rejected(problem, result)
-    outcome = {
-        "seed": int(seed),
-        "status": str(sr.status),
-        "success": ok,
-        "accepted": accepted,
-        "iterations": int(sr.iterations),
-        "wall_time_s": float(sr.wall_time_s),
-        "objective": float(sr.objective),
-        "constraint_violation": float(sr.constraint_violation),
-        "rejected_because": why,
-    }
-    return result, outcome
+    return result, {**attempt_outcome(seed, sr, accepted), "rejected_because": why}
 
 
 def _why_rejected(problem, result) -> str:

@@ -59,18 +59,25 @@ def add_periodicity(
         np.concatenate([traj.u[-1], traj.u[0]]),
     )
     for j, v in shifts.items():
-        if traj.duration is not None:
-            prog.AddLinearEqualityConstraint(
-                np.array([[1.0, -1.0, -v]]),
-                np.zeros(1),
-                np.array([traj.x[-1, j], traj.x[0, j], traj.duration]),
-            )
-        else:
-            prog.AddLinearEqualityConstraint(
-                np.array([[1.0, -1.0]]),
-                np.array([v * traj.fixed_duration]),
-                np.array([traj.x[-1, j], traj.x[0, j]]),
-            )
+        add_advance(traj, j, v)
+
+
+def add_advance(traj, j: int, speed: float) -> None:
+    """``x_N[j] − x_0[j] = speed · T`` as a linear equality (``T`` the trajectory's
+    duration variable or its fixed value) [m, m/s, s]."""
+    prog = traj.prog
+    if traj.duration is not None:
+        prog.AddLinearEqualityConstraint(
+            np.array([[1.0, -1.0, -speed]]),
+            np.zeros(1),
+            np.array([traj.x[-1, j], traj.x[0, j], traj.duration]),
+        )
+    else:
+        prog.AddLinearEqualityConstraint(
+            np.array([[1.0, -1.0]]),
+            np.array([speed * traj.fixed_duration]),
+            np.array([traj.x[-1, j], traj.x[0, j]]),
+        )
 
 
 #: Description of the impulse-band constraints (with ``_r`` / ``_l`` for one foot).

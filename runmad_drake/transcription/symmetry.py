@@ -21,12 +21,8 @@ import scipy.sparse as sp
 
 from runmad_drake import layout
 from runmad_drake.dynamics.mirror import MirrorMap
+from runmad_drake.transcription.constraints import add_advance
 from runmad_drake.transcription.initial_guess import resample_nodes
-
-#: The mirror of the ground reaction ``[F_r, F_l]`` (6,) as partner columns and signs
-#: (:meth:`~runmad_drake.dynamics.mirror.MirrorMap.grf`), for :func:`mirrored_table`.
-GRF_PARTNER = np.array([3, 4, 5, 0, 1, 2])
-GRF_SIGN = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -101,19 +97,7 @@ def add_mirror_periodicity(traj, half: HalfCycle) -> None:
         np.zeros(nu),
         np.concatenate([traj.u[-1], traj.u[0]]),
     )
-    v = float(half.forward_speed)
-    if traj.duration is not None:
-        prog.AddLinearEqualityConstraint(
-            np.array([[1.0, -1.0, -v]]),
-            np.zeros(1),
-            np.array([traj.x[-1, i_tx], traj.x[0, i_tx], traj.duration]),
-        )
-    else:
-        prog.AddLinearEqualityConstraint(
-            np.array([[1.0, -1.0]]),
-            np.array([v * traj.fixed_duration]),
-            np.array([traj.x[-1, i_tx], traj.x[0, i_tx]]),
-        )
+    add_advance(traj, i_tx, float(half.forward_speed))
 
 
 def mirrored_table(

@@ -15,6 +15,7 @@ import pytest
 
 from runmad_drake.cli import main
 from runmad_drake.data.names import DOF_NAMES
+from runmad_drake.problems.base import RUNNING_RANDOM_ATTEMPTS
 
 
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
@@ -285,13 +286,13 @@ def test_init_reaches_the_job(monkeypatch, tmp_path, command):
     assert main([*argv, "--init", "random-smooth"]) == 2
 
 
-@pytest.mark.parametrize(("extra", "parallel"), [([], 2), (["--starts", "3"], 2),
-                                                 (["--random-attempts", "3", "--starts", "3"], 3),
+@pytest.mark.parametrize(("extra", "parallel"), [([], 2), (["--starts", "3"], 3),
+                                                 (["--random-attempts", "3", "--starts", "4"], 3),
                                                  (["--starts", "1"], None)])  # fmt: skip
 def test_random_starts_run_in_parallel_by_default(monkeypatch, tmp_path, extra, parallel):
     """``--init random`` solves min(--starts, --random-attempts) starts at a time on a Dask
-    cluster (default --starts: the cores, at most 4; this machine has 2); ``--starts 1``
-    is the sequential multi-start in this process."""
+    cluster (default --starts: the cores, at most 4, here made 2); ``--starts 1`` is the
+    sequential multi-start in this process."""
     import runmad_drake.pipeline as pipeline
     import runmad_drake.study.cluster as cluster
     import runmad_drake.study.starts as starts
@@ -317,7 +318,7 @@ def test_random_starts_run_in_parallel_by_default(monkeypatch, tmp_path, extra, 
     if parallel is None:
         assert seen == [("sequential", "auto")]
     else:
-        attempts = 3 if "--random-attempts" in extra else 2
+        attempts = 3 if "--random-attempts" in extra else RUNNING_RANDOM_ATTEMPTS
         assert seen == [("parallel", parallel, attempts, "first", "running")]
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from runmad_drake import layout
 from runmad_drake.analysis.acceptance import is_running_gait
+from runmad_drake.problems.base import RUNNING_RANDOM_ATTEMPTS
 from runmad_drake.problems.curved import CurvedSettings, build_curved, curve_report, data_guess
 
 WARM_START = Path(__file__).resolve().parents[1] / "data" / "curved_predict_N8.npz"
@@ -67,7 +68,9 @@ def test_data_guess_tracks_angles_exactly(model, dynamics, kwargs):
     terms = pb.objective_terms(z0)
     assert terms["track_angles"] < 1e-20
     # a random start is retried with the next seed unless it is a running gait
-    assert pb.random_attempts == 2 and pb.accept_random_start is is_running_gait
+    assert (
+        pb.random_attempts == RUNNING_RANDOM_ATTEMPTS and pb.accept_random_start is is_running_gait
+    )
     X = z0[pb.traj.var_index(pb.traj.x)]
     rep = curve_report(pb, z0)
     if math.isfinite(pb.radius):

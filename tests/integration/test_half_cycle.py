@@ -135,9 +135,10 @@ def test_mirrored_table_matches_the_mirrored_signal(model):
     g = rng.normal(size=(4, 6))
     mean, var = rng.normal(size=(4, 6)), rng.uniform(0.5, 2, (4, 6))
     mm = mirror_map(model)
-    from runmad_drake.transcription.symmetry import GRF_PARTNER, GRF_SIGN
-
-    m2, v2 = mirrored_table(mean, var, GRF_PARTNER, GRF_SIGN)
+    partner, sign = mm.grf_columns
+    np.testing.assert_array_equal(partner, [3, 4, 5, 0, 1, 2])
+    np.testing.assert_array_equal(sign, [1, 1, -1, 1, 1, -1])
+    m2, v2 = mirrored_table(mean, var, partner, sign)
     direct = (mm.grf(g) - mean) ** 2 / var
     np.testing.assert_allclose(((g - m2) ** 2 / v2).sum(1), direct.sum(1), rtol=1e-12)
 

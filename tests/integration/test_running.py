@@ -20,7 +20,7 @@ from runmad_drake.analysis.loads import ground_reactions
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.io.results import Result
 from runmad_drake.pipeline import JobSettings, solve_problem
-from runmad_drake.problems.base import tracking_weights
+from runmad_drake.problems.base import RUNNING_RANDOM_ATTEMPTS, tracking_weights
 from runmad_drake.problems.running import RunningSettings, build_running
 
 WARM_START = Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz"
@@ -108,7 +108,10 @@ def test_running_multi_start_accepts_only_running_gaits(model, dyn):
     the verdict (its mean vertical GRF is 1.041 BW, the bands' test above), nor is the
     same cycle lifted 0.3 m off the ground (below 1 % BW of smooth contact force)."""
     problem = build_running(model, dyn, load_bundled("straight"), RunningSettings(n_intervals=10))
-    assert problem.random_attempts == 2 and problem.accept_random_start is is_running_gait
+    assert (
+        problem.random_attempts == RUNNING_RANDOM_ATTEMPTS
+        and problem.accept_random_start is is_running_gait
+    )
     warm = Result.load(WARM_START)
     assert not is_running_gait(problem, warm)
     lifted = Result.load(WARM_START)

@@ -74,6 +74,25 @@ speed = [3.9, 4.0]
 """
 
 
+#: Two speeds in a chain from the golden result.
+CHAIN = """
+[study]
+command = "run"
+
+[options]
+nodes = 10
+max-iter = {max_iter}
+no-figures = true
+
+[grid]
+speed = [4.0, 3.9]
+
+[chain]
+along = "speed"
+first = "{golden}"
+"""
+
+
 @pytest.fixture(scope="module")
 def client(tmp_path_factory):
     """Two single-threaded worker processes with an empty model cache of their own."""
@@ -127,25 +146,7 @@ def test_a_sweep_runs_resumes_and_reruns_only_what_is_missing(client, tmp_path):
 
 
 def test_a_chain_starts_each_task_from_the_previous_result(client, tmp_path):
-    spec = write_spec(
-        tmp_path / "chain.toml",
-        f"""
-[study]
-command = "run"
-
-[options]
-nodes = 10
-max-iter = 400
-no-figures = true
-
-[grid]
-speed = [4.0, 3.9]
-
-[chain]
-along = "speed"
-first = "{GOLDEN}"
-""",
-    )
+    spec = write_spec(tmp_path / "chain.toml", CHAIN.format(max_iter=400, golden=GOLDEN))
     study = load_study(spec)
     first, second = study.tasks
     assert first.options["init"] == str(GOLDEN) and second.after == first.id
@@ -154,6 +155,41 @@ first = "{GOLDEN}"
     record = json.loads((study.out / second.id / "task.json").read_text())
     i = record["argv"].index("--init")
     assert record["argv"][i + 1] == str(study.out / first.id / "result.npz")
+
+
+def test_a_chain_does_not_start_from_a_start_that_did_not_converge(client, tmp_path):
+    spec = write_spec(tmp_path / "chain.toml", CHAIN.format(max_iter=1, golden=GOLDEN))
+    study = load_study(spec)
+    for _ in range(2):  # the first run, then a resume: the second task is never started
+        rows = run_study(study, client, say=lambda line: None)
+        first, second = (rows[t.id] for t in study.tasks)
+        assert first["state"] in ("finished", "done earlier") and not first["success"]
+        assert second["state"] == "not run" and "did not converge" in second["why"]
+        assert not (study.out / study.tasks[1].id).exists()
+
+
+def test_an_interrupted_study_keeps_what_finished_and_resumes(client, tmp_path):
+    """Ctrl-C after the first finished task: the table keeps it, the message says how to
+    resume, and the same study again runs only the rest."""
+    spec = write_spec(tmp_path / "stop.toml", TINY.format(iterations=3).replace(
+        "speed = [3.9, 4.0]", "speed = [3.8, 3.9, 4.0, 4.1]"))  # fmt: skip
+    study = load_study(spec)
+    said: list[str] = []
+
+    def say(line: str) -> None:
+        said.append(line)
+        if line.startswith("[1/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(study, client, say=say)
+    assert said[-1].startswith("stopped: 1 of 4 tasks finished and kept; run the same command")
+    finished = [r for r in rows_of(study.out) if r["state"] == "finished"]
+    assert len(finished) == 1
+    said.clear()
+    rows = run_study(study, client, say=said.append)
+    assert said[0].startswith("4 tasks: ") and " 0 done earlier" not in said[0]
+    assert all(r["state"] in ("finished", "done earlier") for r in rows.values())
 
 
 def test_a_killed_worker_loses_no_task(client, tmp_path):
@@ -204,7 +240,7 @@ def test_a_stopped_start_leaves_no_process(client):
     while psutil.pid_exists(pid) and time.time() - t0 < 10:
         time.sleep(0.1)
     assert not psutil.pid_exists(pid), "the stopped start's process is still running"
-    client.wait_for_workers(2, timeout=60)
+    client.wait_for_workers(2, timeout=300)
 
 
 def test_parallel_starts_keep_the_first_accepted_and_equal_a_single_start(client):
@@ -264,6 +300,13 @@ def test_the_slurm_job_script_holds_the_resources_and_this_python():
         ('[study]\ncommand = "run"\n[chain]\nalong = "radius"\n', "along must name a [grid] key"),
         ('[study]\ncommand = "run"\n[plan]\n', "unknown table"),
         ('[study]\ncommand = "run"\n[cluster]\ncores = 0\n', "cores must be an integer >= 1"),
+        ('[study]\ncommand = "run"\n[cluster]\ncpus = 4\n', "[cluster] has unknown keys ['cpus']"),
+        ('[study]\ncommand = "run"\nouts = "x"\n', "[study] has unknown keys ['outs']"),
+        (
+            '[study]\ncommand = "run"\n[grid]\nnodes = [11]\n',
+            "task nodes=11: --nodes must be even with --symmetry half",
+        ),
+        ('chain = 3\n[study]\ncommand = "run"\n', "chain must be a table"),
     ],
 )
 def test_bad_specs_are_refused_naming_the_key(tmp_path, body, fragment):
@@ -277,7 +320,9 @@ def test_the_cli_lists_the_tasks_without_solving(tmp_path, capsys):
     assert main(["sweep", str(spec), "--dry-run"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 2 and all(line.startswith("to run speed=") for line in out)
-    assert main(["sweep", str(tmp_path / "missing.toml")]) == 2
+    with pytest.raises(SystemExit) as exit_:  # argparse: the one-line usage error
+        main(["sweep", str(tmp_path / "missing.toml")])
+    assert exit_.value.code == 2
 
 
 def _straight():
