@@ -67,11 +67,13 @@ def build(
     impulse_band: tuple[float, float] | None = None,
     foot_impulse_band: tuple[float, float] | None = None,
     symmetry: str = "full",
+    duration_bounds: str | None = None,
 ):
     """The problem ``name`` at ``nodes`` intervals (running problems: with the vertical
     impulse bands [BW] ``impulse_band`` (both feet) and ``foot_impulse_band`` (each
     foot), if given; straight running as the whole cycle or, ``symmetry="half"``, its
-    symmetric half)."""
+    symmetric half; ``duration_bounds`` ``"auto"``: ``runmad run``'s bounds of the cycle
+    duration, else the paper's)."""
     bands = {"vertical_impulse_band": impulse_band, "foot_impulse_band": foot_impulse_band}
     from runmad_drake.data.tracking import load_bundled
 
@@ -80,10 +82,17 @@ def build(
 
         return build_standing(model, dyn)
     if name == "straight":
-        from runmad_drake.problems.running import RunningSettings, build_running
+        from runmad_drake.problems.running import (
+            RunningSettings,
+            build_running,
+            recommended_duration_bounds,
+        )
 
+        data = load_bundled("straight")
+        if duration_bounds == "auto":
+            bands["duration_bounds"] = recommended_duration_bounds(data)
         settings = RunningSettings(n_intervals=nodes, symmetry=symmetry, **bands)
-        return build_running(model, dyn, load_bundled("straight"), settings)
+        return build_running(model, dyn, data, settings)
     if name == "curved":
         from runmad_drake.problems import curved
 
@@ -136,6 +145,7 @@ def run_one(
     stage_wall_limit_s: float | None = None,
     mumps_blas: str | None = None,
     symmetry: str = "full",
+    duration_bounds: str | None = None,
 ) -> dict:
     """Solve one problem with one backend (in this process) and return the measurements.
 
@@ -165,7 +175,9 @@ def run_one(
     model = load_runmad()
     dyn = RunmadDynamics(model) if multibody is None else RunmadDynamics(model, multibody)
     t0 = time.perf_counter()
-    problem = build(name, model, dyn, nodes, impulse_band, foot_impulse_band, symmetry)
+    problem = build(
+        name, model, dyn, nodes, impulse_band, foot_impulse_band, symmetry, duration_bounds
+    )
     build_s = time.perf_counter() - t0
     opts = {"print_timing_statistics": True} if solver != "snopt" else {}
     if stage_wall_limit_s is not None:
@@ -218,6 +230,7 @@ def run_one(
         "multibody": dyn.multibody,
         "gait_check": gait,
         "symmetry": symmetry,
+        "duration_bounds": None if name != "straight" else list(problem.settings.duration_bounds),
         "tracking": quality,
         "coarse_nodes": coarse_nodes if staged else None,
         "impulse_band": None if impulse_band is None else list(impulse_band),
@@ -734,6 +747,13 @@ def main(argv: list[str] | None = None) -> int:
         help=f"straight running as the whole cycle or its symmetric half (default "
         f"{CLI_SYMMETRY}, as `runmad run`)",
     )
+    ap.add_argument(
+        "--duration-bounds",
+        choices=("auto", "paper"),
+        default="auto",
+        help="straight running's bounds of the cycle duration: auto (as `runmad run`: the "
+        "data's cycle 75-125 %%) or paper (0.2-2 s)",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
@@ -820,6 +840,7 @@ def main(argv: list[str] | None = None) -> int:
                     }  # fmt: skip
                     if name == "straight":
                         spec["symmetry"] = args.symmetry
+                        spec["duration_bounds"] = args.duration_bounds
                     if not capped and args.stage_wall_limit is not None:
                         spec["stage_wall_limit_s"] = args.stage_wall_limit
                     if solver == "ipopt-mumps" and args.mumps_blas is not None:

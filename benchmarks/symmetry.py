@@ -59,6 +59,7 @@ def spec(form: str, start: str, seed: int, args, warm: str | None = None) -> dic
         "impulse_band": list(RECOMMENDED_IMPULSE_BAND),
         "foot_impulse_band": list(RECOMMENDED_FOOT_IMPULSE_BAND),
         "stage_wall_limit_s": args.stage_wall_limit,
+        "duration_bounds": args.duration_bounds,
     }  # fmt: skip
     if warm is not None:
         out.update(warm_start=warm, start_label="standing")
@@ -163,6 +164,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-iter", type=int, default=4000)
     ap.add_argument("--stage-wall-limit", type=float, default=900.0, metavar="S")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument(
+        "--duration-bounds",
+        choices=("auto", "paper"),
+        default="auto",
+        help="bounds of the cycle duration: auto (as `runmad run`: the data's cycle "
+        "75-125 %%) or paper (0.2-2 s)",
+    )
     ap.add_argument("--scaling", default=None, metavar="N,N", help="s/iteration at these N")
     ap.add_argument("--scaling-iterations", type=int, default=40)
     ap.add_argument("--tag", default="symmetry_n50")

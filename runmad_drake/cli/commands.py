@@ -214,6 +214,21 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
+def _duration_bounds(text: str):
+    """argparse type of ``--duration-bounds``: ``"auto"`` or ``"LO,HI"`` [s], 0 < LO <= HI."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--duration-bounds must be auto or LO,HI in s, got {text!r}"
+        ) from None
+    if not 0 < lo <= hi:
+        raise argparse.ArgumentTypeError(f"--duration-bounds must satisfy 0 < LO <= HI, got {text}")
+    return (lo, hi)
+
+
 def _add_node_options(p: argparse.ArgumentParser) -> None:
     """``--nodes`` and ``--coarse-nodes`` of the running commands."""
     p.add_argument(
@@ -328,7 +343,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration",
         type=_float("--duration", 0.0),
         default=None,
-        help="fixed cycle duration [s] (default: free in [0.2, 2] s)",
+        help="fixed cycle duration [s] (default: free within --duration-bounds)",
+    )
+    p.add_argument(
+        "--duration-bounds",
+        type=_duration_bounds,
+        default="auto",
+        metavar="auto|LO,HI",
+        help="bounds of a free cycle duration [s]: auto (the tracked cycle's 75-125 %%: no "
+        "two strides in one cycle; default) or LO,HI (the paper's: 0.2,2)",
     )
     _add_impulse_band(p, on_by_default=True)
     p.add_argument(
@@ -788,7 +811,11 @@ def _with_standing_stage(result, init, solved_here: bool):
 def cmd_run(args) -> int:
     out = output_folder(args.out, "--out", run=True)
     check_node_counts(args)
-    from runmad_drake.problems.running import RunningSettings, build_running
+    from runmad_drake.problems.running import (
+        RunningSettings,
+        build_running,
+        recommended_duration_bounds,
+    )
     from runmad_drake.study.starts import ProblemSpec
 
     model, dyn = _model_and_dynamics()
@@ -798,6 +825,11 @@ def cmd_run(args) -> int:
     settings = RunningSettings(
         n_intervals=args.nodes,
         duration=args.duration,
+        duration_bounds=(
+            recommended_duration_bounds(data)
+            if args.duration_bounds == "auto"
+            else args.duration_bounds
+        ),
         speed=None if args.speed is None else (args.speed, 0.0),
         vertical_impulse_band=args.impulse_band,
         foot_impulse_band=args.foot_impulse_band,
@@ -951,6 +983,7 @@ _FIELD_OPTIONS = {
     "vertical_impulse_band": "--impulse-band",
     "foot_impulse_band": "--foot-impulse-band",
     "duration": "--duration",
+    "duration_bounds": "--duration-bounds",
     "symmetry": "--symmetry",
 }
 

@@ -64,6 +64,23 @@ SOFT_START_MAX_ITER = 400
 SOFT_START_MU_STRATEGY = "adaptive"
 
 
+#: ``runmad run``'s bounds of a free cycle duration, as shares of the tracked data's cycle:
+#: random starts of the half cycle that were rejected all ran two or more strides in one
+#: "cycle" of 1.3–2.0 s (the paper's bounds are 0.2–2 s), every accepted one 0.72–0.78 s
+#: (data 0.771 s; benchmarks/results/symmetry_n50.md); the acceptance allows ± 10 %.
+RECOMMENDED_DURATION_SHARE = (0.75, 1.25)
+
+
+def recommended_duration_bounds(data, bounds: tuple[float, float] = (0.2, 2.0)):
+    """``RECOMMENDED_DURATION_SHARE`` of ``data``'s cycle duration [s] within ``bounds``
+    (the paper's 0.2–2 s); ``bounds`` when the data have no duration."""
+    T = getattr(data, "duration", None)
+    if not T:
+        return tuple(bounds)
+    lo, hi = (float(np.clip(f * T, *bounds)) for f in RECOMMENDED_DURATION_SHARE)
+    return (lo, hi)
+
+
 @dataclass
 class RunningSettings:
     """Settings of the straight-running problem (defaults: toolbox running3D.m).
