@@ -15,6 +15,7 @@ from runmad_drake.cli import CLI_SYMMETRY
 from runmad_drake.data.tracking import load_bundled
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems import RunningSettings, build_running
+from runmad_drake.problems.running import recommended_duration_bounds
 from runmad_drake.transcription.constraints import (
     RECOMMENDED_FOOT_IMPULSE_BAND,
     RECOMMENDED_IMPULSE_BAND,
@@ -30,6 +31,7 @@ def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
         vertical_impulse_band=RECOMMENDED_IMPULSE_BAND,
         foot_impulse_band=RECOMMENDED_FOOT_IMPULSE_BAND,
         symmetry=CLI_SYMMETRY,
+        duration_bounds=recommended_duration_bounds(data),
     )  # as `runmad run`
     problem = build_running(model, dyn, data, settings)
     result, sr = solve_problem(problem, JobSettings(init="data", progress=False))
