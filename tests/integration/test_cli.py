@@ -406,7 +406,18 @@ def test_a_scheduler_signal_stops_the_solve_and_keeps_the_last_iterate(tmp_path,
     from runmad_drake.io.results import Result
 
     out = tmp_path / "out"
-    argv = ["run", "--nodes", "6", "--init", "random", "--random-attempts", "1"]
+    # the whole cycle: the half cycle of N = 6 (3 intervals) can end before the signal
+    argv = [
+        "run",
+        "--nodes",
+        "6",
+        "--symmetry",
+        "full",
+        "--init",
+        "random",
+        "--random-attempts",
+        "1",
+    ]
     argv += ["--max-iter", "3000", "--no-figures", "--no-animation", "--out", str(out)]
     proc = subprocess.Popen(
         [sys.executable, "-m", "runmad_drake.cli", *argv],
