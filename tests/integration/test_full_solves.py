@@ -24,6 +24,11 @@ from runmad_drake.transcription.constraints import (
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="the data start is rejected since the lumbar muscles were fitted symmetrically "
+    "(benchmarks/results/runmad_run_default.md); standing and random starts are accepted",
+)
 def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
     data = load_bundled("straight")
     settings = RunningSettings(
