@@ -71,13 +71,12 @@ def finished_row(folder: Path, digest: str) -> dict | None:
     return {**record["row"], "state": "done earlier"}
 
 
-def _gait_values(result, summary: dict) -> dict[str, float | None]:
+def _gait_values(result) -> dict[str, float | None]:
+    """The study table's gait metrics of a running cycle (``analysis.gait.gait_metrics``)."""
     from runmad_drake.analysis.gait import gait_metrics
     from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.model import load_runmad
 
-    if result.n_nodes < 2:
-        return {}
     model = load_runmad()
     turn = result.problem.get("settings", {}).get("turn", "left")
     m = gait_metrics(result, model, RunmadDynamics(model), turn)
@@ -141,7 +140,7 @@ def run_task(task: Task, folder: str, start: str | None, upstream: dict | None =
         why="; ".join(failures) if status else "",
     )
     if result.n_nodes > 1:
-        row.update(_gait_values(result, summary))
+        row.update(_gait_values(result))
     record = {"digest": task.digest, "argv": argv, "row": row}
     atomic_write_text(folder_p / TASK_FILE, json.dumps(record, indent=1))
     return row
