@@ -1,16 +1,18 @@
 """Straight running at the data's 4.0 m/s tracking the bundled data, end to end.
 
     python examples/straight_running.py [--nodes 50]
-        [--init data|random|standing|RESULT] [--seed 0] [--out out/running]
+        [--init standing|random|data|RESULT] [--seed 0] [--out out/running]
         [--paper-problem]
 
-``--init data`` (default) starts from the tracked data on the nodes; ``random`` from a
-seeded random guess within the bounds (the paper's claim; a soft-dynamics first stage
-runs first, see ``JobSettings.soft_start_weight``; tens of minutes at N = 50);
-``standing`` from a standing solution (also with the soft first stage); or a saved result
-(resampled to N, warm start). The recommended vertical impulse bands are added (the
-cycle's mean vertical GRF 1 BW ± 2 %, each foot 0.4–0.6 BW: without them cold starts
-ended floating or hopping on one leg); ``--paper-problem`` leaves them out.
+The problem of ``runmad run``: the symmetric half cycle, the duration within the data's
+cycle ± 25 %, the recommended vertical impulse bands (the cycle's mean vertical GRF
+1 BW ± 2 %, each foot 0.4–0.6 BW: without them cold starts ended floating or hopping on one
+leg); ``--paper-problem`` solves the paper's (the whole cycle, 0.2–2 s, no bands).
+``--init standing`` (default) starts from a standing solution (with a soft-dynamics first
+stage, see ``JobSettings.soft_start_weight``); ``random`` from a seeded random guess within
+the bounds (the paper's claim; also with the soft stage); ``data`` from the tracked data on
+the nodes (not accepted today, docs/performance.md); or a saved result (resampled to N,
+warm start).
 Writes the output folder (result.npz, OpenSim files, figures incl. the Fig. S1-style
 angles/moments/GRFs vs data, animation.html) and prints the tracking quality.
 """
@@ -27,6 +29,7 @@ from runmad_drake.io.results import Result
 from runmad_drake.model import load_runmad
 from runmad_drake.pipeline import NAMED_INITS, JobSettings, solve_problem, write_outputs
 from runmad_drake.problems import RunningSettings, build_running, build_standing
+from runmad_drake.problems.running import recommended_duration_bounds
 from runmad_drake.problems.standing import DEFAULT_SEED
 from runmad_drake.transcription.constraints import (
     RECOMMENDED_FOOT_IMPULSE_BAND,
@@ -37,19 +40,21 @@ from runmad_drake.transcription.constraints import (
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=50)
-    ap.add_argument("--init", default="data")
+    ap.add_argument("--init", default="standing")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out/running")
-    ap.add_argument("--paper-problem", action="store_true", help="no impulse bands")
+    ap.add_argument("--paper-problem", action="store_true", help="whole cycle, no bands")
     args = ap.parse_args()
     model = load_runmad()
     dyn = RunmadDynamics(model)
     data = load_bundled("straight")
-    bands = {} if args.paper_problem else {
+    ours = {} if args.paper_problem else {
         "vertical_impulse_band": RECOMMENDED_IMPULSE_BAND,
         "foot_impulse_band": RECOMMENDED_FOOT_IMPULSE_BAND,
+        "symmetry": "half",
+        "duration_bounds": recommended_duration_bounds(data),
     }  # fmt: skip
-    problem = build_running(model, dyn, data, RunningSettings(n_intervals=args.nodes, **bands))
+    problem = build_running(model, dyn, data, RunningSettings(n_intervals=args.nodes, **ours))
     initial = None
     init = args.init
     if init == "standing":

@@ -4,7 +4,7 @@
 Subcommands::
 
     runmad standing [--seed S] [--out DIR]            static standing from a random guess
-    runmad run      [--nodes N] [--init data|random|standing|FILE]
+    runmad run      [--nodes N] [--init standing|data|random|FILE]
                     [--track-data F] [--track-grf F]
     runmad curve    --radius R --speed V [--turn left|right] [--mode predict|track]
     runmad show     RESULT                            play in meshcat (browser)
@@ -37,11 +37,11 @@ from runmad_drake.constants import JOBQUEUE_KINDS, START_POLICIES, SYMMETRIES
 
 #: ``--starts``' default per subcommand where it is not this machine's cores (at most
 #: :data:`runmad_drake.study.cluster.MAX_DEFAULT_STARTS`): standing's first seed converges
-#: in seconds, less than a local cluster takes to start (benchmarks/results/parallel_starts.md).
+#: in seconds, less than a local cluster takes to start (benchmarks/results/solve_times_n50.md).
 DEFAULT_STARTS = {"standing": 1}
-#: ``runmad run --symmetry``'s default: the half cycle, accepted from the data, a standing
-#: pose and more random seeds than the whole cycle, at half its cost per iteration
-#: (benchmarks/results/symmetry_n50.md).
+#: ``runmad run --symmetry``'s default: the half cycle, accepted from a standing pose and
+#: from 16 of 16 random seeds (the whole cycle: none), at half its cost per iteration
+#: (benchmarks/results/symmetry_n50_bounded.md, symmetry_n50.md).
 CLI_SYMMETRY = "half"
 
 EXIT_USAGE = 2
@@ -334,10 +334,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_node_options(p)
     p.add_argument(
         "--init",
-        default="data",
-        help="initial guess: data (the tracked data, default), random (uniform within the "
-        "bounds: the paper's robustness case), standing (solve standing first) or a result "
-        ".npz",
+        default="standing",
+        help="initial guess: standing (solve standing first, then run from that pose; "
+        "default: accepted where the data start is not, docs/performance.md), data (the "
+        "tracked data), random (uniform within the bounds: the paper's robustness case) or "
+        "a result .npz",
     )
     p.add_argument(
         "--duration",

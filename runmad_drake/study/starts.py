@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import pickle
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -127,6 +128,17 @@ def _why_rejected(problem, result) -> str:
     return "rejected by the problem's check (Problem.accept_random_start)"
 
 
+def _stopped_outcome(seed: int, wall_time_s: float, accepted_seed: int) -> dict:
+    """The record of a start not waited for because another was accepted first (stopped,
+    its process restarted; or ended unread)."""
+    return {
+        "seed": int(seed), "status": "stopped", "success": False, "accepted": False,
+        "iterations": None, "wall_time_s": float(wall_time_s), "objective": None,
+        "constraint_violation": None,
+        "rejected_because": f"stopped: seed {accepted_seed} was accepted first",
+    }  # fmt: skip
+
+
 def solve_parallel_starts(
     client,
     spec: ProblemSpec,
@@ -150,8 +162,10 @@ def solve_parallel_starts(
         on_start_done: called with each finished start's outcome (e.g. to print it).
 
     Returns:
-        ``(result, outcomes)``: the kept result (with ``problem["random_start"]``) and
-        every start's outcome in the order they finished.
+        ``(result, outcomes)``: the kept result (with ``problem["random_start"]``: every
+        finished start's outcome, then the starts stopped, status ``"stopped"``, wall time
+        [s] until they were stopped) and every finished start's outcome in the order they
+        finished.
     """
     from distributed import as_completed
 
@@ -162,12 +176,15 @@ def solve_parallel_starts(
     seeds = [settings.seed + k for k in range(attempts)]
     settings = replace(settings, progress=False)  # a progress display stays in its process
     outcomes: list[dict] = []
+    stopped: list[dict] = []  # the starts policy "first" stopped, for the record
     results: dict[int, Any] = {}
     for first in range(0, len(seeds), starts):
+        round_seeds = seeds[first : first + starts]
         futures = [
             client.submit(solve_start, spec, settings, s, knee, key=f"start-{s}-{uuid.uuid4().hex}")
-            for s in seeds[first : first + starts]
+            for s in round_seeds
         ]
+        t0 = time.perf_counter()
         done = as_completed(futures)
         try:
             for future in done:
@@ -179,10 +196,12 @@ def solve_parallel_starts(
                 if outcome["accepted"] and policy == "first":
                     break
         finally:
-            stopped = stop_tasks(client, futures)
-            if stopped:
-                log.info("stopped %d start(s) still running", len(stopped))
+            busy = stop_tasks(client, futures)
+            if busy:
+                log.info("stopped the starts on %d worker(s)", len(busy))
         if any(o["accepted"] for o in outcomes):
+            stopped += [_stopped_outcome(s, time.perf_counter() - t0, outcomes[-1]["seed"])
+                        for s in round_seeds if s not in results]  # fmt: skip
             break
     accepted = [o for o in outcomes if o["accepted"]]
     if policy == "best" and accepted:
@@ -192,7 +211,7 @@ def solve_parallel_starts(
     result = results[keep["seed"]]
     result.problem["random_start"] = {
         "seed": keep["seed"],
-        "attempts": outcomes,
+        "attempts": outcomes + stopped,
         "parallel_starts": int(starts),
         "policy": policy,
     }

@@ -252,8 +252,8 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
     from runmad_drake.io.results import Result
 
     out = tmp_path / "out"
-    argv = ["run", "--nodes", "4", "--max-iter", "3", "--random-attempts", "1"]
-    argv += ["--quiet", "--no-figures"]  # one random start: this test is about the bands
+    argv = ["run", "--nodes", "4", "--init", "data", "--max-iter", "3", "--random-attempts", "1"]
+    argv += ["--quiet", "--no-figures"]  # this test is about the bands
     main([*argv, "--no-animation", "--out", str(out), *extra])
     failed = tmp_path / "out.failed" / "result.npz"
     saved = out / "result.npz" if (out / "result.npz").is_file() else failed
@@ -262,27 +262,34 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
     assert tuple(None if b is None else tuple(b) for b in got) == expected
 
 
-@pytest.mark.parametrize("command", ["run", "curve"])
-def test_init_reaches_the_job(monkeypatch, tmp_path, command):
-    """A start from the tracked data is the default (``JobSettings.init = "data"``, no
-    initial result); ``--init random`` is the paper's random start; the removed
-    ``random-smooth`` start is refused naming ``--init``."""
+@pytest.mark.parametrize(("command", "default"), [("run", "standing"), ("curve", "data")])
+def test_init_reaches_the_job(monkeypatch, tmp_path, command, default):
+    """The default start: ``run`` solves standing first (its problem has no speed), ``curve``
+    starts from the tracked data (``JobSettings.init = "data"``, no initial result);
+    ``--init data`` / ``random`` reach the job; the removed ``random-smooth`` start is
+    refused naming ``--init``."""
     import runmad_drake.pipeline as pipeline
 
     seen = []
 
     def fake_solve(problem, job, initial_result=None, knee="spline"):
-        seen.append((job.init, initial_result))
+        seen.append((problem.speed is None, job.init, initial_result))
         raise SystemExit(0)
 
     monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
     argv = [command, "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
     if command == "curve":
         argv += ["--radius", "5", "--speed", "3"]
-    for extra, expected in (([], "data"), (["--init", "random", "--starts", "1"], "random")):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert seen[-1][0] is (default == "standing")  # the first solve: standing's, or the gait
+    if default == "data":
+        assert seen[-1][1:] == ("data", None)
+    for extra, expected in ((["--init", "data"], "data"),
+                            (["--init", "random", "--starts", "1"], "random")):  # fmt: skip
         with pytest.raises(SystemExit):
             main([*argv, *extra])
-        assert seen[-1] == (expected, None)
+        assert seen[-1] == (False, expected, None)
     assert main([*argv, "--init", "random-smooth"]) == 2
 
 
@@ -343,8 +350,8 @@ def test_a_converged_cycle_that_is_not_a_running_gait_exits_1(monkeypatch, tmp_p
         result = Result.load(data / name)
         monkeypatch.setattr(pipeline, "solve_problem", lambda *a, r=result, **k: (r, None))
         out = tmp_path / name
-        argv = ["run", "--nodes", "4", "--quiet", "--no-figures", "--no-animation"]
-        assert main([*argv, "--out", str(out)]) == status
+        argv = ["run", "--nodes", "4", "--init", "data", "--quiet", "--no-figures"]
+        assert main([*argv, "--no-animation", "--out", str(out)]) == status
         assert result.solver.success
         lines = capsys.readouterr().out.strip().splitlines()
         assert lines[-1].startswith(last), lines[-1]
@@ -366,8 +373,8 @@ def test_an_interrupted_solve_exits_130_after_writing(monkeypatch, tmp_path, cap
     result.solver = dataclasses.replace(result.solver, status="interrupted", success=False)
     monkeypatch.setattr(pipeline, "solve_problem", lambda *a, **k: (result, None))
     out = tmp_path / "o"
-    argv = ["run", "--nodes", "4", "--quiet", "--no-figures", "--no-animation", "--out", str(out)]
-    assert main(argv) == 130
+    argv = ["run", "--nodes", "4", "--init", "data", "--quiet", "--no-figures", "--no-animation"]
+    assert main([*argv, "--out", str(out)]) == 130
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith("interrupted: the last")
     assert Result.load(out / "result.npz").solver.status == "interrupted"
 

@@ -1,8 +1,9 @@
 """The long real solves, at the README's problem size (N = 50): marked ``slow``, excluded by
 default (``pytest -m slow`` runs them; several minutes each on two cores).
 
-They check what a user of ``runmad run --init data`` is promised: the solve converges to a
-running gait whose cycle and speed are those of the tracked data.
+They check what a user of ``runmad run`` is promised: the solve converges to a running gait
+whose cycle and speed are those of the tracked data, from its default start (a standing
+pose); from the data it does not today (a strict xfail that says when it does again).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from runmad_drake.data.tracking import load_bundled
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems import RunningSettings, build_running
 from runmad_drake.problems.running import recommended_duration_bounds
+from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 from runmad_drake.transcription.constraints import (
     RECOMMENDED_FOOT_IMPULSE_BAND,
     RECOMMENDED_IMPULSE_BAND,
@@ -24,12 +26,16 @@ from runmad_drake.transcription.constraints import (
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the data start is rejected since the lumbar muscles were fitted symmetrically "
-    "(benchmarks/results/runmad_run_default.md); standing and random starts are accepted",
-)
-def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
+@pytest.mark.parametrize(
+    "start",
+    [
+        "standing",
+        pytest.param("data", marks=pytest.mark.xfail(strict=True, reason=(
+            "rejected since the lumbar muscles were fitted symmetrically "
+            "(benchmarks/results/runmad_run_default.md)"))),
+    ],
+)  # fmt: skip
+def test_straight_running_at_n50_is_a_running_gait(model, dyn, start):
     data = load_bundled("straight")
     settings = RunningSettings(
         n_intervals=50,
@@ -39,7 +45,12 @@ def test_straight_running_at_n50_from_the_data_is_a_running_gait(model, dyn):
         duration_bounds=recommended_duration_bounds(data),
     )  # as `runmad run`
     problem = build_running(model, dyn, data, settings)
-    result, sr = solve_problem(problem, JobSettings(init="data", progress=False))
+    initial = None
+    if start == "standing":  # as `runmad run --init standing`, the default
+        standing = JobSettings(seed=DEFAULT_SEED, progress=False)
+        initial, _ = solve_problem(build_standing(model, dyn), standing)
+    job = JobSettings(init="random" if initial is not None else "data", progress=False)
+    result, sr = solve_problem(problem, job, initial_result=initial)
     assert sr.success, sr.status
     checks = physical_checks(result, model, dyn)
     verdict = running_verdict(result, model, dyn, data)

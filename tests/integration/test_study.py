@@ -253,6 +253,9 @@ def test_parallel_starts_keep_the_first_accepted_and_equal_a_single_start(client
     kept = result.problem["random_start"]
     assert kept["policy"] == "first" and kept["parallel_starts"] == 2
     assert outcomes == seen and outcomes[0]["accepted"] and kept["seed"] == outcomes[0]["seed"]
+    # every start of the round is recorded: finished, or stopped when the first was accepted
+    assert sorted(a["seed"] for a in kept["attempts"]) == [10, 11]
+    assert all(a["status"] == "stopped" for a in kept["attempts"][len(outcomes) :])
     alone, _ = solve_problem(spec.build(), start_settings(job, kept["seed"]))
     np.testing.assert_array_equal(result.x, alone.x)
     np.testing.assert_array_equal(result.u, alone.u)

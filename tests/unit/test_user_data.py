@@ -167,7 +167,7 @@ def test_the_cli_uses_the_participants_files_and_options(tmp_path, monkeypatch, 
 
     monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
     ik, grf = ik_file(tmp_path), grf_file(tmp_path)
-    argv = ["run", "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
+    argv = ["run", "--nodes", "4", "--init", "data", "--quiet", "--out", str(tmp_path / "o")]
     with pytest.raises(SystemExit):
         main([*argv, "--track-data", str(ik), "--track-grf", str(grf), "--body-mass", "60"])
     data = seen[-1].data

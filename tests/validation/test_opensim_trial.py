@@ -48,8 +48,9 @@ def test_an_opensim_written_trial_of_a_60_kg_participant_is_tracked(tmp_path):
     assert len(names) == 37 and set(DOF_NAMES) < set(names)  # the locked wrists too
     out = tmp_path / "out"
     run = subprocess.run(
-        [sys.executable, "-m", "runmad_drake.cli", "run", "--nodes", "4", "--max-iter", "2",
-         "--track-data", str(tmp_path / "ik.mot"), "--track-grf", str(tmp_path / "grf.mot"),
+        [sys.executable, "-m", "runmad_drake.cli", "run", "--nodes", "4", "--init", "data",
+         "--max-iter", "2", "--track-data", str(tmp_path / "ik.mot"),
+         "--track-grf", str(tmp_path / "grf.mot"),
          "--body-mass", str(MASS), "--no-figures", "--no-animation", "--out", str(out)],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
