@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -39,8 +39,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import solve_times  # noqa: E402
 from symmetry import _seeds  # noqa: E402
 
+PROBLEMS = ("run", "curve")
 #: The bundled curved trial's circle and speed, ‖(2.705, 0.388)‖ m/s (the paper's problem).
 CURVE_ARGS = ("--radius", "3.734", "--speed", "2.733")
+
+
+def _problems(text: str) -> list[str]:
+    names = [t for t in text.split(",") if t]
+    if not names or set(names) - set(PROBLEMS):
+        raise argparse.ArgumentTypeError(f"--problems: a comma list of {PROBLEMS}, got {text!r}")
+    return names
 
 
 def command(problem: str, seed: int, starts: int, out: Path, args) -> list[str]:
@@ -49,7 +57,7 @@ def command(problem: str, seed: int, starts: int, out: Path, args) -> list[str]:
     cmd += ["--seed", str(seed), "--starts", str(starts), "--out", str(out)]
     cmd += ["--quiet", "--no-figures", "--no-animation"]
     if problem == "curve":
-        cmd += [*CURVE_ARGS, *args.curve_options.split()]
+        cmd += [*CURVE_ARGS, *shlex.split(args.curve_options)]
     return [*cmd, "--nodes", str(_nodes(problem, args))]
 
 
@@ -57,18 +65,21 @@ def _nodes(problem: str, args) -> int:
     return args.curve_nodes if problem == "curve" else args.run_nodes
 
 
+def _options(problem: str, args) -> str:
+    return args.curve_options if problem == "curve" else ""
+
+
 def run_row(problem: str, seed: int, starts: int, args) -> dict:
     """Run one command; its wall time and what its ``summary.json`` says."""
     with tempfile.TemporaryDirectory(prefix="runmad_starts_") as tmp:
         out = Path(tmp) / "out"
         cmd = command(problem, seed, starts, out, args)
-        env = dict(os.environ, **solve_times.worker_path())
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         row = {
             "problem": problem, "nodes": _nodes(problem, args), "seed": seed, "starts": starts,
-            "wall_s": wall, "options": args.curve_options if problem == "curve" else "",
+            "wall_s": wall, "options": _options(problem, args),
             "returncode": proc.returncode, "command": " ".join(cmd[1:]),
         }  # fmt: skip
         summary_path = out / "summary.json"
@@ -111,35 +122,42 @@ def _cell(r: dict | None) -> str:
     return f"{r['wall_s']:.0f} s, {verdict}{obj} (seeds {seeds})"
 
 
+def _config(r: dict) -> tuple[str, int, str]:
+    """What a row measured apart from its seed and form: problem, N, further options."""
+    return (r["problem"], r["nodes"], r.get("options", ""))
+
+
 def markdown(rows: list[dict], args) -> str:
-    """The per-seed table and the summary per problem and form (the problems rows hold)."""
-    by = {(r["problem"], r["seed"], r["starts"]): r for r in rows}
+    """Per configuration (problem, N, options): the per-seed table and the summary per form.
+    The wall time is the command's, to its end: to the accepted gait, or to giving up."""
+    by = {(*_config(r), r["seed"], r["starts"]): r for r in rows}
     out = []
-    for problem in [p for p in ("run", "curve") if any(r["problem"] == p for r in rows)]:
-        first = next(r for r in rows if r["problem"] == problem)
-        options = f" {first['options']}" if first.get("options") else ""
+    for config in dict.fromkeys(_config(r) for r in rows):
+        problem, nodes, options = config
         out += [
-            f"## runmad {problem} --init random{options} (N = {first['nodes']})",
+            f"## runmad {problem} --init random{' ' + options if options else ''} (N = {nodes})",
             "",
             "| seed | --starts 1 | --starts 2 |",
             "|---|---|---|",
         ]
-        for seed in args.seeds:
+        seeds = sorted({r["seed"] for r in rows if _config(r) == config})
+        for seed in seeds:
             out.append(
-                f"| {seed} | {_cell(by.get((problem, seed, 1)))} | "
-                f"{_cell(by.get((problem, seed, 2)))} |"
+                f"| {seed} | {_cell(by.get((*config, seed, 1)))} | "
+                f"{_cell(by.get((*config, seed, 2)))} |"
             )
-        out += ["", "| form | runs | accepted | median wall [s] | range [s] |",
-                "|---|---|---|---|---|"]  # fmt: skip
+        out += ["", "| form | runs | accepted | median wall [s] | range [s] | "
+                "median wall of the accepted [s] |", "|---|---|---|---|---|---|"]  # fmt: skip
         for starts in (1, 2):
-            rs = [by[(problem, s, starts)] for s in args.seeds if (problem, s, starts) in by]
+            rs = [by[(*config, s, starts)] for s in seeds if (*config, s, starts) in by]
             if not rs:
                 continue
             walls = [r["wall_s"] for r in rs]
-            ok = sum(bool(r.get("accepted")) for r in rs)
+            good = [r["wall_s"] for r in rs if r.get("accepted")]
             out.append(
-                f"| --starts {starts} | {len(rs)} | {ok} of {len(rs)} | {median(walls):.0f} | "
-                f"{min(walls):.0f}–{max(walls):.0f} |"
+                f"| --starts {starts} | {len(rs)} | {len(good)} of {len(rs)} | "
+                f"{median(walls):.0f} | {min(walls):.0f}–{max(walls):.0f} | "
+                f"{f'{median(good):.0f}' if good else '–'} |"
             )
         out.append("")
     return "\n".join(out)
@@ -149,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the rows (one command at a time) and write the tables; returns 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=_seeds, default=_seeds("0-7"))
-    ap.add_argument("--problems", type=lambda t: t.split(","), default=["run", "curve"])
+    ap.add_argument("--problems", type=_problems, default=list(PROBLEMS))
     ap.add_argument("--run-nodes", type=int, default=50)
     ap.add_argument("--curve-nodes", type=int, default=50)
     ap.add_argument(
@@ -164,12 +182,15 @@ def main(argv: list[str] | None = None) -> int:
     path = solve_times.RESULTS / f"{args.tag}.json"
     rows = json.loads(path.read_text())["rows"] if args.resume and path.is_file() else []
     rows = [r for r in rows if "error" not in r]  # a command that failed runs again
-    done = {(r["problem"], r["seed"], r["starts"]) for r in rows}
+    for r in rows:
+        r.setdefault("options", "")
+    done = {(*_config(r), r["seed"], r["starts"]) for r in rows}
     title = "Random starts in parallel (--starts 2) against one at a time (--starts 1)"
     for seed in args.seeds:
         for problem in args.problems:
             for starts in (1, 2):
-                if (problem, seed, starts) in done:
+                config = (problem, _nodes(problem, args), _options(problem, args))
+                if (*config, seed, starts) in done:
                     continue
                 row = run_row(problem, seed, starts, args)
                 keys = ("problem", "seed", "starts", "wall_s", "accepted", "kept_seed")

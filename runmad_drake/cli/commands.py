@@ -59,6 +59,10 @@ class UserError(Exception):
     """A mistake in the user's input (reported in one line, exit status 2)."""
 
 
+class StartFailed(Exception):
+    """A solve that starts another did not converge (one line, exit status 1)."""
+
+
 class _DefaultsFormatter(argparse.HelpFormatter):
     """Every option's help ends with its default, unless it already names one."""
 
@@ -762,7 +766,10 @@ def _initial_result(args, model, dyn):
         if standing.solver.status == "interrupted":
             raise KeyboardInterrupt  # stopped in the standing solve: nothing to run from
         if not standing.solver.success:
-            raise UserError(f"standing (for --init standing) failed: {standing.solver.status}")
+            raise StartFailed(
+                f"the standing pose to start from (--init standing; runmad run's default) "
+                f"did not converge: {standing.solver.status}; give another --seed or --init"
+            )
         return standing
     path = Path(args.init)
     if not path.is_file():
@@ -1022,6 +1029,9 @@ def main(argv: list[str] | None = None, more_commands: dict | None = None) -> in
         for note in getattr(exc, "__notes__", []):
             print(f"runmad: {note}", file=sys.stderr)
         return EXIT_USAGE
+    except StartFailed as exc:
+        print(f"runmad: {exc}", file=sys.stderr)
+        return EXIT_NOT_ACCEPTED
     except KeyboardInterrupt as exc:
         notes = "; ".join(getattr(exc, "__notes__", []))
         print(f"runmad: interrupted{': ' + notes if notes else ''}", file=sys.stderr)

@@ -175,7 +175,12 @@ def _check_argv(where: str, argv: list[str]) -> None:
 
 
 def _digest(command_line: list[str], after: str | None) -> str:
-    return hashlib.sha256(json.dumps([command_line, after]).encode()).hexdigest()[:16]
+    """The task's identity: every option as ``runmad``'s parser resolves it, so that a task
+    run with another default (``runmad run``'s start, say) runs again; and its start's."""
+    from runmad_drake.cli.commands import build_parser
+
+    resolved = sorted(vars(build_parser().parse_args(command_line)).items())
+    return hashlib.sha256(json.dumps([resolved, after], default=str).encode()).hexdigest()[:16]
 
 
 def load_study(path: str | Path, out: str | Path | None = None) -> Study:

@@ -184,7 +184,7 @@ def solve_parallel_starts(
             client.submit(solve_start, spec, settings, s, knee, key=f"start-{s}-{uuid.uuid4().hex}")
             for s in round_seeds
         ]
-        t0 = time.perf_counter()
+        t0 = t_stop = time.perf_counter()
         done = as_completed(futures)
         try:
             for future in done:
@@ -193,6 +193,7 @@ def solve_parallel_starts(
                 results[outcome["seed"]] = result
                 if on_start_done is not None:
                     on_start_done(outcome)
+                t_stop = time.perf_counter()
                 if outcome["accepted"] and policy == "first":
                     break
         finally:
@@ -200,7 +201,7 @@ def solve_parallel_starts(
             if busy:
                 log.info("stopped the starts on %d worker(s)", len(busy))
         if any(o["accepted"] for o in outcomes):
-            stopped += [_stopped_outcome(s, time.perf_counter() - t0, outcomes[-1]["seed"])
+            stopped += [_stopped_outcome(s, t_stop - t0, outcomes[-1]["seed"])
                         for s in round_seeds if s not in results]  # fmt: skip
             break
     accepted = [o for o in outcomes if o["accepted"]]

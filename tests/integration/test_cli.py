@@ -489,6 +489,27 @@ def test_init_standing_counts_the_standing_solve(tmp_path):
     assert result.solver.wall_time >= standing["wall_time_s"]
 
 
+def test_a_standing_start_that_fails_exits_1_naming_the_option(monkeypatch, tmp_path, capsys):
+    """``runmad run``'s default start solves standing first; if that does not converge the
+    run ends with exit status 1 (a solve failed, not a usage error) and one line naming
+    ``--init``; nothing is written."""
+    import dataclasses
+
+    import runmad_drake.pipeline as pipeline
+    from runmad_drake.io.results import Result
+
+    failed = Result.load(Path(__file__).resolve().parents[1] / "data" / "straight_N10.npz")
+    failed.solver = dataclasses.replace(
+        failed.solver, status="Maximum_Iterations_Exceeded", success=False
+    )
+    monkeypatch.setattr(pipeline, "solve_problem", lambda *a, **k: (failed, None))
+    out = tmp_path / "o"
+    assert main(["run", "--nodes", "4", "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--init standing" in err[0] and "Maximum_Iterations" in err[0]
+    assert not out.exists()
+
+
 def test_results_that_cannot_be_used_are_named(tmp_path):
     """A result with NaN states is refused by ``plot`` (not a raw Drake failure), a text
     file given to ``--init`` is "not a runmad_drake result file" (not numpy's pickle hint)."""
