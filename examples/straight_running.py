@@ -1,18 +1,18 @@
 """Straight running at the data's 4.0 m/s tracking the bundled data, end to end.
 
     python examples/straight_running.py [--nodes 50]
-        [--init standing|random|data|RESULT] [--seed 0] [--out out/running]
+        [--init random|standing|data|RESULT] [--seed 0] [--out out/running]
         [--paper-problem]
 
 The problem of ``runmad run``: the symmetric half cycle, the duration within the data's
 cycle ± 25 %, the recommended vertical impulse bands (the cycle's mean vertical GRF
 1 BW ± 2 %, each foot 0.4–0.6 BW: without them cold starts ended floating or hopping on one
 leg); ``--paper-problem`` solves the paper's (the whole cycle, 0.2–2 s, no bands).
-``--init standing`` (default) starts from a standing solution (with a soft-dynamics first
-stage, see ``JobSettings.soft_start_weight``); ``random`` from a seeded random guess within
-the bounds (the paper's claim; also with the soft stage); ``data`` from the tracked data on
-the nodes (not accepted today, docs/performance.md); or a saved result (resampled to N,
-warm start).
+``--init random`` (default) starts from seeded random guesses within the bounds, seed after
+seed until one is an accepted gait (the paper's claim; a soft-dynamics first stage runs
+first, see ``JobSettings.soft_start_weight``); ``standing`` from a standing solution (also
+with the soft stage); ``data`` from the tracked data on the nodes (not accepted today,
+docs/performance.md); or a saved result (resampled to N, warm start).
 Writes the output folder (result.npz, OpenSim files, figures incl. the Fig. S1-style
 angles/moments/GRFs vs data, animation.html) and prints the tracking quality.
 """
@@ -40,7 +40,7 @@ from runmad_drake.transcription.constraints import (
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=50)
-    ap.add_argument("--init", default="standing")
+    ap.add_argument("--init", default="random")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out/running")
     ap.add_argument("--paper-problem", action="store_true", help="whole cycle, no bands")

@@ -4,7 +4,7 @@
 Subcommands::
 
     runmad standing [--seed S] [--out DIR]            static standing from a random guess
-    runmad run      [--nodes N] [--init standing|data|random|FILE]
+    runmad run      [--nodes N] [--init random|data|standing|FILE]
                     [--track-data F] [--track-grf F]
     runmad curve    --radius R --speed V [--turn left|right] [--mode predict|track]
     runmad show     RESULT                            play in meshcat (browser)
@@ -338,11 +338,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_node_options(p)
     p.add_argument(
         "--init",
-        default="standing",
-        help="initial guess: standing (solve standing first, then run from that pose; "
-        "default: accepted where the data start is not, docs/performance.md), data (the "
-        "tracked data), random (uniform within the bounds: the paper's robustness case) or "
-        "a result .npz",
+        default="random",
+        help="initial guess: random (uniform within the bounds, the paper's robustness "
+        "case; seeds tried until one is an accepted gait; default: accepted on every seed "
+        "range measured, where the data and standing starts are not, docs/performance.md), "
+        "data (the tracked data), standing (solve standing first) or a result .npz",
     )
     p.add_argument(
         "--duration",
@@ -767,8 +767,8 @@ def _initial_result(args, model, dyn):
             raise KeyboardInterrupt  # stopped in the standing solve: nothing to run from
         if not standing.solver.success:
             raise StartFailed(
-                f"the standing pose to start from (--init standing; runmad run's default) "
-                f"did not converge: {standing.solver.status}; give another --seed or --init"
+                f"the standing pose to start from (--init standing) did not converge: "
+                f"{standing.solver.status}; give another --seed or --init"
             )
         return standing
     path = Path(args.init)

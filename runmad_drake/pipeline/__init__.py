@@ -10,7 +10,7 @@ iteration limits). :func:`solve_problem` runs it and returns a
     from runmad_drake.dynamics import RunmadDynamics
     from runmad_drake.model import load_runmad
     from runmad_drake.pipeline import JobSettings, solve_problem, write_outputs
-    from runmad_drake.problems import RunningSettings, build_running, build_standing
+    from runmad_drake.problems import RunningSettings, build_running
     from runmad_drake.problems.running import recommended_duration_bounds
 
     model, data = load_runmad(), load_bundled("straight")
@@ -19,8 +19,7 @@ iteration limits). :func:`solve_problem` runs it and returns a
                                foot_impulse_band=(0.4, 0.6), symmetry="half",
                                duration_bounds=recommended_duration_bounds(data))
     problem = build_running(model, dynamics, data, settings)  # as ``runmad run``
-    standing, _ = solve_problem(build_standing(model, dynamics), JobSettings(seed=10))
-    result, _ = solve_problem(problem, JobSettings(), initial_result=standing)
+    result, _ = solve_problem(problem, JobSettings(init="random", seed=0))
     write_outputs(result, model, dynamics, "out/running", tracking=problem.data)
 
 What :func:`solve_problem` does, in order (:mod:`.stages`):

@@ -30,6 +30,26 @@ def choose_attempt(outcomes: list[dict]) -> int:
     return min(range(len(outcomes)), key=lambda i: outcomes[i]["constraint_violation"])
 
 
+def judge_start(problem, seed: int, result: Result, sr) -> dict:
+    """One random start judged by the problem's acceptance
+    (``Problem.accept_random_start``; running: the verdict), as both multi-starts record
+    it: :func:`attempt_outcome` with ``rejected_because`` (None when accepted)."""
+    ok = bool(sr.success)
+    accept = getattr(problem, "accept_random_start", None)
+    accepted = ok and (accept is None or bool(accept(problem, result)))
+    why = None
+    if not ok:
+        why = f"did not converge ({sr.status})"
+    elif not accepted and problem.speed is not None:  # a running problem: the failed checks
+        from runmad_drake.analysis.acceptance import running_verdict
+
+        dyn = problem.dynamics
+        why = "; ".join(running_verdict(result, dyn.model, dyn, problem.data).failures)
+    elif not accepted:
+        why = "rejected by the problem's check (Problem.accept_random_start)"
+    return {**attempt_outcome(seed, sr, accepted), "rejected_because": why}
+
+
 def attempt_outcome(seed: int, sr, accepted: bool) -> dict:
     """What a multi-start records of one attempt (``summary.json``'s ``random_start``):
     seed, status, success, accepted, iterations, wall time [s], objective, violation."""
@@ -68,21 +88,15 @@ def solve_random_starts(
             settings, seed=settings.seed + k, restart_when_stalled=False, random_attempts=1
         )
         result, sr = solve_one(problem, trial)
-        ok = bool(sr.success)
-        accepted = ok and (accept is None or bool(accept(problem, result)))
         runs.append(sr)
-        outcomes.append(attempt_outcome(trial.seed, sr, accepted))
-        if accepted or sr.status == "interrupted":  # Ctrl-C ends the multi-start too
+        outcomes.append(judge_start(problem, trial.seed, result, sr))
+        if outcomes[-1]["accepted"] or sr.status == "interrupted":  # Ctrl-C ends it too
             break
         if k + 1 < attempts:
-            why = (
-                "the problem's check rejected it (Problem.accept_random_start)"
-                if ok
-                else "it did not converge"
-            )
             log.info(
                 "%s: random start from seed %d: %s, but %s; trying seed %d (start %d of %d)",
-                problem.name, trial.seed, sr.status, why, trial.seed + 1, k + 2, attempts,
+                problem.name, trial.seed, sr.status, outcomes[-1]["rejected_because"],
+                trial.seed + 1, k + 2, attempts,
             )  # fmt: skip
     keep = choose_attempt(outcomes)
     if accept is not None and not any(o["accepted"] for o in outcomes):

@@ -170,11 +170,9 @@ NAMED_INITS = RANDOM_INITS + ("data",)
 #: IPOPT options for a warm start from a previous result (see ``JobSettings.warm_barrier``).
 WARM_START_IPOPT_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
 
-#: IPOPT options for a start from the tracking data (``init="data"``) or from a standing pose
-#: repeated along the cycle: measured at N = 10 straight running from the data, 822
-#: iterations to Solve_Succeeded (objective 8.61) versus no convergence in 3000 iterations
-#: with IPOPT's default ``mu_init = 0.1``; the standing start of ``runmad run`` with them:
-#: benchmarks/results/symmetry_n50_bounded.md.
+#: IPOPT options for a start from the tracking data (``init="data"``): measured at N = 10
+#: straight running, 822 iterations to Solve_Succeeded (objective 8.61) versus no
+#: convergence in 3000 iterations with IPOPT's default ``mu_init = 0.1``.
 DATA_START_IPOPT_OPTIONS = {"mu_init": 1e-3, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 

@@ -169,8 +169,7 @@ def _solve_stages(
     if settings.warm_barrier and settings.solver != "snopt":
         if initial_result is not None and not is_static_start(problem, initial_result):
             defaults["extra"] = {**WARM_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
-        elif settings.init == "data" or initial_result is not None:
-            # the data guess, or a standing pose along the cycle: consistent poses, no gait
+        elif settings.init == "data":
             defaults["extra"] = {**DATA_START_IPOPT_OPTIONS, **defaults.get("extra", {})}
     user = dict(settings.options)
     if "extra" in user:

@@ -33,7 +33,7 @@ from typing import Any
 
 from runmad_drake.constants import START_POLICIES
 from runmad_drake.pipeline import JobSettings, choose_attempt, solve_problem
-from runmad_drake.pipeline.multistart import attempt_outcome
+from runmad_drake.pipeline.multistart import judge_start
 from runmad_drake.study.cluster import require_single_thread, stop_tasks
 
 log = logging.getLogger(__name__)
@@ -108,24 +108,7 @@ def solve_start(spec: ProblemSpec, settings: JobSettings, seed: int, knee: str =
     require_single_thread("a random start")  # the problem built is per process
     problem = spec.build()
     result, sr = solve_problem(problem, start_settings(settings, seed), knee=knee)
-    ok = bool(sr.success)
-    accept = problem.accept_random_start
-    accepted = ok and (accept is None or bool(accept(problem, result)))
-    why = None
-    if not ok:
-        why = f"did not converge ({sr.status})"
-    elif not accepted:
-        why = _why_rejected(problem, result)
-    return result, {**attempt_outcome(seed, sr, accepted), "rejected_because": why}
-
-
-def _why_rejected(problem, result) -> str:
-    if problem.speed is not None:  # a running problem: the verdict's failed checks
-        from runmad_drake.analysis.acceptance import running_verdict
-
-        dyn = problem.dynamics
-        return "; ".join(running_verdict(result, dyn.model, dyn, problem.data).failures)
-    return "rejected by the problem's check (Problem.accept_random_start)"
+    return result, judge_start(problem, seed, result, sr)
 
 
 def _stopped_outcome(seed: int, wall_time_s: float, accepted_seed: int) -> dict:

@@ -262,12 +262,12 @@ def test_run_passes_the_bands_to_the_problem(tmp_path, extra, expected):
     assert tuple(None if b is None else tuple(b) for b in got) == expected
 
 
-@pytest.mark.parametrize(("command", "default"), [("run", "standing"), ("curve", "data")])
+@pytest.mark.parametrize(("command", "default"), [("run", "random"), ("curve", "data")])
 def test_init_reaches_the_job(monkeypatch, tmp_path, command, default):
-    """The default start: ``run`` solves standing first (its problem has no speed), ``curve``
-    starts from the tracked data (``JobSettings.init = "data"``, no initial result);
-    ``--init data`` / ``random`` reach the job; the removed ``random-smooth`` start is
-    refused naming ``--init``."""
+    """The default start: ``run`` random (the multi-start; ``--starts 1`` keeps it in this
+    process), ``curve`` the tracked data (no initial result either way); ``--init data`` /
+    ``random`` reach the job; ``standing`` solves standing first (a problem without a
+    speed); the removed ``random-smooth`` start is refused naming ``--init``."""
     import runmad_drake.pipeline as pipeline
 
     seen = []
@@ -277,19 +277,18 @@ def test_init_reaches_the_job(monkeypatch, tmp_path, command, default):
         raise SystemExit(0)
 
     monkeypatch.setattr(pipeline, "solve_problem", fake_solve)
-    argv = [command, "--nodes", "4", "--quiet", "--out", str(tmp_path / "o")]
+    argv = [command, "--nodes", "4", "--quiet", "--starts", "1", "--out", str(tmp_path / "o")]
     if command == "curve":
         argv += ["--radius", "5", "--speed", "3"]
-    with pytest.raises(SystemExit):
-        main(argv)
-    assert seen[-1][0] is (default == "standing")  # the first solve: standing's, or the gait
-    if default == "data":
-        assert seen[-1][1:] == ("data", None)
-    for extra, expected in ((["--init", "data"], "data"),
-                            (["--init", "random", "--starts", "1"], "random")):  # fmt: skip
+    for extra, expected in (([], (False, default, None)),
+                            (["--init", "data"], (False, "data", None)),
+                            (["--init", "random"], (False, "random", None))):  # fmt: skip
         with pytest.raises(SystemExit):
             main([*argv, *extra])
-        assert seen[-1] == (False, expected, None)
+        assert seen[-1] == expected
+    with pytest.raises(SystemExit):
+        main([*argv, "--init", "standing"])
+    assert seen[-1][0] is True  # the first solve is standing's
     assert main([*argv, "--init", "random-smooth"]) == 2
 
 
@@ -490,9 +489,9 @@ def test_init_standing_counts_the_standing_solve(tmp_path):
 
 
 def test_a_standing_start_that_fails_exits_1_naming_the_option(monkeypatch, tmp_path, capsys):
-    """``runmad run``'s default start solves standing first; if that does not converge the
-    run ends with exit status 1 (a solve failed, not a usage error) and one line naming
-    ``--init``; nothing is written."""
+    """``--init standing`` solves standing first; if that does not converge the run ends
+    with exit status 1 (a solve failed, not a usage error) and one line naming ``--init``;
+    nothing is written."""
     import dataclasses
 
     import runmad_drake.pipeline as pipeline
@@ -504,7 +503,7 @@ def test_a_standing_start_that_fails_exits_1_naming_the_option(monkeypatch, tmp_
     )
     monkeypatch.setattr(pipeline, "solve_problem", lambda *a, **k: (failed, None))
     out = tmp_path / "o"
-    assert main(["run", "--nodes", "4", "--quiet", "--out", str(out)]) == 1
+    assert main(["run", "--nodes", "4", "--init", "standing", "--quiet", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--init standing" in err[0] and "Maximum_Iterations" in err[0]
     assert not out.exists()

@@ -2,8 +2,8 @@
 default (``pytest -m slow`` runs them; several minutes each on two cores).
 
 They check what a user of ``runmad run`` is promised: the solve converges to a running gait
-whose cycle and speed are those of the tracked data, from its default start (a standing
-pose); from the data it does not today (a strict xfail that says when it does again).
+whose cycle and speed are those of the tracked data, from its default start (random guesses,
+seed after seed); from the data it does not today (a strict xfail that says when it does).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from runmad_drake.data.tracking import load_bundled
 from runmad_drake.pipeline import JobSettings, solve_problem
 from runmad_drake.problems import RunningSettings, build_running
 from runmad_drake.problems.running import recommended_duration_bounds
-from runmad_drake.problems.standing import DEFAULT_SEED, build_standing
 from runmad_drake.transcription.constraints import (
     RECOMMENDED_FOOT_IMPULSE_BAND,
     RECOMMENDED_IMPULSE_BAND,
@@ -29,7 +28,7 @@ pytestmark = pytest.mark.slow
 @pytest.mark.parametrize(
     "start",
     [
-        "standing",
+        "random",
         pytest.param("data", marks=pytest.mark.xfail(strict=True, reason=(
             "rejected since the lumbar muscles were fitted symmetrically "
             "(benchmarks/results/runmad_run_default.md)"))),
@@ -45,12 +44,7 @@ def test_straight_running_at_n50_is_a_running_gait(model, dyn, start):
         duration_bounds=recommended_duration_bounds(data),
     )  # as `runmad run`
     problem = build_running(model, dyn, data, settings)
-    initial = None
-    if start == "standing":  # as `runmad run --init standing`, the default
-        standing = JobSettings(seed=DEFAULT_SEED, progress=False)
-        initial, _ = solve_problem(build_standing(model, dyn), standing)
-    job = JobSettings(init="random" if initial is not None else "data", progress=False)
-    result, sr = solve_problem(problem, job, initial_result=initial)
+    result, sr = solve_problem(problem, JobSettings(init=start, progress=False))
     assert sr.success, sr.status
     checks = physical_checks(result, model, dyn)
     verdict = running_verdict(result, model, dyn, data)

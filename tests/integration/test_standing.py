@@ -152,7 +152,7 @@ def test_random_attempts_say_why_they_try_the_next_seed(problem, caplog):
             solve_problem(problem, job)
     lines = [r.getMessage() for r in caplog.records if "random start from" in r.getMessage()]
     assert len(lines) == 1
-    assert "seed 3: Maximum_Iterations_Exceeded, but it did not converge" in lines[0]
+    assert "seed 3: Maximum_Iterations_Exceeded, but did not converge" in lines[0]
     assert lines[0].endswith("trying seed 4 (start 2 of 2)")
 
 
