@@ -218,16 +218,24 @@ def _add_solve_options(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
-def _duration_bounds(text: str):
-    """argparse type of ``--duration-bounds``: ``"auto"`` or ``"LO,HI"`` [s], 0 < LO <= HI."""
+def _auto_or_pair(text: str, expected: str) -> str | tuple[float, float]:
+    """``"auto"`` or two comma-separated numbers; else ``ArgumentTypeError`` saying
+    ``f"{expected}, got {text!r}"``."""
     if text.strip().lower() == "auto":
         return "auto"
     try:
-        lo, hi = (float(v) for v in text.split(","))
+        a, b = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--duration-bounds must be auto or LO,HI in s, got {text!r}"
-        ) from None
+        raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
+    return a, b
+
+
+def _duration_bounds(text: str):
+    """argparse type of ``--duration-bounds``: ``"auto"`` or ``"LO,HI"`` [s], 0 < LO <= HI."""
+    bounds = _auto_or_pair(text, "--duration-bounds must be auto or LO,HI in s")
+    if bounds == "auto":
+        return bounds
+    lo, hi = bounds
     if not 0 < lo <= hi:
         raise argparse.ArgumentTypeError(f"--duration-bounds must satisfy 0 < LO <= HI, got {text}")
     return (lo, hi)
@@ -248,14 +256,10 @@ def _add_node_options(p: argparse.ArgumentParser) -> None:
 
 def _cycle_argument(text: str) -> str | tuple[float, float]:
     """argparse type of ``--cycle``: ``"auto"`` or ``"T0,T1"`` [s] with ``T0 < T1``."""
-    if text.strip().lower() == "auto":
-        return "auto"
-    try:
-        t0, t1 = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--cycle must be auto or T0,T1 [s], got {text!r}"
-        ) from None
+    cycle = _auto_or_pair(text, "--cycle must be auto or T0,T1 [s]")
+    if cycle == "auto":
+        return cycle
+    t0, t1 = cycle
     if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
         raise argparse.ArgumentTypeError(f"--cycle needs finite T0 < T1, got {text!r}")
     return t0, t1

@@ -156,14 +156,14 @@ def _resolve_paths(options: dict[str, Any], base: Path) -> dict[str, Any]:
     return out
 
 
-def _check_argv(where: str, argv: list[str]) -> None:
-    """Parse ``argv`` with ``runmad``'s parser; :class:`SpecError` with its message."""
-    from runmad_drake.cli.commands import UserError, build_parser, check_node_counts
+def _check_argv(parser, where: str, argv: list[str]) -> None:
+    """Parse ``argv`` with ``runmad``'s ``parser``; :class:`SpecError` with its message."""
+    from runmad_drake.cli.commands import UserError, check_node_counts
 
     err = io.StringIO()
     try:
         with contextlib.redirect_stderr(err):
-            args = build_parser().parse_args(argv)
+            args = parser.parse_args(argv)
         if args.command in ("run", "curve"):
             check_node_counts(args)  # the checks of the command line before any work
     except UserError as exc:
@@ -174,12 +174,10 @@ def _check_argv(where: str, argv: list[str]) -> None:
         raise SpecError(f"{where}: {message}") from None
 
 
-def _digest(command_line: list[str], after: str | None) -> str:
-    """The task's identity: every option as ``runmad``'s parser resolves it, so that a task
-    run with another default (``runmad run``'s start, say) runs again; and its start's."""
-    from runmad_drake.cli.commands import build_parser
-
-    resolved = sorted(vars(build_parser().parse_args(command_line)).items())
+def _digest(parser, command_line: list[str], after: str | None) -> str:
+    """The task's identity: every option as ``runmad``'s ``parser`` resolves it, so that a
+    task run with another default (``runmad run``'s start, say) runs again; and its start's."""
+    resolved = sorted(vars(parser.parse_args(command_line)).items())
     return hashlib.sha256(json.dumps([resolved, after], default=str).encode()).hexdigest()[:16]
 
 
@@ -269,12 +267,15 @@ def load_study(path: str | Path, out: str | Path | None = None) -> Study:
     if len(set(ids)) != len(ids):
         raise SpecError(f"{where}: two tasks have the same id; give the grid distinct values")
     by_id = {t.id: t for t in tasks}
+    from runmad_drake.cli.commands import build_parser
+
+    parser = build_parser()  # one for every task: building it takes about 10 ms
     for t in tasks:  # in order: a chain's start comes before the tasks it starts
         line = t.argv(folder / t.id, None if t.after is None else folder / t.after / "result.npz")
-        _check_argv(f"{where}: task {t.id}", line)
+        _check_argv(parser, f"{where}: task {t.id}", line)
         # the digest leaves out where the study is: a moved study is the same study
         same = t.argv(Path("<folder>"), None if t.after is None else Path("<start>"))
-        t.digest = _digest(same, None if t.after is None else by_id[t.after].digest)
+        t.digest = _digest(parser, same, None if t.after is None else by_id[t.after].digest)
     cluster = None
     if "cluster" in doc:
         known = set(JobQueueSettings.__dataclass_fields__)
